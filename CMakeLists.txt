@@ -1,0 +1,68 @@
+cmake_minimum_required(VERSION 3.24)
+project(bvhlab VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(BVHLAB_NATIVE "Compile for the instruction set of this machine (-march=native)" ON)
+option(BVHLAB_WERROR "Treat warnings as errors" OFF)
+option(BVHLAB_BUILD_TESTS "Build the GoogleTest suite" ${PROJECT_IS_TOP_LEVEL})
+option(BVHLAB_BUILD_BENCH "Build the benchmark against Embree 3" OFF)
+set(BVHLAB_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
+
+find_package(TBB REQUIRED)
+
+add_library(bvhlab STATIC
+  src/build.cpp
+  src/bvh.cpp
+  src/mesh.cpp
+  src/reference.cpp
+  src/triangle_bvh.cpp)
+add_library(bvhlab::bvhlab ALIAS bvhlab)
+target_include_directories(bvhlab PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(bvhlab PUBLIC TBB::tbb)
+target_compile_features(bvhlab PUBLIC cxx_std_20)
+set_target_properties(bvhlab PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_compile_options(bvhlab PRIVATE -Wall -Wextra $<$<BOOL:${BVHLAB_WERROR}>:-Werror>)
+if(BVHLAB_NATIVE)
+  target_compile_options(bvhlab PUBLIC $<BUILD_INTERFACE:-march=native>)
+endif()
+if(BVHLAB_SANITIZE)
+  target_compile_options(bvhlab PUBLIC -fsanitize=${BVHLAB_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  target_link_options(bvhlab PUBLIC -fsanitize=${BVHLAB_SANITIZE})
+endif()
+
+if(BVHLAB_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests/cpp)
+endif()
+
+if(BVHLAB_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()
+
+if(SKBUILD)
+  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(nanobind CONFIG REQUIRED)
+  nanobind_add_module(_core NB_STATIC python/bvhlab/_core.cpp)
+  target_link_libraries(_core PRIVATE bvhlab)
+  install(TARGETS _core LIBRARY DESTINATION bvhlab)
+else()
+  include(GNUInstallDirs)
+  include(CMakePackageConfigHelpers)
+  install(TARGETS bvhlab EXPORT bvhlabTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+  install(DIRECTORY include/bvhlab DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(EXPORT bvhlabTargets NAMESPACE bvhlab:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhlab)
+  configure_package_config_file(cmake/bvhlabConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/bvhlabConfig.cmake
+    INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhlab)
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/bvhlabConfigVersion.cmake
+    COMPATIBILITY SameMajorVersion)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/bvhlabConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/bvhlabConfigVersion.cmake
+    DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhlab)
+endif()

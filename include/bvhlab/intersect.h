@@ -1,0 +1,125 @@
+// Ray-box and ray-triangle tests. Both are exact in the sense that matters for a BVH: the box
+// test never reports a miss for a box the ray meets (conservative rounding), and the triangle
+// test never lets a ray slip between two triangles that share an edge (watertight).
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <limits>
+#include <utility>
+
+#include "bvhlab/geometry.h"
+
+namespace bvhlab {
+
+struct Triangle {
+    Vec3 v0, v1, v2;
+
+    [[nodiscard]] Aabb bounds() const {
+        Aabb b;
+        b.extend(v0);
+        b.extend(v1);
+        b.extend(v2);
+        return b;
+    }
+    // Zero area to the last bit (repeated or exactly collinear vertices): such a triangle
+    // bounds nothing a ray can hit, so it is kept out of every structure.
+    [[nodiscard]] bool degenerate() const {
+        const double ax = double(v1.x) - v0.x, ay = double(v1.y) - v0.y, az = double(v1.z) - v0.z;
+        const double bx = double(v2.x) - v0.x, by = double(v2.y) - v0.y, bz = double(v2.z) - v0.z;
+        return ay * bz - az * by == 0.0 && az * bx - ax * bz == 0.0 && ax * by - ay * bx == 0.0;
+    }
+};
+
+// gamma(n) of Pharr, Jakob, Humphreys (pbrt 3, section 3.9): a bound on n rounding errors.
+[[nodiscard]] constexpr float gamma(int n) {
+    constexpr float eps = std::numeric_limits<float>::epsilon() * 0.5f;
+    return (n * eps) / (1 - n * eps);
+}
+
+// Per-ray data for the slab test, after Ize, "Robust BVH Ray Traversal" (JCGT 2013): with the
+// far distance enlarged by 1 + 2 gamma(3) the float test never misses a box the ray meets.
+// A zero direction component gives an infinite reciprocal; the NaN of 0 * inf (origin exactly
+// on a slab plane) is dropped by the argument order of the min/max chains below.
+struct BoxRay {
+    Vec3 org;
+    Vec3 inv_dir;
+    int near_index[3];  // index into a node's {lo.x, lo.y, lo.z, -, hi.x, hi.y, hi.z, -}
+    int far_index[3];
+
+    explicit BoxRay(const Ray& ray) : org(ray.org) {
+        for (int k = 0; k < 3; ++k) {
+            inv_dir[k] = 1.0f / ray.dir[k];
+            const bool dir_is_neg = std::signbit(inv_dir[k]);
+            near_index[k] = dir_is_neg ? 4 + k : k;
+            far_index[k] = dir_is_neg ? k : 4 + k;
+        }
+    }
+
+    // Entry distance of the segment [tmin, tmax] into the box stored as 8 floats (lo, pad, hi,
+    // pad), or +inf when the segment misses it.
+    [[nodiscard]] float enter(const float* box, float tmin, float tmax) const {
+        constexpr float widen = 1.0f + 2.0f * gamma(3);
+        float t0 = tmin, t1 = tmax;
+        for (int k = 0; k < 3; ++k) {
+            const float tn = (box[near_index[k]] - org[k]) * inv_dir[k];
+            const float tf = (box[far_index[k]] - org[k]) * inv_dir[k] * widen;
+            t0 = t0 < tn ? tn : t0;  // NaN tn keeps t0
+            t1 = t1 > tf ? tf : t1;  // NaN tf keeps t1
+        }
+        return t0 <= t1 ? t0 : kInf;
+    }
+};
+
+// Per-ray data for the watertight ray-triangle test of Woop, Benthin and Wald, "Watertight
+// Ray/Triangle Intersection" (JCGT 2013): shear the triangle into the ray's space, where the
+// ray runs along +z through the origin, and read the hit from three 2D edge functions.
+struct TriangleRay {
+    Vec3 org;
+    int kx, ky, kz;
+    float sx, sy, sz;
+
+    explicit TriangleRay(const Ray& ray) : org(ray.org) {
+        const Vec3 a{std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)};
+        kz = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
+        kx = (kz + 1) % 3;
+        ky = (kx + 1) % 3;
+        if (ray.dir[kz] < 0.0f) std::swap(kx, ky);  // keep the winding
+        sx = ray.dir[kx] / ray.dir[kz];
+        sy = ray.dir[ky] / ray.dir[kz];
+        sz = 1.0f / ray.dir[kz];
+    }
+
+    // On a hit inside [tmin, tmax] fills t, u, v and returns true.
+    [[nodiscard]] bool intersect(const Triangle& tri, float tmin, float tmax, float& t, float& u,
+                                 float& v) const {
+        const Vec3 a = tri.v0 - org, b = tri.v1 - org, c = tri.v2 - org;
+        const float ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
+        const float bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
+        const float cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
+        float eu = cx * by - cy * bx;
+        float ev = ax * cy - ay * cx;
+        float ew = bx * ay - by * ax;
+        if (eu == 0.0f || ev == 0.0f || ew == 0.0f) {
+            // An edge passes through the ray: decide its side exactly, in double.
+            eu = float(double(cx) * by - double(cy) * bx);
+            ev = float(double(ax) * cy - double(ay) * cx);
+            ew = float(double(bx) * ay - double(by) * ax);
+        }
+        if ((eu < 0.0f || ev < 0.0f || ew < 0.0f) && (eu > 0.0f || ev > 0.0f || ew > 0.0f))
+            return false;
+        const float det = eu + ev + ew;
+        if (det == 0.0f) return false;
+        const float az = sz * a[kz], bz = sz * b[kz], cz = sz * c[kz];
+        const float scaled_t = eu * az + ev * bz + ew * cz;
+        const float inv_det = 1.0f / det;
+        const float th = scaled_t * inv_det;
+        if (!(th >= tmin && th <= tmax)) return false;
+        t = th;
+        u = ev * inv_det;
+        v = ew * inv_det;
+        return true;
+    }
+};
+
+}  // namespace bvhlab

@@ -1,0 +1,33 @@
+// A triangle mesh as the library sees it: a view of vertex and index arrays, checked once.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "bvhlab/geometry.h"
+#include "bvhlab/intersect.h"
+
+namespace bvhlab {
+
+using Face = std::array<std::uint32_t, 3>;
+
+struct Mesh {
+    std::span<const Vec3> vertices;
+    std::span<const Face> faces;
+
+    // Throws std::invalid_argument naming the first problem: no faces, a non-finite vertex
+    // coordinate (vertex index, axis, value), an index out of range (face, corner, value).
+    void validate() const;
+    [[nodiscard]] Triangle triangle(std::size_t face) const {
+        const Face& f = faces[face];
+        return {vertices[f[0]], vertices[f[1]], vertices[f[2]]};
+    }
+};
+
+// Throws std::invalid_argument naming the first bad ray (index, field, value): a non-finite
+// origin or direction, a zero direction, a NaN or infinite tmin, a NaN tmax, tmin > tmax.
+void validate_rays(std::span<const Ray> rays);
+
+}  // namespace bvhlab

@@ -1,0 +1,21 @@
+// Brute-force answers that the tests hold the BVH queries to.
+#pragma once
+
+#include <cstdint>
+
+#include "bvhlab/bvh.h"
+#include "bvhlab/mesh.h"
+#include "bvhlab/stats.h"
+#include "bvhlab/traverse.h"
+
+namespace bvhlab {
+
+// Tests every non-degenerate triangle in input order, with the tie rule of TriangleBvh.
+[[nodiscard]] Hit brute_force_intersect(const Mesh& mesh, const Ray& ray, Mode mode,
+                                        std::uint32_t* hit_count = nullptr);
+
+// The counters an all-hits traversal must produce, found without walking the tree: every
+// node's box is tested on its own (a child's box lies inside its parent's).
+[[nodiscard]] TraversalStats brute_force_all_hits_stats(const Bvh& bvh, const Ray& ray);
+
+}  // namespace bvhlab

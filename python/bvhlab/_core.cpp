@@ -1,0 +1,156 @@
+// The thin layer between the C++ library and the Python package. Arrays come in already
+// checked for shape and dtype by the Python side; outputs are arrays that Python allocated.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+
+#include <cstring>
+#include <optional>
+#include <span>
+#include <stdexcept>
+#include <string>
+
+#include "bvhlab/build.h"
+#include "bvhlab/mesh.h"
+#include "bvhlab/reference.h"
+#include "bvhlab/triangle_bvh.h"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace bvhlab;
+
+namespace {
+
+template <class T, int... Dims>
+using In = nb::ndarray<const T, nb::shape<Dims...>, nb::c_contig, nb::device::cpu>;
+template <class T, int... Dims>
+using Out = nb::ndarray<T, nb::shape<Dims...>, nb::c_contig, nb::device::cpu>;
+
+Mesh as_mesh(const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces) {
+    return {{reinterpret_cast<const Vec3*>(vertices.data()), vertices.shape(0)},
+            {reinterpret_cast<const Face*>(faces.data()), faces.shape(0)}};
+}
+
+std::span<const Ray> as_rays(const In<float, -1, 8>& rays) {
+    return {reinterpret_cast<const Ray*>(rays.data()), rays.shape(0)};
+}
+
+Mode as_mode(const std::string& mode) {
+    if (mode == "closest") return Mode::closest;
+    if (mode == "any") return Mode::any;
+    if (mode == "all") return Mode::all;
+    throw std::invalid_argument("unknown mode '" + mode + "' (expected 'closest', 'any' or 'all')");
+}
+
+template <class T, int... Dims>
+void check_rows(const Out<T, Dims...>& out, std::size_t n, const char* what) {
+    if (out.shape(0) != n) throw std::invalid_argument(std::string(what) + " must have one row per ray");
+}
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+    m.doc() = "bvhlab C++ core";
+
+    nb::class_<BuildParams>(m, "BuildParams")
+        .def(nb::init<>())
+        .def_rw("bins", &BuildParams::bins)
+        .def_rw("min_leaf_size", &BuildParams::min_leaf_size)
+        .def_rw("max_leaf_size", &BuildParams::max_leaf_size)
+        .def_rw("always_split", &BuildParams::always_split)
+        .def_rw("parallel_threshold", &BuildParams::parallel_threshold)
+        .def_prop_rw(
+            "c_box", [](const BuildParams& p) { return p.costs.c_box; },
+            [](BuildParams& p, float v) { p.costs.c_box = v; })
+        .def_prop_rw(
+            "c_tri", [](const BuildParams& p) { return p.costs.c_tri; },
+            [](BuildParams& p, float v) { p.costs.c_tri = v; })
+        .def("validate", &BuildParams::validate);
+
+    nb::class_<TriangleBvh>(m, "TriangleBvh")
+        .def(
+            "__init__",
+            [](TriangleBvh* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
+               const BuildParams& params, int threads) {
+                const Mesh mesh = as_mesh(vertices, faces);
+                nb::gil_scoped_release release;
+                new (self) TriangleBvh(mesh, params, threads);
+            },
+            "vertices"_a, "faces"_a, "params"_a, "threads"_a = 0)
+        .def_prop_ro("node_count", [](const TriangleBvh& b) { return b.bvh().node_count(); })
+        .def_prop_ro("leaf_count", [](const TriangleBvh& b) { return b.bvh().leaf_count(); })
+        .def_prop_ro("depth", [](const TriangleBvh& b) { return b.bvh().depth(); })
+        .def_prop_ro("triangle_count", &TriangleBvh::triangle_count)
+        .def_prop_ro("memory_bytes", &TriangleBvh::memory_bytes)
+        .def_prop_ro("node_storage", [](const TriangleBvh& b) { return b.bvh().nodes.size(); })
+        .def(
+            "sah_cost",
+            [](const TriangleBvh& b, float c_box, float c_tri) { return b.bvh().sah_cost({c_box, c_tri}); },
+            "c_box"_a, "c_tri"_a)
+        .def(
+            "copy_nodes",
+            [](const TriangleBvh& b, Out<float, -1, 8> out) {
+                if (out.shape(0) != b.bvh().nodes.size()) throw std::invalid_argument("copy_nodes: wrong size");
+                std::memcpy(out.data(), b.bvh().nodes.data(), b.bvh().nodes.size() * sizeof(Node));
+            },
+            "out"_a)
+        .def(
+            "copy_prim_ids",
+            [](const TriangleBvh& b, Out<std::uint32_t, -1> out) {
+                if (out.shape(0) != b.bvh().prim_ids.size()) throw std::invalid_argument("copy_prim_ids: wrong size");
+                std::memcpy(out.data(), b.bvh().prim_ids.data(), b.bvh().prim_ids.size() * sizeof(std::uint32_t));
+            },
+            "out"_a)
+        .def(
+            "intersect",
+            [](const TriangleBvh& b, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
+               std::optional<Out<std::uint32_t, -1, 4>> stats, std::optional<Out<std::uint32_t, -1>> counts,
+               int threads) {
+                const auto r = as_rays(rays);
+                check_rows(hits, r.size(), "hits");
+                std::span<TraversalStats> s;
+                std::span<std::uint32_t> c;
+                if (stats) {
+                    check_rows(*stats, r.size(), "stats");
+                    s = {reinterpret_cast<TraversalStats*>(stats->data()), r.size()};
+                }
+                if (counts) {
+                    check_rows(*counts, r.size(), "counts");
+                    c = {counts->data(), r.size()};
+                }
+                const Mode md = as_mode(mode);
+                nb::gil_scoped_release release;
+                b.intersect(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, c, threads);
+            },
+            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "counts"_a.none(), "threads"_a = 0)
+        .def(
+            "brute_force_all_hits_stats",
+            [](const TriangleBvh& b, const In<float, -1, 8>& rays, Out<std::uint32_t, -1, 4> stats) {
+                const auto r = as_rays(rays);
+                check_rows(stats, r.size(), "stats");
+                validate_rays(r);
+                auto* out = reinterpret_cast<TraversalStats*>(stats.data());
+                nb::gil_scoped_release release;
+                for (std::size_t i = 0; i < r.size(); ++i) out[i] = brute_force_all_hits_stats(b.bvh(), r[i]);
+            },
+            "rays"_a, "stats"_a);
+
+    m.def(
+        "brute_force_intersect",
+        [](const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces, const In<float, -1, 8>& rays,
+           const std::string& mode, Out<float, -1, 4> hits, Out<std::uint32_t, -1> counts) {
+            const Mesh mesh = as_mesh(vertices, faces);
+            mesh.validate();
+            const auto r = as_rays(rays);
+            validate_rays(r);
+            check_rows(hits, r.size(), "hits");
+            check_rows(counts, r.size(), "counts");
+            const Mode md = as_mode(mode);
+            auto* out = reinterpret_cast<Hit*>(hits.data());
+            nb::gil_scoped_release release;
+            for (std::size_t i = 0; i < r.size(); ++i) out[i] = brute_force_intersect(mesh, r[i], md, &counts.data()[i]);
+        },
+        "vertices"_a, "faces"_a, "rays"_a, "mode"_a, "hits"_a, "counts"_a,
+        "Reference answers: every triangle tested, in input order.");
+}

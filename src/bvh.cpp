@@ -1,0 +1,53 @@
+#include "bvhlab/bvh.h"
+
+#include <algorithm>
+
+namespace bvhlab {
+
+void Bvh::for_each_node(const std::function<void(std::uint32_t, int)>& fn) const {
+    if (nodes.empty()) return;
+    struct Item {
+        std::uint32_t index;
+        int depth;
+    };
+    std::vector<Item> stack{{0, 0}};
+    while (!stack.empty()) {
+        const Item item = stack.back();
+        stack.pop_back();
+        fn(item.index, item.depth);
+        const Node& node = nodes[item.index];
+        if (!node.is_leaf()) {
+            stack.push_back({node.first + 1, item.depth + 1});
+            stack.push_back({node.first, item.depth + 1});
+        }
+    }
+}
+
+std::size_t Bvh::leaf_count() const {
+    return std::size_t(std::count_if(nodes.begin(), nodes.end(), [](const Node& n) { return n.is_leaf(); }));
+}
+
+int Bvh::depth() const {
+    int deepest = 0;
+    for_each_node([&](std::uint32_t, int d) { deepest = std::max(deepest, d); });
+    return deepest;
+}
+
+double Bvh::predicted_cost(const CostConstants& costs, const std::function<double(const Aabb&)>& probability) const {
+    if (nodes.empty()) return 0.0;
+    double cost = costs.c_box * probability(nodes[0].bounds());
+    for_each_node([&](std::uint32_t i, int) {
+        const Node& n = nodes[i];
+        const double p = probability(n.bounds());
+        cost += n.is_leaf() ? costs.c_tri * double(n.count) * p : 2.0 * costs.c_box * p;
+    });
+    return cost;
+}
+
+double Bvh::sah_cost(const CostConstants& costs) const {
+    if (nodes.empty()) return 0.0;
+    const double root_area = std::max(double(nodes[0].bounds().half_area()), 1e-300);
+    return predicted_cost(costs, [&](const Aabb& b) { return double(b.half_area()) / root_area; });
+}
+
+}  // namespace bvhlab

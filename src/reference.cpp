@@ -1,0 +1,42 @@
+#include "bvhlab/reference.h"
+
+namespace bvhlab {
+
+Hit brute_force_intersect(const Mesh& mesh, const Ray& ray, Mode mode, std::uint32_t* hit_count) {
+    const TriangleRay tri_ray(ray);
+    Hit hit;
+    std::uint32_t hits = 0;
+    for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+        const Triangle tri = mesh.triangle(f);
+        if (tri.degenerate()) continue;
+        float t, u, v;
+        const float tmax = mode == Mode::closest ? std::min(ray.tmax, hit.t) : ray.tmax;
+        if (!tri_ray.intersect(tri, ray.tmin, tmax, t, u, v)) continue;
+        ++hits;
+        if (t < hit.t) hit = {t, std::int32_t(f), u, v};  // input order: ties keep the smaller index
+        if (mode == Mode::any) break;
+    }
+    if (hit_count) *hit_count = hits;
+    return hit;
+}
+
+TraversalStats brute_force_all_hits_stats(const Bvh& bvh, const Ray& ray) {
+    TraversalStats stats;
+    if (bvh.empty()) return stats;
+    const BoxRay box_ray(ray);
+    stats.box(1);
+    bvh.for_each_node([&](std::uint32_t i, int) {
+        const Node& n = bvh.nodes[i];
+        if (box_ray.enter(n.box(), ray.tmin, ray.tmax) == kInf) return;
+        if (n.is_leaf()) {
+            stats.leaf();
+            stats.triangle_tests += n.count;
+        } else {
+            stats.interior();
+            stats.box(2);
+        }
+    });
+    return stats;
+}
+
+}  // namespace bvhlab

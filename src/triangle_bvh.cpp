@@ -1,0 +1,72 @@
+#include "bvhlab/triangle_bvh.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <stdexcept>
+
+#include "parallel.h"
+
+namespace bvhlab {
+
+TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads) {
+    mesh.validate();
+    std::vector<std::uint32_t> faces;
+    std::vector<Aabb> boxes;
+    std::vector<Vec3> centers;
+    faces.reserve(mesh.faces.size());
+    boxes.reserve(mesh.faces.size());
+    centers.reserve(mesh.faces.size());
+    for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+        const Triangle tri = mesh.triangle(f);
+        if (tri.degenerate()) continue;
+        faces.push_back(std::uint32_t(f));
+        boxes.push_back(tri.bounds());
+        centers.push_back(boxes.back().center());
+    }
+    bvh_ = build_sah(boxes, centers, params, threads);
+    tris_.resize(bvh_.prim_ids.size());
+    for (std::size_t i = 0; i < tris_.size(); ++i) {
+        bvh_.prim_ids[i] = faces[bvh_.prim_ids[i]];
+        tris_[i] = mesh.triangle(bvh_.prim_ids[i]);
+    }
+}
+
+namespace {
+
+template <Mode mode>
+void trace_batch(const TriangleBvh& accel, std::span<const Ray> rays, std::span<Hit> hits,
+                 std::span<TraversalStats> stats, std::span<std::uint32_t> counts) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) {
+            std::uint32_t* count = counts.empty() ? nullptr : &counts[i];
+            if (stats.empty()) {
+                NoStats none;
+                hits[i] = accel.intersect<mode>(rays[i], none, count);
+            } else {
+                stats[i] = TraversalStats{};
+                hits[i] = accel.intersect<mode>(rays[i], stats[i], count);
+            }
+        }
+    });
+}
+
+}  // namespace
+
+void TriangleBvh::intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits,
+                            std::span<TraversalStats> stats, std::span<std::uint32_t> hit_counts,
+                            int threads) const {
+    if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
+        (!hit_counts.empty() && hit_counts.size() != rays.size()))
+        throw std::invalid_argument("intersect: output arrays must be as long as the ray batch");
+    validate_rays(rays);
+    detail::run_with_threads(threads, [&] {
+        switch (mode) {
+            case Mode::closest: trace_batch<Mode::closest>(*this, rays, hits, stats, hit_counts); break;
+            case Mode::any: trace_batch<Mode::any>(*this, rays, hits, stats, hit_counts); break;
+            case Mode::all: trace_batch<Mode::all>(*this, rays, hits, stats, hit_counts); break;
+        }
+    });
+}
+
+}  // namespace bvhlab

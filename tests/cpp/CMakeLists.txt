@@ -1,0 +1,17 @@
+find_package(GTest REQUIRED)
+
+add_executable(bvhlab_tests
+  test_intersect.cpp
+  test_build.cpp
+  test_traverse.cpp
+  test_mesh.cpp)
+target_link_libraries(bvhlab_tests PRIVATE bvhlab GTest::gtest_main)
+target_compile_options(bvhlab_tests PRIVATE -Wall -Wextra $<$<BOOL:${BVHLAB_WERROR}>:-Werror>)
+include(GoogleTest)
+gtest_discover_tests(bvhlab_tests)
+
+# The README's C++ example, built and run as a test.
+add_executable(bvhlab_example ${PROJECT_SOURCE_DIR}/examples/quickstart.cpp)
+target_link_libraries(bvhlab_example PRIVATE bvhlab)
+add_test(NAME readme_cpp_example COMMAND bvhlab_example)
+set_tests_properties(readme_cpp_example PROPERTIES PASS_REGULAR_EXPRESSION "hit triangle 1 at t = 1")

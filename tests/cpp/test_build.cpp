@@ -1,0 +1,139 @@
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <vector>
+
+#include "bvhlab/build.h"
+#include "bvhlab/triangle_bvh.h"
+#include "random_scene.h"
+
+using namespace bvhlab;
+
+namespace {
+
+struct Boxes {
+    std::vector<Aabb> boxes;
+    std::vector<Vec3> centers;
+};
+
+Boxes boxes_of(const test::Soup& s) {
+    Boxes b;
+    for (std::size_t f = 0; f < s.faces.size(); ++f) {
+        b.boxes.push_back(s.mesh().triangle(f).bounds());
+        b.centers.push_back(b.boxes.back().center());
+    }
+    return b;
+}
+
+void check_invariants(const Bvh& bvh, const Boxes& in, const BuildParams& params) {
+    std::vector<int> seen(in.boxes.size(), 0);
+    bvh.for_each_node([&](std::uint32_t i, int) {
+        const Node& n = bvh.nodes[i];
+        if (n.is_leaf()) {
+            EXPECT_LE(n.count, std::uint32_t(params.max_leaf_size));
+            Aabb leaf;
+            for (std::uint32_t k = n.first; k < n.first + n.count; ++k) {
+                ++seen[bvh.prim_ids[k]];
+                leaf.extend(in.boxes[bvh.prim_ids[k]]);
+            }
+            EXPECT_TRUE(n.bounds().contains(leaf));
+        } else {
+            EXPECT_EQ(n.first % 2, 0u) << "sibling pairs start a cache line";
+            EXPECT_TRUE(n.bounds().contains(bvh.nodes[n.first].bounds()));
+            EXPECT_TRUE(n.bounds().contains(bvh.nodes[n.first + 1].bounds()));
+        }
+    });
+    for (std::size_t p = 0; p < seen.size(); ++p) EXPECT_EQ(seen[p], 1) << "primitive " << p;
+}
+
+bool same_tree(const Bvh& a, const Bvh& b) {
+    if (a.nodes.size() != b.nodes.size() || a.prim_ids != b.prim_ids) return false;
+    for (std::size_t i = 0; i < a.nodes.size(); ++i)
+        if (std::memcmp(&a.nodes[i], &b.nodes[i], sizeof(Node)) != 0) return false;
+    return true;
+}
+
+}  // namespace
+
+TEST(Build, InvariantsOnRandomSoups) {
+    for (std::uint32_t seed = 1; seed <= 20; ++seed) {
+        const auto soup = test::random_soup(seed, int(seed) * 37);
+        const Boxes in = boxes_of(soup);
+        BuildParams params;
+        params.bins = 4 + int(seed % 13);
+        params.max_leaf_size = 1 + int(seed % 6);
+        params.always_split = seed % 2 == 0;
+        const Bvh bvh = build_sah(in.boxes, in.centers, params, 1);
+        check_invariants(bvh, in, params);
+        EXPECT_GT(bvh.sah_cost(), 0.0);
+        EXPECT_LE(bvh.depth(), kTraversalStackSize);
+    }
+}
+
+TEST(Build, SameTreeForAnyThreadCount) {
+    const auto soup = test::random_soup(7, 60000);
+    const Boxes in = boxes_of(soup);
+    BuildParams params;
+    params.parallel_threshold = 1024;  // make both thread counts take the parallel paths
+    const Bvh one = build_sah(in.boxes, in.centers, params, 1);
+    const Bvh two = build_sah(in.boxes, in.centers, params, 2);
+    const Bvh all = build_sah(in.boxes, in.centers, params, 0);
+    check_invariants(two, in, params);
+    EXPECT_TRUE(same_tree(one, two));
+    EXPECT_TRUE(same_tree(one, all));
+}
+
+TEST(Build, IdenticalCentroidsFallBackToMedianSplits) {
+    std::vector<Aabb> boxes(1000, Aabb{{0, 0, 0}, {1, 1, 1}});
+    std::vector<Vec3> centers(1000, Vec3{0.5f, 0.5f, 0.5f});
+    BuildParams params;
+    params.max_leaf_size = 4;
+    const Bvh bvh = build_sah(boxes, centers, params, 1);
+    bvh.for_each_node([&](std::uint32_t i, int) {
+        if (bvh.nodes[i].is_leaf()) { EXPECT_LE(bvh.nodes[i].count, 4u); }
+    });
+    EXPECT_LE(bvh.depth(), 10);
+}
+
+TEST(Build, AlwaysSplitSplitsDownToLeafSize) {
+    const auto soup = test::random_soup(3, 500);
+    const Boxes in = boxes_of(soup);
+    BuildParams params;
+    params.max_leaf_size = 2;
+    params.always_split = true;
+    const Bvh bvh = build_sah(in.boxes, in.centers, params, 1);
+    bvh.for_each_node([&](std::uint32_t i, int) {
+        if (bvh.nodes[i].is_leaf()) { EXPECT_LE(bvh.nodes[i].count, 2u); }
+    });
+}
+
+TEST(Build, SahTerminationMakesCheaperTreesThanForcedSplitting) {
+    const auto soup = test::random_soup(5, 3000);
+    const Boxes in = boxes_of(soup);
+    BuildParams sah;
+    BuildParams forced;
+    forced.min_leaf_size = forced.max_leaf_size = 1;
+    const double c_sah = build_sah(in.boxes, in.centers, sah, 1).sah_cost();
+    const double c_forced = build_sah(in.boxes, in.centers, forced, 1).sah_cost();
+    EXPECT_LE(c_sah, c_forced * 1.0001);
+}
+
+TEST(Build, EmptyInputGivesEmptyTree) {
+    const Bvh bvh = build_sah({}, {}, {}, 1);
+    EXPECT_TRUE(bvh.empty());
+    EXPECT_EQ(bvh.node_count(), 0u);
+}
+
+TEST(Build, BadParametersAreNamed) {
+    BuildParams p;
+    p.bins = 1;
+    try {
+        p.validate();
+        FAIL();
+    } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("bins"), std::string::npos);
+    }
+    p = {};
+    p.max_leaf_size = 0;
+    EXPECT_THROW(p.validate(), std::invalid_argument);
+}

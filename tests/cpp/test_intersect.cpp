@@ -1,0 +1,80 @@
+#include <gtest/gtest.h>
+
+#include "bvhlab/intersect.h"
+
+using namespace bvhlab;
+
+namespace {
+
+bool hits(const Triangle& tri, const Ray& ray, float* t_out = nullptr) {
+    float t, u, v;
+    const bool hit = TriangleRay(ray).intersect(tri, ray.tmin, ray.tmax, t, u, v);
+    if (hit && t_out) *t_out = t;
+    return hit;
+}
+
+}  // namespace
+
+TEST(Triangle, HitReportsDistanceAndBarycentrics) {
+    const Triangle tri{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+    const Ray ray{{0.25f, 0.5f, 3.0f}, 0.0f, {0, 0, -2}, kInf};
+    float t, u, v;
+    ASSERT_TRUE(TriangleRay(ray).intersect(tri, 0.0f, kInf, t, u, v));
+    EXPECT_FLOAT_EQ(t, 1.5f);
+    EXPECT_FLOAT_EQ(u, 0.25f);
+    EXPECT_FLOAT_EQ(v, 0.5f);
+}
+
+TEST(Triangle, SegmentLimitsAreHonoured) {
+    const Triangle tri{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+    EXPECT_FALSE(hits(tri, {{0.2f, 0.2f, 1.0f}, 0.0f, {0, 0, -1}, 0.5f}));
+    EXPECT_FALSE(hits(tri, {{0.2f, 0.2f, 1.0f}, 1.5f, {0, 0, -1}, kInf}));
+    EXPECT_TRUE(hits(tri, {{0.2f, 0.2f, 1.0f}, 1.0f, {0, 0, -1}, 1.0f}));
+    EXPECT_FALSE(hits(tri, {{0.2f, 0.2f, 1.0f}, 0.0f, {0, 0, 1}, kInf}));  // behind
+}
+
+TEST(Triangle, SharedEdgeAndVertexAreWatertight) {
+    // Two triangles sharing the diagonal of the unit square: rays through the diagonal must hit
+    // at least one of them (the square's own corners are the mesh boundary, and an oblique
+    // ray's rounded origin may pass just outside them).
+    const Triangle a{{0, 0, 0}, {1, 0, 0}, {1, 1, 0}}, b{{0, 0, 0}, {1, 1, 0}, {0, 1, 0}};
+    for (int i = 1; i < 64; ++i) {
+        const float s = float(i) / 64.0f;
+        for (const Vec3 dir : {Vec3{0, 0, -1}, Vec3{0.3f, -0.2f, -1}, Vec3{-0.7f, 0.1f, -0.4f}}) {
+            const Vec3 target{s, s, 0};
+            const Ray ray{target - dir * 3.0f, 0.0f, dir, kInf};
+            EXPECT_TRUE(hits(a, ray) || hits(b, ray)) << "s = " << s;
+        }
+    }
+}
+
+TEST(Triangle, DegenerateNeverHits) {
+    const Triangle dup{{0, 0, 0}, {0, 0, 0}, {1, 1, 0}}, line{{0, 0, 0}, {1, 1, 0}, {2, 2, 0}};
+    EXPECT_TRUE(dup.degenerate());
+    EXPECT_TRUE(line.degenerate());
+    EXPECT_FALSE(Triangle({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}).degenerate());
+    for (const Vec3 o : {Vec3{0.5f, 0.5f, 1}, Vec3{0, 0, 1}, Vec3{1, 1, 1}})
+        EXPECT_FALSE(hits(dup, {o, 0.0f, {0, 0, -1}, kInf}));
+}
+
+TEST(Box, SlabTestWithZeroDirectionComponents) {
+    const float box[8] = {0, 0, 0, 0, 1, 1, 1, 0};
+    const BoxRay inside(Ray{{0.5f, 0.5f, -1}, 0.0f, {0, 0, 1}, kInf});
+    EXPECT_FLOAT_EQ(inside.enter(box, 0.0f, kInf), 1.0f);
+    const BoxRay outside(Ray{{1.5f, 0.5f, -1}, 0.0f, {0, 0, 1}, kInf});
+    EXPECT_EQ(outside.enter(box, 0.0f, kInf), kInf);
+    // Origin exactly on a face plane, moving within it: 0 * inf must not lose the box.
+    const BoxRay on_face(Ray{{1.0f, 0.5f, -1}, 0.0f, {0, 0, 1}, kInf});
+    EXPECT_FLOAT_EQ(on_face.enter(box, 0.0f, kInf), 1.0f);
+    const BoxRay on_edge(Ray{{0.0f, 1.0f, -1}, 0.0f, {0, 0, -1}, kInf});
+    EXPECT_EQ(on_edge.enter(box, 0.0f, kInf), kInf);  // moving away
+}
+
+TEST(Box, SegmentAndInsideOrigin) {
+    const float box[8] = {0, 0, 0, 0, 1, 1, 1, 0};
+    const BoxRay r(Ray{{0.5f, 0.5f, 0.5f}, 0.0f, {1, 1, 1}, kInf});
+    EXPECT_FLOAT_EQ(r.enter(box, 0.0f, kInf), 0.0f);
+    const BoxRay far(Ray{{-3, 0.5f, 0.5f}, 0.0f, {1, 0, 0}, kInf});
+    EXPECT_EQ(far.enter(box, 0.0f, 2.0f), kInf);
+    EXPECT_FLOAT_EQ(far.enter(box, 0.0f, 3.0f), 3.0f);  // the segment just touches the face
+}

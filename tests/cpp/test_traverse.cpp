@@ -1,0 +1,94 @@
+#include <gtest/gtest.h>
+
+#include "bvhlab/reference.h"
+#include "bvhlab/triangle_bvh.h"
+#include "random_scene.h"
+
+using namespace bvhlab;
+
+namespace {
+
+void expect_same(const Hit& got, const Hit& want, std::size_t ray) {
+    EXPECT_EQ(got.prim, want.prim) << "ray " << ray;
+    EXPECT_EQ(got.t, want.t) << "ray " << ray;
+    EXPECT_EQ(got.u, want.u) << "ray " << ray;
+    EXPECT_EQ(got.v, want.v) << "ray " << ray;
+}
+
+}  // namespace
+
+class TraverseRandom : public ::testing::TestWithParam<int> {};
+
+TEST_P(TraverseRandom, EveryModeAgreesWithBruteForce) {
+    const auto seed = std::uint32_t(GetParam());
+    const auto soup = test::random_soup(seed, 50 + 300 * int(seed), seed % 2 ? 1.0f : 3.0f);
+    const auto rays = test::random_rays(seed + 100, 2000);
+    BuildParams params;
+    params.max_leaf_size = 1 + int(seed % 8);
+    const TriangleBvh bvh(soup.mesh(), params, 1);
+    std::vector<Hit> closest(rays.size()), any(rays.size()), all(rays.size());
+    std::vector<std::uint32_t> counts(rays.size());
+    std::vector<TraversalStats> stats(rays.size());
+    bvh.intersect(rays, Mode::closest, closest);
+    bvh.intersect(rays, Mode::any, any);
+    bvh.intersect(rays, Mode::all, all, stats, counts);
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        std::uint32_t want_count = 0;
+        const Hit want = brute_force_intersect(soup.mesh(), rays[i], Mode::closest);
+        (void)brute_force_intersect(soup.mesh(), rays[i], Mode::all, &want_count);
+        expect_same(closest[i], want, i);
+        expect_same(all[i], want, i);
+        EXPECT_EQ(counts[i], want_count) << "ray " << i;
+        EXPECT_EQ(any[i].found(), want.found()) << "ray " << i;
+        const TraversalStats ref = brute_force_all_hits_stats(bvh.bvh(), rays[i]);
+        EXPECT_EQ(stats[i].box_tests, ref.box_tests) << "ray " << i;
+        EXPECT_EQ(stats[i].triangle_tests, ref.triangle_tests) << "ray " << i;
+        EXPECT_EQ(stats[i].interior_visits, ref.interior_visits) << "ray " << i;
+        EXPECT_EQ(stats[i].leaf_visits, ref.leaf_visits) << "ray " << i;
+    }
+}
+
+INSTANTIATE_TEST_SUITE_P(Seeds, TraverseRandom, ::testing::Range(1, 9));
+
+TEST(Traverse, ClosestCostsNoMoreThanAllHits) {
+    const auto soup = test::random_soup(11, 4000);
+    const auto rays = test::random_rays(12, 1000);
+    const TriangleBvh bvh(soup.mesh());
+    for (const Ray& r : rays) {
+        TraversalStats closest, all;
+        (void)bvh.intersect<Mode::closest>(r, closest);
+        (void)bvh.intersect<Mode::all>(r, all);
+        EXPECT_LE(closest.box_tests, all.box_tests);
+        EXPECT_LE(closest.triangle_tests, all.triangle_tests);
+    }
+}
+
+TEST(Traverse, ParallelBatchEqualsSingleRays) {
+    const auto soup = test::random_soup(13, 5000);
+    const auto rays = test::random_rays(14, 5000);
+    const TriangleBvh bvh(soup.mesh());
+    std::vector<Hit> hits(rays.size());
+    bvh.intersect(rays, Mode::closest, hits, {}, {}, 2);
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        NoStats none;
+        expect_same(hits[i], bvh.intersect<Mode::closest>(rays[i], none), i);
+    }
+}
+
+TEST(Traverse, DegenerateTrianglesAreSkipped) {
+    const std::vector<Vec3> v{{0, 0, 0}, {1, 0, 0}, {0, 1, 0}, {2, 2, 0}};
+    const std::vector<Face> f{{0, 0, 1}, {0, 1, 2}, {0, 2, 2}, {0, 1, 1}};
+    const TriangleBvh bvh(Mesh{v, f});
+    EXPECT_EQ(bvh.triangle_count(), 1u);
+    NoStats none;
+    const Hit hit = bvh.intersect<Mode::closest>({{0.1f, 0.1f, 1}, 0, {0, 0, -1}, kInf}, none);
+    EXPECT_EQ(hit.prim, 1);
+}
+
+TEST(Traverse, AllDegenerateMeshMissesEverything) {
+    const std::vector<Vec3> v{{0, 0, 0}, {1, 0, 0}};
+    const std::vector<Face> f{{0, 0, 1}};
+    const TriangleBvh bvh(Mesh{v, f});
+    NoStats none;
+    EXPECT_FALSE(bvh.intersect<Mode::closest>({{0, 0, 1}, 0, {0, 0, -1}, kInf}, none).found());
+}
