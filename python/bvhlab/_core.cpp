@@ -43,8 +43,8 @@ Mode as_mode(const std::string& mode) {
     throw std::invalid_argument("unknown mode '" + mode + "' (expected 'closest', 'any' or 'all')");
 }
 
-template <class T, int... Dims>
-void check_rows(const Out<T, Dims...>& out, std::size_t n, const char* what) {
+template <class Array>
+void check_rows(const Array& out, std::size_t n, const char* what) {
     if (out.shape(0) != n) throw std::invalid_argument(std::string(what) + " must have one row per ray");
 }
 

@@ -1,0 +1,168 @@
+// Times bvhlab against Embree 3 on one mesh and one ray set, in one process and one harness:
+// build (rtcCommitScene against the TriangleBvh constructor) and single-ray closest-hit
+// queries (rtcIntersect1 against TriangleBvh::intersect), with 1 and with all threads.
+// Input: a binary file written by bench/vs_embree.py. Output: one JSON object on stdout.
+#include <embree3/rtcore.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "bvhlab/triangle_bvh.h"
+
+using namespace bvhlab;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+struct Input {
+    std::vector<Vec3> vertices;
+    std::vector<Face> faces;
+    std::vector<Ray> rays;
+};
+
+Input read_input(const char* path) {
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw std::runtime_error(std::string("cannot open ") + path);
+    std::uint64_t n[3];
+    in.read(reinterpret_cast<char*>(n), sizeof(n));
+    Input input;
+    input.vertices.resize(n[0]);
+    input.faces.resize(n[1]);
+    input.rays.resize(n[2]);
+    in.read(reinterpret_cast<char*>(input.vertices.data()), std::streamsize(n[0] * sizeof(Vec3)));
+    in.read(reinterpret_cast<char*>(input.faces.data()), std::streamsize(n[1] * sizeof(Face)));
+    in.read(reinterpret_cast<char*>(input.rays.data()), std::streamsize(n[2] * sizeof(Ray)));
+    if (!in) throw std::runtime_error(std::string("truncated input ") + path);
+    return input;
+}
+
+template <class F>
+double median_seconds(int repeats, F&& f) {
+    std::vector<double> times;
+    for (int i = 0; i < repeats; ++i) {
+        const auto start = Clock::now();
+        f();
+        times.push_back(std::chrono::duration<double>(Clock::now() - start).count());
+    }
+    std::sort(times.begin(), times.end());
+    return times[times.size() / 2];
+}
+
+struct Embree {
+    RTCDevice device;
+    RTCScene scene = nullptr;
+
+    Embree(const Input& input, int threads) {
+        const std::string config = "threads=" + std::to_string(threads);
+        device = rtcNewDevice(threads > 0 ? config.c_str() : nullptr);
+        if (!device) throw std::runtime_error("rtcNewDevice failed");
+        scene = rtcNewScene(device);
+        RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+        auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
+                                                               3 * sizeof(float), input.vertices.size()));
+        std::copy_n(&input.vertices[0].x, 3 * input.vertices.size(), vb);
+        auto* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3,
+                                                                  3 * sizeof(unsigned), input.faces.size()));
+        std::copy_n(&input.faces[0][0], 3 * input.faces.size(), ib);
+        rtcCommitGeometry(geom);
+        rtcAttachGeometry(scene, geom);
+        rtcReleaseGeometry(geom);
+    }
+    ~Embree() {
+        rtcReleaseScene(scene);
+        rtcReleaseDevice(device);
+    }
+    void commit() { rtcCommitScene(scene); }
+
+    Hit intersect(const Ray& r) const {
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        RTCRayHit rh{};
+        rh.ray.org_x = r.org.x, rh.ray.org_y = r.org.y, rh.ray.org_z = r.org.z;
+        rh.ray.dir_x = r.dir.x, rh.ray.dir_y = r.dir.y, rh.ray.dir_z = r.dir.z;
+        rh.ray.tnear = r.tmin;
+        rh.ray.tfar = r.tmax;
+        rh.ray.mask = ~0u;
+        rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+        rtcIntersect1(scene, &context, &rh);
+        if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return {};
+        return {rh.ray.tfar, std::int32_t(rh.hit.primID), rh.hit.u, rh.hit.v};
+    }
+};
+
+template <class Query>
+void trace_all(const std::vector<Ray>& rays, std::vector<Hit>& hits, Query&& query) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) hits[i] = query(rays[i]);
+    });
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+    if (argc < 3) {
+        std::fprintf(stderr, "usage: %s INPUT THREADS [REPEATS]\n", argv[0]);
+        return 2;
+    }
+    const Input input = read_input(argv[1]);
+    const int threads = std::stoi(argv[2]);
+    const int repeats = argc > 3 ? std::stoi(argv[3]) : 5;
+    const Mesh mesh{input.vertices, input.faces};
+    tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
+
+    double build_bvhlab = 0, build_embree = 0, trace_bvhlab = 0, trace_embree = 0;
+    std::vector<Hit> ours(input.rays.size()), theirs(input.rays.size());
+    arena.execute([&] {
+        build_bvhlab = median_seconds(repeats, [&] { TriangleBvh bvh(mesh, {}, threads); });
+    });
+    // Embree's build is rtcCommitScene alone, without device and buffer set-up.
+    std::vector<double> commits;
+    for (int i = 0; i < repeats; ++i) {
+        Embree e(input, threads);
+        const auto start = Clock::now();
+        arena.execute([&] { e.commit(); });
+        commits.push_back(std::chrono::duration<double>(Clock::now() - start).count());
+    }
+    std::sort(commits.begin(), commits.end());
+    build_embree = commits[commits.size() / 2];
+
+    const TriangleBvh bvh(mesh, {}, threads);
+    Embree embree(input, threads);
+    embree.commit();
+    arena.execute([&] {
+        trace_bvhlab = median_seconds(repeats, [&] {
+            trace_all(input.rays, ours, [&](const Ray& r) {
+                NoStats none;
+                return bvh.intersect<Mode::closest>(r, none);
+            });
+        });
+        trace_embree = median_seconds(repeats, [&] { trace_all(input.rays, theirs, [&](const Ray& r) { return embree.intersect(r); }); });
+    });
+
+    std::size_t differ = 0, other_prim = 0, hits = 0;
+    for (std::size_t i = 0; i < ours.size(); ++i) {
+        hits += ours[i].found();
+        if (ours[i].found() != theirs[i].found()) {
+            ++differ;
+        } else if (ours[i].found()) {
+            const float tol = 1e-4f * std::max(1.0f, std::fabs(ours[i].t));
+            if (std::fabs(ours[i].t - theirs[i].t) > tol) ++differ;
+            else if (ours[i].prim != theirs[i].prim) ++other_prim;
+        }
+    }
+    std::printf(
+        "{\"build_bvhlab_s\": %.6g, \"build_embree_s\": %.6g, \"trace_bvhlab_s\": %.6g, \"trace_embree_s\": %.6g, "
+        "\"rays\": %zu, \"hits\": %zu, \"differ\": %zu, \"tie_prims\": %zu, \"sah_cost\": %.6g, \"nodes\": %zu}\n",
+        build_bvhlab, build_embree, trace_bvhlab, trace_embree, ours.size(), hits, differ, other_prim,
+        bvh.bvh().sah_cost(), bvh.bvh().node_count());
+}

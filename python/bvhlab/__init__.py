@@ -1,0 +1,25 @@
+"""bvhlab: bounding volume hierarchies specialised to known ray distributions.
+
+>>> import bvhlab
+>>> mesh = bvhlab.load_mesh(bvhlab.scene_path("suzanne"))
+>>> bvh = bvhlab.build_bvh(mesh)
+>>> hits = bvhlab.Bvh.intersect(bvh, bvhlab.rays.camera_for(mesh.bounds, (64, 48)))
+"""
+
+from . import rays
+from .bvh import Bvh, Hits, brute_force_all_hits_stats, brute_force_intersect, build_bvh
+from .mesh import Mesh, MeshError, load_mesh, scene_path
+
+__all__ = [
+    "Bvh",
+    "Hits",
+    "Mesh",
+    "MeshError",
+    "brute_force_all_hits_stats",
+    "brute_force_intersect",
+    "build_bvh",
+    "load_mesh",
+    "rays",
+    "scene_path",
+]
+__version__ = "0.1.0"

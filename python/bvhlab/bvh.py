@@ -1,0 +1,185 @@
+"""Building a BVH over a mesh and tracing rays through it."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _core
+from .mesh import Mesh, MeshError
+from .rays import check_rays
+
+MODES = ("closest", "any", "all")
+HEURISTICS = ("sah",)
+BUILD_PARAMETERS = ("bins", "min_leaf_size", "max_leaf_size", "always_split", "c_box", "c_tri", "parallel_threshold")
+NODE_DTYPE = np.dtype(
+    [("lo", np.float32, 3), ("first", np.uint32), ("hi", np.float32, 3), ("count", np.uint32)]
+)
+
+
+def _threads(threads: int | None) -> int:
+    if threads is None:
+        return 0
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ValueError(f"threads must be a positive integer or None (all cores), got {threads!r}")
+    return int(threads)
+
+
+@dataclass
+class Hits:
+    """Answers for a ray batch: `t` (+inf on a miss), `prim` (-1 on a miss), `u`, `v`.
+
+    With `stats=True` also per-ray `box_tests`, `triangle_tests`, `interior_visits`,
+    `leaf_visits` and `cost` (C_box box_tests + C_tri triangle_tests); in mode "all",
+    `hit_count` counts every triangle the segment meets.
+    """
+
+    t: np.ndarray
+    prim: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    box_tests: np.ndarray | None = None
+    triangle_tests: np.ndarray | None = None
+    interior_visits: np.ndarray | None = None
+    leaf_visits: np.ndarray | None = None
+    cost: np.ndarray | None = None
+    hit_count: np.ndarray | None = None
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.prim >= 0
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+class Bvh:
+    """A BVH over a mesh's triangles; made by `build_bvh`."""
+
+    def __init__(self, core: _core.TriangleBvh, params: _core.BuildParams, mesh: Mesh, build_seconds: float):
+        self._core = core
+        self._params = params
+        self.mesh = mesh
+        self.build_seconds = build_seconds
+
+    @property
+    def node_count(self) -> int:
+        return self._core.node_count
+
+    @property
+    def leaf_count(self) -> int:
+        return self._core.leaf_count
+
+    @property
+    def depth(self) -> int:
+        return self._core.depth
+
+    @property
+    def triangle_count(self) -> int:
+        """Triangles in the tree: the mesh's, less the degenerate ones."""
+        return self._core.triangle_count
+
+    @property
+    def memory_bytes(self) -> int:
+        return self._core.memory_bytes
+
+    @property
+    def c_box(self) -> float:
+        return self._params.c_box
+
+    @property
+    def c_tri(self) -> float:
+        return self._params.c_tri
+
+    def cost(self) -> float:
+        """SAH estimate of the cost of a ray that never stops early, the root's box test counted."""
+        return self._core.sah_cost(self._params.c_box, self._params.c_tri)
+
+    def nodes(self) -> np.ndarray:
+        """The node array (structured: lo, first, hi, count); index 1 is padding."""
+        out = np.zeros(self._core.node_storage, dtype=NODE_DTYPE)
+        self._core.copy_nodes(out.view(np.float32).reshape(-1, 8))
+        return out
+
+    def prim_ids(self) -> np.ndarray:
+        """Face index of each leaf slot, in leaf order."""
+        out = np.empty(self.triangle_count, dtype=np.uint32)
+        self._core.copy_prim_ids(out)
+        return out
+
+    def intersect(self, rays: np.ndarray, mode: str = "closest", stats: bool = False,
+                  threads: int | None = None) -> Hits:
+        """Traces a (n, 8) float32 batch in parallel.
+
+        >>> hits = bvh.intersect(rays, mode="closest", stats=True)  # doctest: +SKIP
+        >>> hits.t, hits.prim, hits.cost                             # doctest: +SKIP
+        """
+        rays = check_rays(rays)
+        if mode not in MODES:
+            raise ValueError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)})")
+        n = rays.shape[0]
+        raw = np.empty((n, 4), dtype=np.float32)
+        counters = np.empty((n, 4), dtype=np.uint32) if stats else None
+        counts = np.empty(n, dtype=np.uint32) if mode == "all" else None
+        self._core.intersect(rays, mode, raw, counters, counts, _threads(threads))
+        hits = Hits(
+            t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy(),
+            hit_count=counts,
+        )
+        if counters is not None:
+            hits.box_tests, hits.triangle_tests, hits.interior_visits, hits.leaf_visits = (
+                counters[:, k].copy() for k in range(4)
+            )
+            hits.cost = self.c_box * hits.box_tests.astype(np.float64) + self.c_tri * hits.triangle_tests
+        return hits
+
+
+def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, **params) -> Bvh:
+    """Builds a BVH over `mesh`.
+
+    Parameters (all optional): `bins` (32), `min_leaf_size` (1), `max_leaf_size` (8),
+    `always_split` (False: a node becomes a leaf when that is cheaper than its best split),
+    `c_box` (1.0), `c_tri` (1.2), `parallel_threshold` (4096). `threads=None` uses all cores;
+    the tree is the same for every thread count.
+
+    >>> bvh = build_bvh(load_mesh(scene_path("bunny")))  # doctest: +SKIP
+    """
+    if not isinstance(mesh, Mesh):
+        raise TypeError(f"mesh must be a bvhlab.Mesh (see bvhlab.load_mesh), got {type(mesh).__name__}")
+    if heuristic not in HEURISTICS:
+        raise ValueError(f"unknown heuristic '{heuristic}' (available: {', '.join(HEURISTICS)})")
+    core_params = _core.BuildParams()
+    for key, value in params.items():
+        if key not in BUILD_PARAMETERS:
+            raise TypeError(f"unknown build parameter '{key}' (known: {', '.join(BUILD_PARAMETERS)})")
+        try:
+            setattr(core_params, key, value)
+        except TypeError as e:
+            raise TypeError(f"build parameter '{key}' has the wrong type: {value!r}") from e
+    nthreads = _threads(threads)
+    start = time.perf_counter()
+    try:
+        core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads)
+    except ValueError as e:
+        raise MeshError(f"{mesh.name}: {e}") if "parameter" not in str(e) else ValueError(str(e)) from e
+    return Bvh(core, core_params, mesh, time.perf_counter() - start)
+
+
+def brute_force_intersect(mesh: Mesh, rays: np.ndarray, mode: str = "closest") -> tuple[Hits, np.ndarray]:
+    """Reference answers with every triangle tested (slow: for tests). Returns (hits, hit_count)."""
+    rays = check_rays(rays)
+    raw = np.empty((rays.shape[0], 4), dtype=np.float32)
+    counts = np.empty(rays.shape[0], dtype=np.uint32)
+    _core.brute_force_intersect(mesh.vertices, mesh.faces, rays, mode, raw, counts)
+    hits = Hits(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
+    return hits, counts
+
+
+def brute_force_all_hits_stats(bvh: Bvh, rays: np.ndarray) -> np.ndarray:
+    """(n, 4) box_tests, triangle_tests, interior_visits, leaf_visits found by testing every node."""
+    rays = check_rays(rays)
+    out = np.empty((rays.shape[0], 4), dtype=np.uint32)
+    bvh._core.brute_force_all_hits_stats(rays, out)
+    return out

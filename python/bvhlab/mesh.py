@@ -1,0 +1,124 @@
+"""Triangle meshes: the `Mesh` value and `load_mesh` for files on disk."""
+
+from __future__ import annotations
+
+import gzip
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+SUFFIXES = ("obj", "ply", "stl", "glb", "gltf", "off")
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be read or used, with the file and the problem named."""
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """Triangles as arrays: `vertices` (n, 3) float32 and `faces` (m, 3) uint32.
+
+    Face i is triangle i in every hit (`prim`). Arrays of other numeric types are converted
+    when that loses nothing but precision (float64 vertices, non-negative integer faces).
+
+    >>> m = Mesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    >>> m.triangle_count
+    1
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    name: str = field(default="mesh", compare=False)
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.vertices)
+        f = np.asarray(self.faces)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise MeshError(f"{self.name}: vertices must have shape (n, 3), got {v.shape}")
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise MeshError(f"{self.name}: faces must have shape (m, 3), got {f.shape}")
+        if not np.issubdtype(v.dtype, np.number) or np.issubdtype(v.dtype, np.complexfloating):
+            raise MeshError(f"{self.name}: vertices must be real numbers, got dtype {v.dtype}")
+        if f.size and not np.issubdtype(f.dtype, np.integer):
+            raise MeshError(f"{self.name}: faces must be integers, got dtype {f.dtype}")
+        if f.size and f.min() < 0:
+            i = int(np.argwhere(f < 0)[0][0])
+            raise MeshError(f"{self.name}: face {i} has a negative vertex index {f[i].tolist()}")
+        if f.size and f.max() > np.iinfo(np.uint32).max:
+            raise MeshError(f"{self.name}: vertex index {f.max()} does not fit in uint32")
+        object.__setattr__(self, "vertices", np.ascontiguousarray(v, dtype=np.float32))
+        object.__setattr__(self, "faces", np.ascontiguousarray(f, dtype=np.uint32))
+
+    @property
+    def triangle_count(self) -> int:
+        return int(self.faces.shape[0])
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) array: the lowest and highest corner of the vertices that faces use."""
+        used = self.vertices[self.faces.reshape(-1)] if self.faces.size else self.vertices
+        return np.stack([used.min(axis=0), used.max(axis=0)])
+
+
+def _file_type(path: Path) -> tuple[str, bool]:
+    suffixes = [s.lstrip(".").lower() for s in path.suffixes]
+    compressed = bool(suffixes) and suffixes[-1] == "gz"
+    if compressed:
+        suffixes = suffixes[:-1]
+    kind = suffixes[-1] if suffixes else ""
+    if kind not in SUFFIXES:
+        known = ", ".join(f".{s}" for s in SUFFIXES)
+        raise MeshError(f"{path}: unknown mesh format '.{kind}' (known: {known}, each optionally .gz)")
+    return kind, compressed
+
+
+def load_mesh(path: str | Path) -> Mesh:
+    """Reads OBJ, PLY, STL, OFF, glTF or GLB (also gzip-compressed, `.obj.gz`) through trimesh.
+
+    Polygons are fan-triangulated and a scene's parts are joined with their transforms applied.
+
+    >>> mesh = load_mesh(scene_path("suzanne"))  # doctest: +SKIP
+    """
+    import trimesh
+
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such mesh file")
+    if not path.is_file():
+        raise MeshError(f"{path}: not a file")
+    kind, compressed = _file_type(path)
+    try:
+        raw = path.read_bytes()
+        if compressed:
+            raw = gzip.decompress(raw)
+    except (OSError, EOFError) as e:
+        raise MeshError(f"{path}: cannot read: {e}") from e
+    try:
+        loaded = trimesh.load(io.BytesIO(raw), file_type=kind, force="mesh", process=False)
+    except Exception as e:  # trimesh raises many types for malformed files
+        raise MeshError(f"{path}: not a readable {kind.upper()} file: {e}") from e
+    faces = getattr(loaded, "faces", None)
+    if faces is None or len(faces) == 0:
+        raise MeshError(f"{path}: the file holds no triangles")
+    return Mesh(np.asarray(loaded.vertices), np.asarray(faces), name=path.name)
+
+
+def scene_path(name: str) -> Path:
+    """Path of a bundled scene: 'suzanne', 'bunny', 'sponza', or 'upstream/<File>'."""
+    from importlib.resources import files
+
+    aliases = {
+        "suzanne": "suzanne.obj",
+        "bunny": "stanford-bunny.obj.gz",
+        "sponza": "crytek_sponza.obj.gz",
+    }
+    root = Path(str(files("bvhlab") / "scenes"))
+    candidate = root / aliases.get(name, name)
+    if not candidate.exists() and (root / f"{name}.obj").exists():
+        candidate = root / f"{name}.obj"
+    if not candidate.exists():
+        available = sorted(aliases) + sorted(f"upstream/{p.stem}" for p in (root / "upstream").glob("*.obj"))
+        raise FileNotFoundError(f"no bundled scene '{name}' (available: {', '.join(available)})")
+    return candidate

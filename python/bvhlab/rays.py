@@ -1,0 +1,102 @@
+"""Ray batches: the (n, 8) float32 layout `ox oy oz tmin dx dy dz tmax`, and common casters."""
+
+from __future__ import annotations
+
+import numpy as np
+
+COLUMNS = ("ox", "oy", "oz", "tmin", "dx", "dy", "dz", "tmax")
+
+
+def check_rays(rays: object) -> np.ndarray:
+    """Returns `rays` as a C-contiguous (n, 8) float32 array, or raises naming the problem.
+
+    Only the layout is checked here; the values (finite origins, non-zero directions,
+    tmin <= tmax) are checked by the core when the rays are traced.
+    """
+    if not isinstance(rays, np.ndarray):
+        raise TypeError(f"rays must be a numpy array of shape (n, 8), got {type(rays).__name__}")
+    if rays.dtype != np.float32:
+        raise TypeError(f"rays must have dtype float32, got {rays.dtype}")
+    if rays.ndim != 2 or rays.shape[1] != 8:
+        raise ValueError(f"rays must have shape (n, 8) ({' '.join(COLUMNS)}), got {rays.shape}")
+    return np.ascontiguousarray(rays)
+
+
+def make_rays(origins, directions, tmin=0.0, tmax=np.inf) -> np.ndarray:
+    """Packs origins (n, 3), directions (n, 3) and segment limits into a ray batch."""
+    o = np.asarray(origins, dtype=np.float32).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float32).reshape(-1, 3)
+    if o.shape[0] == 1 and d.shape[0] > 1:
+        o = np.broadcast_to(o, d.shape)
+    if d.shape[0] == 1 and o.shape[0] > 1:
+        d = np.broadcast_to(d, o.shape)
+    if o.shape != d.shape:
+        raise ValueError(f"origins {o.shape} and directions {d.shape} differ in length")
+    rays = np.empty((o.shape[0], 8), dtype=np.float32)
+    rays[:, 0:3] = o
+    rays[:, 3] = tmin
+    rays[:, 4:7] = d
+    rays[:, 7] = tmax
+    return rays
+
+
+def _basis(direction, up=(0.0, 1.0, 0.0)):
+    f = np.asarray(direction, dtype=np.float64)
+    norm = np.linalg.norm(f)
+    if not np.isfinite(norm) or norm == 0:
+        raise ValueError(f"direction must be finite and non-zero, got {tuple(f)}")
+    f = f / norm
+    u = np.asarray(up, dtype=np.float64)
+    if abs(np.dot(u / np.linalg.norm(u), f)) > 0.999:
+        u = np.array([1.0, 0.0, 0.0]) if abs(f[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
+    r = np.cross(f, u)
+    r /= np.linalg.norm(r)
+    return f, r, np.cross(r, f)
+
+
+def orthographic(bounds, direction, resolution: tuple[int, int]) -> np.ndarray:
+    """A grid of parallel rays along `direction` covering the box `bounds` (2, 3), from outside it."""
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    f, r, u = _basis(direction)
+    center, radius = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2 * 1.001
+    w, h = resolution
+    s = (np.arange(w) + 0.5) / w * 2 - 1
+    t = (np.arange(h) + 0.5) / h * 2 - 1
+    ss, tt = np.meshgrid(s, -t)
+    origins = center - f * radius * 1.01 + (ss.reshape(-1, 1) * r + tt.reshape(-1, 1) * u) * radius
+    return make_rays(origins, f)
+
+
+def perspective(eye, target, fov_deg: float, resolution: tuple[int, int], up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """Pinhole camera rays, row by row from the top left, with a vertical field of view."""
+    eye = np.asarray(eye, dtype=np.float64)
+    f, r, u = _basis(np.asarray(target, dtype=np.float64) - eye, up)
+    w, h = resolution
+    if not 0 < fov_deg < 180:
+        raise ValueError(f"fov_deg must be in (0, 180), got {fov_deg}")
+    half = np.tan(np.radians(fov_deg) / 2)
+    s = ((np.arange(w) + 0.5) / w * 2 - 1) * half * w / h
+    t = ((np.arange(h) + 0.5) / h * 2 - 1) * half
+    ss, tt = np.meshgrid(s, -t)
+    dirs = f + ss.reshape(-1, 1) * r + tt.reshape(-1, 1) * u
+    return make_rays(eye, dirs / np.linalg.norm(dirs, axis=1, keepdims=True))
+
+
+def random_in_bounds(bounds, count: int, seed: int = 0) -> np.ndarray:
+    """Rays from uniform points of the box `bounds` in uniform directions."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    origins = lo + rng.random((count, 3)) * (hi - lo)
+    dirs = rng.normal(size=(count, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    return make_rays(origins, dirs)
+
+
+def camera_for(bounds, resolution: tuple[int, int], direction=(-0.6, -0.35, -1.0), fov_deg: float = 40.0):
+    """A perspective camera that frames the box `bounds`, looking along `direction`."""
+    lo, hi = np.asarray(bounds, dtype=np.float64)
+    center, radius = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
+    f = np.asarray(direction, dtype=np.float64)
+    f /= np.linalg.norm(f)
+    distance = radius / np.sin(np.radians(fov_deg) / 2) * 1.05
+    return perspective(center - f * distance, center, fov_deg, resolution)
