@@ -91,35 +91,35 @@ struct TriangleRay {
     }
 
     // On a hit inside [tmin, tmax] fills t, u, v and returns true.
+    //
+    // Watertightness needs every vertex sheared the same way in every triangle and each edge
+    // function to change sign exactly when its edge is crossed. Both are computed in double
+    // from float inputs, where a float product is exact: then no rounding and no compiler
+    // contraction into fused multiply-adds can make two triangles disagree on a shared edge.
     [[nodiscard]] bool intersect(const Triangle& tri, float tmin, float tmax, float& t, float& u,
                                  float& v) const {
         const Vec3 a = tri.v0 - org, b = tri.v1 - org, c = tri.v2 - org;
-        const float ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
-        const float bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
-        const float cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
-        float eu = cx * by - cy * bx;
-        float ev = ax * cy - ay * cx;
-        float ew = bx * ay - by * ax;
-        if (eu == 0.0f || ev == 0.0f || ew == 0.0f) {
-            // An edge passes through the ray: decide its side exactly, in double.
-            eu = float(double(cx) * by - double(cy) * bx);
-            ev = float(double(ax) * cy - double(ay) * cx);
-            ew = float(double(bx) * ay - double(by) * ax);
-        }
-        if ((eu < 0.0f || ev < 0.0f || ew < 0.0f) && (eu > 0.0f || ev > 0.0f || ew > 0.0f))
-            return false;
-        const float det = eu + ev + ew;
-        if (det == 0.0f) return false;
-        const float az = sz * a[kz], bz = sz * b[kz], cz = sz * c[kz];
-        const float scaled_t = eu * az + ev * bz + ew * cz;
-        const float inv_det = 1.0f / det;
-        const float th = scaled_t * inv_det;
+        const float ax = shear(a, kx, sx), ay = shear(a, ky, sy);
+        const float bx = shear(b, kx, sx), by = shear(b, ky, sy);
+        const float cx = shear(c, kx, sx), cy = shear(c, ky, sy);
+        const double eu = double(cx) * by - double(cy) * bx;
+        const double ev = double(ax) * cy - double(ay) * cx;
+        const double ew = double(bx) * ay - double(by) * ax;
+        if ((eu < 0 || ev < 0 || ew < 0) && (eu > 0 || ev > 0 || ew > 0)) return false;
+        const double det = eu + ev + ew;
+        if (det == 0) return false;
+        const double scaled_t = eu * (sz * a[kz]) + ev * (sz * b[kz]) + ew * (sz * c[kz]);
+        const double inv_det = 1.0 / det;
+        const auto th = float(scaled_t * inv_det);
         if (!(th >= tmin && th <= tmax)) return false;
         t = th;
-        u = ev * inv_det;
-        v = ew * inv_det;
+        u = float(ev * inv_det);
+        v = float(ew * inv_det);
         return true;
     }
+
+private:
+    [[nodiscard]] float shear(const Vec3& p, int k, float s) const { return float(p[k] - double(s) * p[kz]); }
 };
 
 }  // namespace bvhlab

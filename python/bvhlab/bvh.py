@@ -51,6 +51,16 @@ class Hits:
     def hit(self) -> np.ndarray:
         return self.prim >= 0
 
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays that are present, by name (for np.savez, pandas)."""
+        return {k: v for k, v in vars(self).items() if v is not None}
+
+    @classmethod
+    def concat(cls, parts: list[Hits]) -> Hits:
+        """One result from the results of consecutive slices of a batch."""
+        fields = parts[0].arrays().keys()
+        return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})
+
     def __len__(self) -> int:
         return len(self.t)
 

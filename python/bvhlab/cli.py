@@ -1,0 +1,148 @@
+"""The `bvhlab` command line: `bvhlab --help` is its manual."""
+
+from __future__ import annotations
+
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from . import rays as R
+from .bvh import Bvh, Hits, build_bvh
+from .mesh import load_mesh, scene_path
+from .render import shade, write_png
+
+app = typer.Typer(help="Build, trace and study BVHs specialised to known ray distributions.",
+                  no_args_is_help=True, pretty_exceptions_enable=False)
+console = Console()
+CHUNK = 1 << 16
+
+
+class Quiet:
+    enabled = False
+
+
+@contextmanager
+def _progress():
+    with Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                  TimeElapsedColumn(), console=console, transient=True, disable=Quiet.enabled) as progress:
+        yield progress
+
+
+def _fail(message: str) -> None:
+    console.print(f"[bold red]error:[/] {message}")
+    raise typer.Exit(1)
+
+
+def _trace(bvh: Bvh, rays: np.ndarray, mode: str, stats: bool, threads: int | None, progress: Progress) -> Hits:
+    task = progress.add_task(f"tracing {len(rays):,} rays ({mode})", total=len(rays))
+    parts = []
+    for start in range(0, len(rays), CHUNK):
+        parts.append(bvh.intersect(rays[start:start + CHUNK], mode=mode, stats=stats, threads=threads))
+        progress.advance(task, len(parts[-1]))
+    return Hits.concat(parts) if parts else bvh.intersect(rays, mode=mode, stats=stats, threads=threads)
+
+
+def _load_and_build(mesh_path: Path, threads: int | None, progress: Progress):
+    task = progress.add_task(f"loading {mesh_path.name}", total=None)
+    mesh = load_mesh(mesh_path)
+    progress.update(task, description=f"building BVH over {mesh.triangle_count:,} triangles")
+    bvh = build_bvh(mesh, threads=threads)
+    progress.remove_task(task)
+    return mesh, bvh
+
+
+def _summary(mesh, bvh: Bvh) -> Table:
+    lo, hi = mesh.bounds
+    table = Table(show_header=False, box=None)
+    for key, value in [
+        ("mesh", mesh.name),
+        ("triangles", f"{mesh.triangle_count:,} ({mesh.triangle_count - bvh.triangle_count:,} degenerate)"),
+        ("bounds", f"[{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]"),
+        ("build time", f"{bvh.build_seconds * 1e3:.1f} ms"),
+        ("nodes / leaves", f"{bvh.node_count:,} / {bvh.leaf_count:,}"),
+        ("depth", str(bvh.depth)),
+        ("SAH cost", f"{bvh.cost():.2f} (C_box {bvh.c_box:g}, C_tri {bvh.c_tri:g})"),
+        ("memory", f"{bvh.memory_bytes / 2**20:.2f} MiB"),
+    ]:
+        table.add_row(f"[bold]{key}[/]", value)
+    return table
+
+
+@app.command()
+def info(mesh: Path = typer.Argument(..., help="mesh file (OBJ, PLY, STL, OFF, glTF, GLB; optionally .gz)"),
+         threads: int = typer.Option(None, help="build threads (default: all cores)")) -> None:
+    """Build a SAH BVH over MESH and describe it."""
+    try:
+        with _progress() as progress:
+            m, bvh = _load_and_build(mesh, threads, progress)
+    except (OSError, ValueError, TypeError) as e:
+        _fail(str(e))
+    console.print(_summary(m, bvh))
+
+
+@app.command()
+def trace(mesh: Path = typer.Argument(..., help="mesh file"),
+          rays: Path = typer.Option(..., "--rays", help="(n, 8) float32 .npy: ox oy oz tmin dx dy dz tmax"),
+          out: Path = typer.Option(..., "--out", help="output .npz with t, prim, u, v (and counters with --stats)"),
+          mode: str = typer.Option("closest", help="closest, any or all"),
+          stats: bool = typer.Option(False, "--stats", help="also write per-ray traversal counters and cost"),
+          threads: int = typer.Option(None, help="threads (default: all cores)")) -> None:
+    """Trace the rays of RAYS.npy through MESH and write the hits to OUT.npz."""
+    try:
+        batch = np.load(rays, allow_pickle=False)
+        if not isinstance(batch, np.ndarray):
+            raise ValueError(f"{rays}: expected a single .npy array")
+        with _progress() as progress:
+            m, bvh = _load_and_build(mesh, threads, progress)
+            start = time.perf_counter()
+            hits = _trace(bvh, batch, mode, stats, threads, progress)
+            seconds = time.perf_counter() - start
+    except (OSError, ValueError, TypeError) as e:
+        _fail(f"{rays}: {e}" if "ray" in str(e) and str(rays) not in str(e) else str(e))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(out, **hits.arrays())
+    console.print(f"{len(hits):,} rays, {hits.hit.mean() * 100 if len(hits) else 0:.1f}% hit, "
+                  f"{len(hits) / max(seconds, 1e-9) / 1e6:.2f} Mrays/s -> {out}")
+
+
+@app.command()
+def demo(scene: str = typer.Option("bunny", help="bundled scene (suzanne, bunny, sponza, upstream/<File>) or a path"),
+         out: Path = typer.Option(Path("out/demo.png"), help="where to write the picture"),
+         width: int = typer.Option(800, min=1), height: int = typer.Option(600, min=1),
+         shading: str = typer.Option("normal", help="normal or depth"),
+         threads: int = typer.Option(None, help="threads (default: all cores)")) -> None:
+    """The main job on a bundled scene: build, trace a camera's rays, summarise, write a PNG."""
+    try:
+        path = Path(scene) if Path(scene).exists() else scene_path(scene)
+        with _progress() as progress:
+            mesh, bvh = _load_and_build(path, threads, progress)
+            rays = R.camera_for(mesh.bounds, (width, height))
+            start = time.perf_counter()
+            hits = _trace(bvh, rays, "closest", False, threads, progress)
+            seconds = time.perf_counter() - start
+            counted = bvh.intersect(rays, stats=True, threads=threads)
+        image = shade(mesh, rays, hits, (width, height), by=shading)
+        written = write_png(image, out)
+    except (OSError, ValueError, TypeError) as e:
+        _fail(str(e))
+    console.print(_summary(mesh, bvh))
+    console.print(f"[bold]camera[/]          {width}x{height} = {len(rays):,} rays, {hits.hit.mean() * 100:.1f}% hit, "
+                  f"{len(rays) / seconds / 1e6:.2f} Mrays/s (closest hit)")
+    console.print(f"[bold]cost per ray[/]    {counted.cost.mean():.2f} (mean box tests {counted.box_tests.mean():.1f}, "
+                  f"triangle tests {counted.triangle_tests.mean():.1f})")
+    console.print(f"[bold]picture[/]         {written}")
+
+
+@app.callback()
+def main(quiet: bool = typer.Option(False, "--quiet", help="no progress bars")) -> None:
+    Quiet.enabled = quiet
+
+
+if __name__ == "__main__":
+    app()
