@@ -35,7 +35,7 @@ def _progress():
 
 
 def _fail(message: str) -> None:
-    console.print(f"[bold red]error:[/] {message}")
+    console.print(f"[bold red]error:[/] {message}", soft_wrap=True)
     raise typer.Exit(1)
 
 
@@ -136,7 +136,7 @@ def demo(scene: str = typer.Option("bunny", help="bundled scene (suzanne, bunny,
                   f"{len(rays) / seconds / 1e6:.2f} Mrays/s (closest hit)")
     console.print(f"[bold]cost per ray[/]    {counted.cost.mean():.2f} (mean box tests {counted.box_tests.mean():.1f}, "
                   f"triangle tests {counted.triangle_tests.mean():.1f})")
-    console.print(f"[bold]picture[/]         {written}")
+    console.print(f"[bold]picture[/]         {written}", soft_wrap=True)
 
 
 @app.callback()
