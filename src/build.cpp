@@ -1,15 +1,18 @@
 #include "bvhlab/build.h"
 
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
-#include <tbb/blocked_range.h>
 
 #include <algorithm>
-#include <numeric>
+#include <array>
+#include <limits>
+#include <memory>
 #include <stdexcept>
 #include <vector>
 
 #include "parallel.h"
+#include "simd.h"
 
 namespace bvhlab {
 namespace {
@@ -18,19 +21,32 @@ namespace {
 // kMaxSahDepth + 32 levels (the traversal stack is sized for that).
 constexpr int kMaxSahDepth = 64;
 constexpr std::size_t kBinningGrain = 8192;
+constexpr int kMaxBins = 256;
+
+// A primitive as the builder moves it: box and split key, its index in the spare lane of the
+// key (never used in arithmetic). Partitioning moves these, so binning reads memory in order.
+struct PrimRef {
+    Box4 box;
+    V4 center;
+    [[nodiscard]] std::uint32_t id() const { return lane_bits(center, 3); }
+};
 
 struct Bin {
-    Aabb box;
+    Box4 box;
     std::uint32_t count = 0;
 };
 
 // Bins of all three axes. Merging is exact (min, max, integer sums), so a parallel reduction
 // gives the same bins as a sequential pass whatever the split of the work.
 struct Binning {
-    std::vector<Bin> bins;  // axis-major: bins[axis * n + b]
-    explicit Binning(int n) : bins(3 * std::size_t(n)) {}
+    int n = 0;
+    std::array<Bin, 3 * kMaxBins> bins;
+    void reset(int count) {
+        n = count;
+        for (int i = 0; i < 3 * n; ++i) bins[i] = Bin{};
+    }
     void merge(const Binning& other) {
-        for (std::size_t i = 0; i < bins.size(); ++i) {
+        for (int i = 0; i < 3 * n; ++i) {
             bins[i].box.extend(other.bins[i].box);
             bins[i].count += other.bins[i].count;
         }
@@ -39,73 +55,91 @@ struct Binning {
 
 // Maps a centre to its bin on each axis, relative to the node's centroid bounds.
 struct BinMap {
-    Vec3 origin, scale;
+    V4 origin, scale;
     int last;
-    BinMap(const Aabb& centroids, int bins) : origin(centroids.lo), last(bins - 1) {
-        const Vec3 e = centroids.extent();
+    BinMap(const Box4& centroids, int bins) : origin(centroids.lo), last(bins - 1) {
+        const V4 e = centroids.hi - centroids.lo;
         for (int k = 0; k < 3; ++k) scale[k] = e[k] > 0.0f ? float(bins) * (1.0f - 1e-6f) / e[k] : 0.0f;
+        scale[3] = 0.0f;
     }
-    [[nodiscard]] int operator()(const Vec3& c, int axis) const {
-        const int b = int((c[axis] - origin[axis]) * scale[axis]);
-        return std::clamp(b, 0, last);
+    // All three axes at once; the key's spare lane is masked off before any arithmetic.
+    [[nodiscard]] I4 operator()(const V4& c) const {
+        const I4 b = __builtin_convertvector((xyz(c) - origin) * scale, I4);
+        return b < 0 ? I4{} : (b > last ? I4{} + last : b);
+    }
+    [[nodiscard]] int operator()(const V4& c, int axis) const {
+        return std::clamp(int((c[axis] - origin[axis]) * scale[axis]), 0, last);
     }
 };
+
+// Bins per axis for a node of n primitives: fewer for small nodes, whose sweeps would
+// otherwise cost more than their binning.
+int bins_for(std::uint32_t n, int bins) { return std::clamp(int(n), std::min(bins, 4), bins); }
 
 // Temporary node. The children of an interior node whose primitives split at index m live at
 // 2m and 2m + 1: split indices are unique, so parallel subtrees never collide and the tree
 // does not depend on the order in which tasks ran.
+// Trivially constructible: the 2n slots are allocated uninitialised, and only reached ones written.
 struct TmpNode {
-    Aabb box;
-    std::uint32_t begin = 0, end = 0, split = 0;  // split == 0: leaf
+    V4 lo, hi;
+    std::uint32_t begin, end, split;  // split == 0: leaf
 };
 
 struct Split {
-    int axis = -1, bin = 0;
+    int axis = -1, bin = 0, bins = 0;
     float cost = kInf;
-    Aabb left, right;
+    Box4 left, right;
 };
 
 class Builder {
 public:
     Builder(std::span<const Aabb> boxes, std::span<const Vec3> centers, const BuildParams& params)
-        : boxes_(boxes), centers_(centers), params_(params), ids_(boxes.size()), tmp_(2 * boxes.size()) {
-        std::iota(ids_.begin(), ids_.end(), 0u);
+        : params_(params), refs_(boxes.size()), tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * boxes.size())) {
+        for (std::size_t i = 0; i < boxes.size(); ++i) {
+            refs_[i].box = Box4(boxes[i]);
+            refs_[i].center = v4(centers[i]);
+            set_lane_bits(refs_[i].center, 3, std::uint32_t(i));
+        }
     }
 
     Bvh run() {
         Bvh bvh;
-        if (ids_.empty()) return bvh;
-        Aabb box, centroids;
-        for (std::size_t i = 0; i < boxes_.size(); ++i) {
-            box.extend(boxes_[i]);
-            centroids.extend(centers_[i]);
+        if (refs_.empty()) return bvh;
+        Box4 box, centroids;
+        for (const PrimRef& r : refs_) {
+            box.extend(r.box);
+            centroids.extend(r.center);
         }
-        build(0, 0, std::uint32_t(ids_.size()), box, centroids, 0);
+        build(0, 0, std::uint32_t(refs_.size()), box, centroids, 0);
         flatten(bvh);
-        bvh.prim_ids = std::move(ids_);
+        bvh.prim_ids.resize(refs_.size());
+        for (std::size_t i = 0; i < refs_.size(); ++i) bvh.prim_ids[i] = refs_[i].id();
         return bvh;
     }
 
 private:
-    void build(std::uint32_t index, std::uint32_t begin, std::uint32_t end, const Aabb& box,
-               const Aabb& centroids, int depth) {
+    void build(std::uint32_t index, std::uint32_t begin, std::uint32_t end, const Box4& box, const Box4& centroids,
+               int depth) {
         TmpNode& node = tmp_[index];
-        node.box = box;
+        node.lo = box.lo;
+        node.hi = box.hi;
         node.begin = begin;
         node.end = end;
+        node.split = 0;
         const std::uint32_t n = end - begin;
         const bool fits = n <= std::uint32_t(params_.max_leaf_size);
         if (n <= std::uint32_t(params_.min_leaf_size) || (fits && params_.always_split)) return;
 
-        const bool flat = centroids.extent().x <= 0 && centroids.extent().y <= 0 && centroids.extent().z <= 0;
+        const V4 spread = centroids.hi - centroids.lo;
+        const bool flat = !(spread[0] > 0.0f || spread[1] > 0.0f || spread[2] > 0.0f);
         std::uint32_t mid = 0;
-        Aabb left_box, right_box, left_c, right_c;
+        Box4 left_box, right_box, left_c, right_c;
         if (!flat && depth < kMaxSahDepth) {
-            const Split split = find_split(begin, end, centroids);
+            const Split split = find_split(begin, end, box, centroids);
             const float leaf_cost = params_.costs.c_tri * float(n);
             if (fits && leaf_cost <= split.cost) return;
             if (split.axis >= 0) {
-                mid = partition(begin, end, BinMap(centroids, params_.bins), split, left_c, right_c);
+                mid = partition(begin, end, BinMap(centroids, split.bins), split, left_c, right_c);
                 left_box = split.left;
                 right_box = split.right;
             }
@@ -126,14 +160,13 @@ private:
     }
 
     void bin_range(Binning& binning, const BinMap& map, std::uint32_t begin, std::uint32_t end) const {
-        const std::size_t nb = std::size_t(params_.bins);
+        const int nb = binning.n;
         for (std::uint32_t i = begin; i < end; ++i) {
-            const std::uint32_t id = ids_[i];
-            const Vec3& c = centers_[id];
-            const Aabb& b = boxes_[id];
+            const PrimRef& r = refs_[i];
+            const I4 b = map(r.center);
             for (int k = 0; k < 3; ++k) {
-                Bin& bin = binning.bins[k * nb + map(c, k)];
-                bin.box.extend(b);
+                Bin& bin = binning.bins[k * nb + b[k]];
+                bin.box.extend(r.box);
                 ++bin.count;
             }
         }
@@ -141,18 +174,20 @@ private:
 
     // Best SAH split over all axes; cost is relative to the node's own hit probability:
     // 2 C_box (the two child-box tests) + C_tri (A_L n_L + A_R n_R) / A.
-    Split find_split(std::uint32_t begin, std::uint32_t end, const Aabb& centroids) const {
-        const int nb = params_.bins;
+    Split find_split(std::uint32_t begin, std::uint32_t end, const Box4& box, const Box4& centroids) const {
+        const std::uint32_t n = end - begin;
+        const int nb = bins_for(n, params_.bins);
         const BinMap map(centroids, nb);
-        // Small nodes are the many: they reuse one thread's scratch instead of allocating.
-        // (A thread waiting in parallel_reduce may run another node's task, so the large
-        // nodes' bins are not the scratch.)
-        thread_local Binning scratch(0);
-        Binning large(0);
-        const bool parallel = end - begin >= params_.parallel_threshold;
-        if (parallel) {
-            large = tbb::parallel_reduce(
-                tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), Binning(nb),
+        // Small nodes are the many: they reuse one thread's scratch. (A thread waiting in
+        // parallel_reduce may run another node's task, so large nodes' bins are not the scratch.)
+        thread_local Binning scratch;
+        std::unique_ptr<Binning> large;
+        const Binning* binning = &scratch;
+        if (n >= params_.parallel_threshold) {
+            auto identity = std::make_unique<Binning>();
+            identity->reset(nb);
+            large = std::make_unique<Binning>(tbb::parallel_reduce(
+                tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), *identity,
                 [&](const tbb::blocked_range<std::uint32_t>& r, Binning acc) {
                     bin_range(acc, map, r.begin(), r.end());
                     return acc;
@@ -160,81 +195,79 @@ private:
                 [](Binning a, const Binning& b) {
                     a.merge(b);
                     return a;
-                });
+                }));
+            binning = large.get();
         } else {
-            scratch.bins.assign(3 * std::size_t(nb), Bin{});
+            scratch.reset(nb);
             bin_range(scratch, map, begin, end);
         }
-        const Binning& binning = parallel ? large : scratch;
-        thread_local std::vector<float> right_cost;
-        thread_local std::vector<Aabb> right_boxes;
-        right_cost.resize(nb);
-        right_boxes.resize(nb);
 
         Split best;
-        Aabb parent;
-        for (int b = 0; b < nb; ++b) parent.extend(binning.bins[b].box);
-        const float inv_area = 1.0f / std::max(parent.half_area(), std::numeric_limits<float>::min());
+        best.bins = nb;
+        const float inv_area = 1.0f / std::max(box.half_area(), std::numeric_limits<float>::min());
+        std::array<float, kMaxBins> right_cost;  // A_R n_R of the bins right of each plane
+        const V4 spread = centroids.hi - centroids.lo;
         for (int k = 0; k < 3; ++k) {
-            if (!(centroids.extent()[k] > 0.0f)) continue;
-            const Bin* bins = &binning.bins[std::size_t(k) * nb];
-            Aabb acc;
+            if (!(spread[k] > 0.0f)) continue;
+            const Bin* bins = &binning->bins[std::size_t(k) * nb];
+            Box4 acc;
             std::uint32_t count = 0;
             for (int b = nb - 1; b > 0; --b) {
                 acc.extend(bins[b].box);
                 count += bins[b].count;
                 right_cost[b] = acc.half_area() * float(count);
-                right_boxes[b] = acc;
             }
-            acc = Aabb{};
+            acc = Box4{};
             count = 0;
             for (int b = 0; b < nb - 1; ++b) {
                 acc.extend(bins[b].box);
                 count += bins[b].count;
-                if (count == 0 || count == end - begin) continue;
+                if (count == 0 || count == n) continue;
                 const float cost = 2.0f * params_.costs.c_box +
                                    params_.costs.c_tri * (acc.half_area() * float(count) + right_cost[b + 1]) * inv_area;
                 if (cost < best.cost) {
                     best.cost = cost;
                     best.axis = k;
                     best.bin = b;
-                    best.left = acc;
-                    best.right = right_boxes[b + 1];
                 }
             }
+        }
+        if (best.axis >= 0) {
+            const Bin* bins = &binning->bins[std::size_t(best.axis) * nb];
+            for (int b = 0; b < nb; ++b) (b <= best.bin ? best.left : best.right).extend(bins[b].box);
         }
         return best;
     }
 
     // Moves the primitives left of the split plane to the front; returns the first right index.
     std::uint32_t partition(std::uint32_t begin, std::uint32_t end, const BinMap& map, const Split& split,
-                            Aabb& left_c, Aabb& right_c) {
+                            Box4& left_c, Box4& right_c) {
         std::uint32_t i = begin, j = end;
-        auto goes_left = [&](std::uint32_t id) { return map(centers_[id], split.axis) <= split.bin; };
+        auto goes_left = [&](const PrimRef& r) { return map(r.center, split.axis) <= split.bin; };
         while (true) {
-            while (i < j && goes_left(ids_[i])) left_c.extend(centers_[ids_[i++]]);
-            while (i < j && !goes_left(ids_[j - 1])) right_c.extend(centers_[ids_[--j]]);
+            while (i < j && goes_left(refs_[i])) left_c.extend(refs_[i++].center);
+            while (i < j && !goes_left(refs_[j - 1])) right_c.extend(refs_[--j].center);
             if (i >= j) break;
-            std::swap(ids_[i], ids_[j - 1]);
+            std::swap(refs_[i], refs_[j - 1]);
         }
         return i;
     }
 
     // Object median along the longest centroid axis (input order breaks ties), for nodes SAH
     // cannot or may not split.
-    std::uint32_t median_split(std::uint32_t begin, std::uint32_t end, const Aabb& centroids, Aabb& left_box,
-                               Aabb& right_box, Aabb& left_c, Aabb& right_c) {
+    std::uint32_t median_split(std::uint32_t begin, std::uint32_t end, const Box4& centroids, Box4& left_box,
+                               Box4& right_box, Box4& left_c, Box4& right_c) {
         const std::uint32_t mid = begin + (end - begin) / 2;
-        const int axis = centroids.largest_axis();
-        std::nth_element(ids_.begin() + begin, ids_.begin() + mid, ids_.begin() + end,
-                         [&](std::uint32_t a, std::uint32_t b) {
-                             const float ca = centers_[a][axis], cb = centers_[b][axis];
-                             return ca < cb || (ca == cb && a < b);
+        const V4 e = centroids.hi - centroids.lo;
+        const int axis = e[0] >= e[1] && e[0] >= e[2] ? 0 : (e[1] >= e[2] ? 1 : 2);
+        std::nth_element(refs_.begin() + begin, refs_.begin() + mid, refs_.begin() + end,
+                         [&](const PrimRef& a, const PrimRef& b) {
+                             const float ca = a.center[axis], cb = b.center[axis];
+                             return ca < cb || (ca == cb && a.id() < b.id());
                          });
         for (std::uint32_t i = begin; i < end; ++i) {
-            const std::uint32_t id = ids_[i];
-            (i < mid ? left_box : right_box).extend(boxes_[id]);
-            (i < mid ? left_c : right_c).extend(centers_[id]);
+            (i < mid ? left_box : right_box).extend(refs_[i].box);
+            (i < mid ? left_c : right_c).extend(refs_[i].center);
         }
         return mid;
     }
@@ -243,7 +276,7 @@ private:
     // is reached, so a left subtree follows its pair directly.
     void flatten(Bvh& bvh) const {
         auto& out = bvh.nodes;
-        out.reserve(tmp_.size());
+        out.reserve(2 * refs_.size());
         out.resize(2);
         struct Item {
             std::uint32_t tmp, out;
@@ -254,8 +287,8 @@ private:
             stack.pop_back();
             const TmpNode& t = tmp_[item.tmp];
             Node& node = out[item.out];
-            node.lo = t.box.lo;
-            node.hi = t.box.hi;
+            node.lo = {t.lo[0], t.lo[1], t.lo[2]};
+            node.hi = {t.hi[0], t.hi[1], t.hi[2]};
             if (t.split == 0) {
                 node.first = t.begin;
                 node.count = t.end - t.begin;
@@ -270,11 +303,9 @@ private:
         }
     }
 
-    std::span<const Aabb> boxes_;
-    std::span<const Vec3> centers_;
     const BuildParams& params_;
-    std::vector<std::uint32_t> ids_;
-    std::vector<TmpNode> tmp_;
+    std::vector<PrimRef> refs_;
+    std::unique_ptr<TmpNode[]> tmp_;
 };
 
 }  // namespace
