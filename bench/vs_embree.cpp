@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "bvhlab/reference.h"
 #include "bvhlab/triangle_bvh.h"
 
 using namespace bvhlab;
@@ -149,20 +150,26 @@ int main(int argc, char** argv) {
         trace_embree = median_seconds(repeats, [&] { trace_all(input.rays, theirs, [&](const Ray& r) { return embree.intersect(r); }); });
     });
 
-    std::size_t differ = 0, other_prim = 0, hits = 0;
+    // Rays whose answers differ are settled by brute force: `wrong` counts bvhlab's errors.
+    std::size_t differ = 0, wrong = 0, other_prim = 0, hits = 0;
     for (std::size_t i = 0; i < ours.size(); ++i) {
         hits += ours[i].found();
-        if (ours[i].found() != theirs[i].found()) {
-            ++differ;
-        } else if (ours[i].found()) {
-            const float tol = 1e-4f * std::max(1.0f, std::fabs(ours[i].t));
-            if (std::fabs(ours[i].t - theirs[i].t) > tol) ++differ;
-            else if (ours[i].prim != theirs[i].prim) ++other_prim;
+        const float tol = 1e-4f * std::max(1.0f, std::fabs(ours[i].t));
+        if (ours[i].found() != theirs[i].found() || (ours[i].found() && std::fabs(ours[i].t - theirs[i].t) > tol)) {
+            const Hit truth = brute_force_intersect(mesh, input.rays[i], Mode::closest);
+            const bool ours_right = truth.prim == ours[i].prim && truth.t == ours[i].t;
+            wrong += !ours_right;
+            if (differ++ < 5)
+                std::fprintf(stderr, "ray %zu: bvhlab t %.9g prim %d, Embree t %.9g prim %d, brute force t %.9g prim %d\n",
+                             i, ours[i].t, ours[i].prim, theirs[i].t, theirs[i].prim, truth.t, truth.prim);
+        } else if (ours[i].prim != theirs[i].prim) {
+            ++other_prim;
         }
     }
     std::printf(
         "{\"build_bvhlab_s\": %.6g, \"build_embree_s\": %.6g, \"trace_bvhlab_s\": %.6g, \"trace_embree_s\": %.6g, "
-        "\"rays\": %zu, \"hits\": %zu, \"differ\": %zu, \"tie_prims\": %zu, \"sah_cost\": %.6g, \"nodes\": %zu}\n",
-        build_bvhlab, build_embree, trace_bvhlab, trace_embree, ours.size(), hits, differ, other_prim,
+        "\"rays\": %zu, \"hits\": %zu, \"differ\": %zu, \"wrong\": %zu, \"tie_prims\": %zu, \"sah_cost\": %.6g, "
+        "\"nodes\": %zu}\n",
+        build_bvhlab, build_embree, trace_bvhlab, trace_embree, ours.size(), hits, differ, wrong, other_prim,
         bvh.bvh().sah_cost(), bvh.bvh().node_count());
 }

@@ -5,7 +5,8 @@ throughput on the same meshes and the same rays, with one thread and with all th
 
 With no meshes it uses the bundled Suzanne, Stanford bunny and Crytek Sponza. Prints a table
 of medians and the bvhlab/Embree ratios (build: lower is better; Mrays/s: higher is better),
-and the number of rays whose hits differ (hit/miss, or t beyond 1e-4 relative).
+the number of rays whose hits differ from Embree's (hit/miss, or t beyond 1e-4 relative), and
+how many of those bvhlab answers wrongly, settled by brute force over every triangle.
 """
 
 from __future__ import annotations
@@ -59,7 +60,9 @@ def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int) ->
         out = subprocess.run([str(EXE), path, str(threads), str(repeats)], check=True, capture_output=True, text=True)
     finally:
         os.unlink(path)
-    return json.loads(out.stdout)
+    result = json.loads(out.stdout)
+    result["details"] = out.stderr.strip()
+    return result
 
 
 def main() -> int:
@@ -76,9 +79,10 @@ def main() -> int:
 
     table = Table(title=f"bvhlab vs Embree 3 ({args.rays} rays per set, median of {args.repeats})")
     for col in ("mesh", "tris", "rays", "threads", "build ms bvhlab", "build ms Embree", "build ratio",
-                "Mrays/s bvhlab", "Mrays/s Embree", "Mrays/s ratio", "hit %", "differ"):
+                "Mrays/s bvhlab", "Mrays/s Embree", "Mrays/s ratio", "hit %", "differ", "bvhlab wrong"):
         table.add_column(col, justify="right" if col not in ("mesh", "rays") else "left")
     worst = 0
+    notes = []
     with console.status("running") as status:
         for path in paths:
             mesh = bvhlab.load_mesh(path)
@@ -87,15 +91,19 @@ def main() -> int:
                     status.update(f"{path.name}: {name}, {threads} thread(s)")
                     r = run_case(mesh, rays, threads, args.repeats)
                     ours, theirs = r["rays"] / r["trace_bvhlab_s"] / 1e6, r["rays"] / r["trace_embree_s"] / 1e6
-                    worst = max(worst, r["differ"])
+                    worst = max(worst, r["wrong"])
+                    if r["details"] and threads == 1:
+                        notes += [f"{path.name}, {name}: {line}" for line in r["details"].splitlines()]
                     table.add_row(
                         path.name, str(mesh.triangle_count), name, str(threads),
                         f"{r['build_bvhlab_s'] * 1e3:.1f}", f"{r['build_embree_s'] * 1e3:.1f}",
                         f"{r['build_bvhlab_s'] / r['build_embree_s']:.2f}x",
                         f"{ours:.2f}", f"{theirs:.2f}", f"{ours / theirs:.2f}x",
-                        f"{100 * r['hits'] / r['rays']:.1f}", str(r["differ"]),
+                        f"{100 * r['hits'] / r['rays']:.1f}", str(r["differ"]), str(r["wrong"]),
                     )
     console.print(table)
+    for line in notes:
+        console.print(line, soft_wrap=True)
     console.print("build ratio: bvhlab time / Embree time (lower is better); Mrays/s ratio: bvhlab / Embree.")
     return 1 if worst else 0
 

@@ -38,34 +38,35 @@ struct Triangle {
 }
 
 // Per-ray data for the slab test, after Ize, "Robust BVH Ray Traversal" (JCGT 2013): with the
-// far distance enlarged by 1 + 2 gamma(3) the float test never misses a box the ray meets.
-// A zero direction component gives an infinite reciprocal; the NaN of 0 * inf (origin exactly
-// on a slab plane) is dropped by the argument order of the min/max chains below.
+// far distances scaled by 1 + 2 gamma(4) (Ize's 2 gamma(3), plus one rounding for folding the
+// factor into the reciprocal) the float test never misses a box the ray meets. A zero direction
+// component gives an infinite reciprocal; the NaN of 0 * inf (origin exactly on a slab plane)
+// is dropped, so that slab does not limit the interval.
 struct BoxRay {
-    Vec3 org;
-    Vec3 inv_dir;
+    Vec3 org, inv_dir, inv_dir_far;
     int near_index[3];  // index into a node's {lo.x, lo.y, lo.z, -, hi.x, hi.y, hi.z, -}
     int far_index[3];
 
     explicit BoxRay(const Ray& ray) : org(ray.org) {
+        constexpr float widen = 1.0f + 2.0f * gamma(4);
         for (int k = 0; k < 3; ++k) {
             inv_dir[k] = 1.0f / ray.dir[k];
-            const bool dir_is_neg = std::signbit(inv_dir[k]);
-            near_index[k] = dir_is_neg ? 4 + k : k;
-            far_index[k] = dir_is_neg ? k : 4 + k;
+            inv_dir_far[k] = inv_dir[k] * widen;
+            const bool neg = std::signbit(inv_dir[k]);
+            near_index[k] = neg ? 4 + k : k;
+            far_index[k] = neg ? k : 4 + k;
         }
     }
 
     // Entry distance of the segment [tmin, tmax] into the box stored as 8 floats (lo, pad, hi,
     // pad), or +inf when the segment misses it.
     [[nodiscard]] float enter(const float* box, float tmin, float tmax) const {
-        constexpr float widen = 1.0f + 2.0f * gamma(3);
         float t0 = tmin, t1 = tmax;
         for (int k = 0; k < 3; ++k) {
             const float tn = (box[near_index[k]] - org[k]) * inv_dir[k];
-            const float tf = (box[far_index[k]] - org[k]) * inv_dir[k] * widen;
-            t0 = t0 < tn ? tn : t0;  // NaN tn keeps t0
-            t1 = t1 > tf ? tf : t1;  // NaN tf keeps t1
+            const float tf = (box[far_index[k]] - org[k]) * inv_dir_far[k];
+            t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
+            t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
         }
         return t0 <= t1 ? t0 : kInf;
     }
@@ -85,9 +86,9 @@ struct TriangleRay {
         kx = (kz + 1) % 3;
         ky = (kx + 1) % 3;
         if (ray.dir[kz] < 0.0f) std::swap(kx, ky);  // keep the winding
-        sx = ray.dir[kx] / ray.dir[kz];
-        sy = ray.dir[ky] / ray.dir[kz];
         sz = 1.0f / ray.dir[kz];
+        sx = ray.dir[kx] * sz;
+        sy = ray.dir[ky] * sz;
     }
 
     // On a hit inside [tmin, tmax] fills t, u, v and returns true.
