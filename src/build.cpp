@@ -1,6 +1,7 @@
 #include "bvhlab/build.h"
 
 #include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 #include <tbb/parallel_invoke.h>
 #include <tbb/parallel_reduce.h>
 
@@ -8,6 +9,7 @@
 #include <array>
 #include <limits>
 #include <memory>
+#include <utility>
 #include <stdexcept>
 #include <vector>
 
@@ -74,7 +76,7 @@ struct BinMap {
 
 // Bins per axis for a node of n primitives: fewer for small nodes, whose sweeps would
 // otherwise cost more than their binning.
-int bins_for(std::uint32_t n, int bins) { return std::clamp(int(n), std::min(bins, 4), bins); }
+int bins_for(std::uint32_t n, int bins) { return std::clamp(int(n) / 4, std::min(bins, 4), bins); }
 
 // Temporary node. The children of an interior node whose primitives split at index m live at
 // 2m and 2m + 1: split indices are unique, so parallel subtrees never collide and the tree
@@ -95,21 +97,33 @@ class Builder {
 public:
     Builder(std::span<const Aabb> boxes, std::span<const Vec3> centers, const BuildParams& params)
         : params_(params), refs_(boxes.size()), tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * boxes.size())) {
-        for (std::size_t i = 0; i < boxes.size(); ++i) {
-            refs_[i].box = Box4(boxes[i]);
-            refs_[i].center = v4(centers[i]);
-            set_lane_bits(refs_[i].center, 3, std::uint32_t(i));
-        }
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                refs_[i].box = Box4(boxes[i]);
+                refs_[i].center = v4(centers[i]);
+                set_lane_bits(refs_[i].center, 3, std::uint32_t(i));
+            }
+        });
     }
 
     Bvh run() {
         Bvh bvh;
         if (refs_.empty()) return bvh;
-        Box4 box, centroids;
-        for (const PrimRef& r : refs_) {
-            box.extend(r.box);
-            centroids.extend(r.center);
-        }
+        using Bounds = std::pair<Box4, Box4>;  // of the boxes, of the centres (exact merge)
+        const auto [box, centroids] = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, refs_.size(), kBinningGrain), Bounds{},
+            [&](const auto& r, Bounds acc) {
+                for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                    acc.first.extend(refs_[i].box);
+                    acc.second.extend(xyz(refs_[i].center));
+                }
+                return acc;
+            },
+            [](Bounds a, const Bounds& b) {
+                a.first.extend(b.first);
+                a.second.extend(b.second);
+                return a;
+            });
         build(0, 0, std::uint32_t(refs_.size()), box, centroids, 0);
         flatten(bvh);
         bvh.prim_ids.resize(refs_.size());
@@ -239,18 +253,28 @@ private:
         return best;
     }
 
-    // Moves the primitives left of the split plane to the front; returns the first right index.
+    // Moves the primitives left of the split plane to the front (in order) and the others to
+    // the back (in reverse order); returns the first right index. Branch-free, through a scratch
+    // buffer: which side a primitive goes is data, and mispredicted branches would cost more
+    // than the copy.
     std::uint32_t partition(std::uint32_t begin, std::uint32_t end, const BinMap& map, const Split& split,
                             Box4& left_c, Box4& right_c) {
-        std::uint32_t i = begin, j = end;
-        auto goes_left = [&](const PrimRef& r) { return map(r.center, split.axis) <= split.bin; };
-        while (true) {
-            while (i < j && goes_left(refs_[i])) left_c.extend(refs_[i++].center);
-            while (i < j && !goes_left(refs_[j - 1])) right_c.extend(refs_[--j].center);
-            if (i >= j) break;
-            std::swap(refs_[i], refs_[j - 1]);
+        thread_local std::vector<PrimRef> scratch;
+        scratch.resize(std::max<std::size_t>(scratch.size(), end - begin));
+        std::uint32_t l = 0, r = end - begin;
+        const V4 inf = V4{} + kInf, neg_inf = V4{} - kInf;
+        for (std::uint32_t i = begin; i < end; ++i) {
+            const PrimRef& p = refs_[i];
+            const bool left = map(p.center, split.axis) <= split.bin;
+            scratch[left ? l : r - 1] = p;
+            l += left;
+            r -= !left;
+            const V4 c = xyz(p.center);
+            left_c.extend(Box4(left ? c : inf, left ? c : neg_inf));
+            right_c.extend(Box4(left ? inf : c, left ? neg_inf : c));
         }
-        return i;
+        std::copy(scratch.begin(), scratch.begin() + (end - begin), refs_.begin() + begin);
+        return begin + l;
     }
 
     // Object median along the longest centroid axis (input order breaks ties), for nodes SAH

@@ -27,6 +27,7 @@ struct Box4 {
 
     Box4() = default;
     explicit Box4(const Aabb& b) : lo(v4(b.lo)), hi(v4(b.hi)) {}
+    Box4(V4 l, V4 h) : lo(l), hi(h) {}
     void extend(const Box4& b) { lo = vmin(lo, b.lo); hi = vmax(hi, b.hi); }
     void extend(const V4& p) { lo = vmin(lo, p); hi = vmax(hi, p); }
     [[nodiscard]] float half_area() const {

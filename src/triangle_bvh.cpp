@@ -3,6 +3,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <stdexcept>
 
 #include "parallel.h"
@@ -11,25 +12,42 @@ namespace bvhlab {
 
 TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads) {
     mesh.validate();
-    std::vector<std::uint32_t> faces;
-    std::vector<Aabb> boxes;
-    std::vector<Vec3> centers;
-    faces.reserve(mesh.faces.size());
-    boxes.reserve(mesh.faces.size());
-    centers.reserve(mesh.faces.size());
-    for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
-        const Triangle tri = mesh.triangle(f);
-        if (tri.degenerate()) continue;
-        faces.push_back(std::uint32_t(f));
-        boxes.push_back(tri.bounds());
-        centers.push_back(boxes.back().center());
+    const std::size_t m = mesh.faces.size();
+    std::vector<Aabb> boxes(m);
+    std::vector<Vec3> centers(m);
+    std::vector<std::uint32_t> faces;  // kept faces, when some are degenerate
+    std::vector<char> degenerate(m);
+    detail::run_with_threads(threads, [&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 4096), [&](const auto& r) {
+            for (std::size_t f = r.begin(); f < r.end(); ++f) {
+                const Triangle tri = mesh.triangle(f);
+                degenerate[f] = tri.degenerate();
+                boxes[f] = tri.bounds();
+                centers[f] = boxes[f].center();
+            }
+        });
+    });
+    if (std::find(degenerate.begin(), degenerate.end(), 1) != degenerate.end()) {
+        std::size_t kept = 0;
+        for (std::size_t f = 0; f < m; ++f) {
+            if (degenerate[f]) continue;
+            faces.push_back(std::uint32_t(f));
+            boxes[kept] = boxes[f];
+            centers[kept++] = centers[f];
+        }
+        boxes.resize(kept);
+        centers.resize(kept);
     }
     bvh_ = build_sah(boxes, centers, params, threads);
     tris_.resize(bvh_.prim_ids.size());
-    for (std::size_t i = 0; i < tris_.size(); ++i) {
-        bvh_.prim_ids[i] = faces[bvh_.prim_ids[i]];
-        tris_[i] = mesh.triangle(bvh_.prim_ids[i]);
-    }
+    detail::run_with_threads(threads, [&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, tris_.size(), 4096), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                if (!faces.empty()) bvh_.prim_ids[i] = faces[bvh_.prim_ids[i]];
+                tris_[i] = mesh.triangle(bvh_.prim_ids[i]);
+            }
+        });
+    });
 }
 
 namespace {
