@@ -25,12 +25,13 @@ constexpr int kMaxSahDepth = 64;
 constexpr std::size_t kBinningGrain = 8192;
 constexpr int kMaxBins = 256;
 
-// A primitive as the builder moves it: box and split key, its index in the spare lane of the
-// key (never used in arithmetic). Partitioning moves these, so binning reads memory in order.
+// A primitive as the builder moves it: its box, with its index in the spare lane of `lo`
+// (never used in arithmetic). Partitioning moves these 32 bytes, so binning reads memory in
+// order. The split key is lo + hi, twice the box centre.
 struct PrimRef {
     Box4 box;
-    V4 center;
-    [[nodiscard]] std::uint32_t id() const { return lane_bits(center, 3); }
+    [[nodiscard]] std::uint32_t id() const { return lane_bits(box.lo, 3); }
+    [[nodiscard]] V4 key() const { return xyz(box.lo) + box.hi; }
 };
 
 struct Bin {
@@ -95,13 +96,12 @@ struct Split {
 
 class Builder {
 public:
-    Builder(std::span<const Aabb> boxes, std::span<const Vec3> centers, const BuildParams& params)
+    Builder(std::span<const Aabb> boxes, const BuildParams& params)
         : params_(params), refs_(boxes.size()), tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * boxes.size())) {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 refs_[i].box = Box4(boxes[i]);
-                refs_[i].center = v4(centers[i]);
-                set_lane_bits(refs_[i].center, 3, std::uint32_t(i));
+                set_lane_bits(refs_[i].box.lo, 3, std::uint32_t(i));
             }
         });
     }
@@ -115,7 +115,7 @@ public:
             [&](const auto& r, Bounds acc) {
                 for (std::size_t i = r.begin(); i < r.end(); ++i) {
                     acc.first.extend(refs_[i].box);
-                    acc.second.extend(xyz(refs_[i].center));
+                    acc.second.extend(refs_[i].key());
                 }
                 return acc;
             },
@@ -177,7 +177,7 @@ private:
         const int nb = binning.n;
         for (std::uint32_t i = begin; i < end; ++i) {
             const PrimRef& r = refs_[i];
-            const I4 b = map(r.center);
+            const I4 b = map(r.key());
             for (int k = 0; k < 3; ++k) {
                 Bin& bin = binning.bins[k * nb + b[k]];
                 bin.box.extend(r.box);
@@ -263,16 +263,19 @@ private:
         scratch.resize(std::max<std::size_t>(scratch.size(), end - begin));
         std::uint32_t l = 0, r = end - begin;
         const V4 inf = V4{} + kInf, neg_inf = V4{} - kInf;
+        Box4 lc = left_c, rc = right_c;  // locals: no aliasing with the stores below
         for (std::uint32_t i = begin; i < end; ++i) {
             const PrimRef& p = refs_[i];
-            const bool left = map(p.center, split.axis) <= split.bin;
+            const V4 c = p.key();
+            const bool left = map(c, split.axis) <= split.bin;
             scratch[left ? l : r - 1] = p;
             l += left;
             r -= !left;
-            const V4 c = xyz(p.center);
-            left_c.extend(Box4(left ? c : inf, left ? c : neg_inf));
-            right_c.extend(Box4(left ? inf : c, left ? neg_inf : c));
+            lc.extend(Box4(left ? c : inf, left ? c : neg_inf));
+            rc.extend(Box4(left ? inf : c, left ? neg_inf : c));
         }
+        left_c = lc;
+        right_c = rc;
         std::copy(scratch.begin(), scratch.begin() + (end - begin), refs_.begin() + begin);
         return begin + l;
     }
@@ -286,12 +289,12 @@ private:
         const int axis = e[0] >= e[1] && e[0] >= e[2] ? 0 : (e[1] >= e[2] ? 1 : 2);
         std::nth_element(refs_.begin() + begin, refs_.begin() + mid, refs_.begin() + end,
                          [&](const PrimRef& a, const PrimRef& b) {
-                             const float ca = a.center[axis], cb = b.center[axis];
+                             const float ca = a.key()[axis], cb = b.key()[axis];
                              return ca < cb || (ca == cb && a.id() < b.id());
                          });
         for (std::uint32_t i = begin; i < end; ++i) {
             (i < mid ? left_box : right_box).extend(refs_[i].box);
-            (i < mid ? left_c : right_c).extend(refs_[i].center);
+            (i < mid ? left_c : right_c).extend(refs_[i].key());
         }
         return mid;
     }
@@ -334,12 +337,11 @@ private:
 
 }  // namespace
 
-Bvh build_sah(std::span<const Aabb> boxes, std::span<const Vec3> centers, const BuildParams& params, int threads) {
+Bvh build_sah(std::span<const Aabb> boxes, const BuildParams& params, int threads) {
     params.validate();
-    if (boxes.size() != centers.size()) throw std::invalid_argument("build_sah: boxes and centers differ in length");
     if (boxes.size() >= (std::size_t(1) << 31)) throw std::invalid_argument("build_sah: too many primitives");
     Bvh bvh;
-    detail::run_with_threads(threads, [&] { bvh = Builder(boxes, centers, params).run(); });
+    detail::run_with_threads(threads, [&] { bvh = Builder(boxes, params).run(); });
     return bvh;
 }
 

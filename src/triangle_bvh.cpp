@@ -14,7 +14,6 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     mesh.validate();
     const std::size_t m = mesh.faces.size();
     std::vector<Aabb> boxes(m);
-    std::vector<Vec3> centers(m);
     std::vector<std::uint32_t> faces;  // kept faces, when some are degenerate
     std::vector<char> degenerate(m);
     detail::run_with_threads(threads, [&] {
@@ -23,7 +22,6 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
                 const Triangle tri = mesh.triangle(f);
                 degenerate[f] = tri.degenerate();
                 boxes[f] = tri.bounds();
-                centers[f] = boxes[f].center();
             }
         });
     });
@@ -32,13 +30,11 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
         for (std::size_t f = 0; f < m; ++f) {
             if (degenerate[f]) continue;
             faces.push_back(std::uint32_t(f));
-            boxes[kept] = boxes[f];
-            centers[kept++] = centers[f];
+            boxes[kept++] = boxes[f];
         }
         boxes.resize(kept);
-        centers.resize(kept);
     }
-    bvh_ = build_sah(boxes, centers, params, threads);
+    bvh_ = build_sah(boxes, params, threads);
     tris_.resize(bvh_.prim_ids.size());
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, tris_.size(), 4096), [&](const auto& r) {

@@ -1,5 +1,5 @@
-// Top-down binned SAH construction over primitive boxes. The builder knows boxes and their
-// centres, not triangles, so it serves any primitive.
+// Top-down binned SAH construction over primitive boxes. The builder knows boxes, not
+// triangles, so it serves any primitive.
 #pragma once
 
 #include <cmath>
@@ -36,9 +36,8 @@ struct BuildParams {
     }
 };
 
-// Builds the tree over `boxes` (centres[i] is the split key of box i). The result is the same
-// for every thread count; `threads` <= 0 means all cores.
-[[nodiscard]] Bvh build_sah(std::span<const Aabb> boxes, std::span<const Vec3> centers,
-                            const BuildParams& params = {}, int threads = 0);
+// Builds the tree over `boxes`; primitives go left or right by the centre of their box. The
+// result is the same for every thread count; `threads` <= 0 means all cores.
+[[nodiscard]] Bvh build_sah(std::span<const Aabb> boxes, const BuildParams& params = {}, int threads = 0);
 
 }  // namespace bvhlab

@@ -13,15 +13,11 @@ namespace {
 
 struct Boxes {
     std::vector<Aabb> boxes;
-    std::vector<Vec3> centers;
 };
 
 Boxes boxes_of(const test::Soup& s) {
     Boxes b;
-    for (std::size_t f = 0; f < s.faces.size(); ++f) {
-        b.boxes.push_back(s.mesh().triangle(f).bounds());
-        b.centers.push_back(b.boxes.back().center());
-    }
+    for (std::size_t f = 0; f < s.faces.size(); ++f) b.boxes.push_back(s.mesh().triangle(f).bounds());
     return b;
 }
 
@@ -63,7 +59,7 @@ TEST(Build, InvariantsOnRandomSoups) {
         params.bins = 4 + int(seed % 13);
         params.max_leaf_size = 1 + int(seed % 6);
         params.always_split = seed % 2 == 0;
-        const Bvh bvh = build_sah(in.boxes, in.centers, params, 1);
+        const Bvh bvh = build_sah(in.boxes, params, 1);
         check_invariants(bvh, in, params);
         EXPECT_GT(bvh.sah_cost(), 0.0);
         EXPECT_LE(bvh.depth(), kTraversalStackSize);
@@ -75,9 +71,9 @@ TEST(Build, SameTreeForAnyThreadCount) {
     const Boxes in = boxes_of(soup);
     BuildParams params;
     params.parallel_threshold = 1024;  // make both thread counts take the parallel paths
-    const Bvh one = build_sah(in.boxes, in.centers, params, 1);
-    const Bvh two = build_sah(in.boxes, in.centers, params, 2);
-    const Bvh all = build_sah(in.boxes, in.centers, params, 0);
+    const Bvh one = build_sah(in.boxes, params, 1);
+    const Bvh two = build_sah(in.boxes, params, 2);
+    const Bvh all = build_sah(in.boxes, params, 0);
     check_invariants(two, in, params);
     EXPECT_TRUE(same_tree(one, two));
     EXPECT_TRUE(same_tree(one, all));
@@ -85,10 +81,9 @@ TEST(Build, SameTreeForAnyThreadCount) {
 
 TEST(Build, IdenticalCentroidsFallBackToMedianSplits) {
     std::vector<Aabb> boxes(1000, Aabb{{0, 0, 0}, {1, 1, 1}});
-    std::vector<Vec3> centers(1000, Vec3{0.5f, 0.5f, 0.5f});
     BuildParams params;
     params.max_leaf_size = 4;
-    const Bvh bvh = build_sah(boxes, centers, params, 1);
+    const Bvh bvh = build_sah(boxes, params, 1);
     bvh.for_each_node([&](std::uint32_t i, int) {
         if (bvh.nodes[i].is_leaf()) { EXPECT_LE(bvh.nodes[i].count, 4u); }
     });
@@ -101,7 +96,7 @@ TEST(Build, AlwaysSplitSplitsDownToLeafSize) {
     BuildParams params;
     params.max_leaf_size = 2;
     params.always_split = true;
-    const Bvh bvh = build_sah(in.boxes, in.centers, params, 1);
+    const Bvh bvh = build_sah(in.boxes, params, 1);
     bvh.for_each_node([&](std::uint32_t i, int) {
         if (bvh.nodes[i].is_leaf()) { EXPECT_LE(bvh.nodes[i].count, 2u); }
     });
@@ -113,13 +108,13 @@ TEST(Build, SahTerminationMakesCheaperTreesThanForcedSplitting) {
     BuildParams sah;
     BuildParams forced;
     forced.min_leaf_size = forced.max_leaf_size = 1;
-    const double c_sah = build_sah(in.boxes, in.centers, sah, 1).sah_cost();
-    const double c_forced = build_sah(in.boxes, in.centers, forced, 1).sah_cost();
+    const double c_sah = build_sah(in.boxes, sah, 1).sah_cost();
+    const double c_forced = build_sah(in.boxes, forced, 1).sah_cost();
     EXPECT_LE(c_sah, c_forced * 1.0001);
 }
 
 TEST(Build, EmptyInputGivesEmptyTree) {
-    const Bvh bvh = build_sah({}, {}, {}, 1);
+    const Bvh bvh = build_sah({}, {}, 1);
     EXPECT_TRUE(bvh.empty());
     EXPECT_EQ(bvh.node_count(), 0u);
 }
