@@ -37,6 +37,11 @@ test-cpp: system
 	cmake -S . -B build/cpp -G Ninja -DCMAKE_BUILD_TYPE=Release -DBVHLAB_WERROR=ON
 	cmake --build build/cpp -j $(JOBS)
 	ctest --test-dir build/cpp --output-on-failure -j $(JOBS)
+	@echo "installed package: find_package(bvhlab) from another project"
+	cmake --install build/cpp --prefix build/prefix > /dev/null
+	cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH=$(CURDIR)/build/prefix > /dev/null
+	cmake --build build/consumer > /dev/null
+	build/consumer/consumer | grep -q "hit triangle 1 at t = 1" && echo "consumer: ok"
 
 test-asan: system
 	cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBVHLAB_WERROR=ON \
