@@ -17,9 +17,11 @@ set(BVHLAB_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,unde
 find_package(TBB REQUIRED)
 
 add_library(bvhlab STATIC
+  src/area.cpp
   src/build.cpp
   src/bvh.cpp
   src/mesh.cpp
+  src/polygon.cpp
   src/reference.cpp
   src/triangle_bvh.cpp)
 add_library(bvhlab::bvhlab ALIAS bvhlab)

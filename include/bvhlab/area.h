@@ -1,0 +1,137 @@
+// Influence areas: declared ray distributions over a convex volume, and the exact probability
+// that one of their rays meets a box (DESIGN.md section 1).
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include "bvhlab/geometry.h"
+#include "bvhlab/intersect.h"
+#include "bvhlab/polygon.h"
+
+namespace bvhlab {
+
+// Double-precision vector for the measurements: probabilities are sums of many small areas.
+struct DVec3 {
+    double x = 0, y = 0, z = 0;
+    [[nodiscard]] double operator[](int k) const { return k == 0 ? x : (k == 1 ? y : z); }
+};
+
+// A half-space {p : normal . p <= offset}.
+struct HalfSpace {
+    DVec3 normal;
+    double offset = 0;
+};
+
+// An orthonormal frame: local coordinates of p are ((p - origin) . right, . up, . forward).
+struct Frame {
+    DVec3 origin, right, up, forward;
+    [[nodiscard]] DVec3 local(const DVec3& p) const;
+    [[nodiscard]] DVec3 world(const DVec3& local) const;
+};
+
+enum class PointDistribution {
+    image,        // uniform over the image rectangle at distance 1 (a pinhole camera)
+    solid_angle,  // uniform in solid angle over the window
+    angles,       // uniform in yaw and pitch (the paper's ray caster)
+};
+
+[[nodiscard]] PointDistribution parse_distribution(const std::string& name);  // throws on unknown
+
+// What every area offers the builder and the scene. Window coordinates are the plane area's
+// rectangle coordinates, or the point area's image-plane coordinates at distance 1.
+class InfluenceArea {
+public:
+    virtual ~InfluenceArea() = default;
+
+    // P_A(box): the share of the area's ray segments that meet the box, exactly.
+    [[nodiscard]] virtual double probability(const Aabb& box) const = 0;
+    // The ray direction at p (unit): d, or the direction from the eye.
+    [[nodiscard]] virtual Vec3 direction_at(const Vec3& p) const = 0;
+    // The window-coordinate polygon of the box's part inside the volume's depth range, and
+    // with `culled` also clipped to the window.
+    [[nodiscard]] virtual Polygon projected_polygon(const Aabb& box, bool culled) const = 0;
+    // The area of a window-coordinate polygon in the measure of the area's rays (1 for the
+    // whole window).
+    [[nodiscard]] virtual double measure(const Polygon& window_polygon) const = 0;
+
+    [[nodiscard]] const Frame& frame() const { return frame_; }
+    [[nodiscard]] const std::array<DVec3, 8>& corners() const { return corners_; }
+    [[nodiscard]] const std::array<HalfSpace, 6>& planes() const { return planes_; }
+    [[nodiscard]] const Aabb& bounds() const { return bounds_; }
+    // Half extents of the window rectangle, centred on 0.
+    [[nodiscard]] double half_width() const { return half_w_; }
+    [[nodiscard]] double half_height() const { return half_h_; }
+
+    [[nodiscard]] bool contains(const Vec3& p) const;
+    // Separating-axis test: does the triangle meet the closed volume? Touching counts.
+    [[nodiscard]] bool meets(const Triangle& tri) const;
+    // Does the box lie inside the volume / miss it? (Both false: it straddles the boundary
+    // or the test cannot tell cheaply.)
+    [[nodiscard]] bool box_inside(const Aabb& box) const;
+    [[nodiscard]] bool box_outside(const Aabb& box) const;
+
+protected:
+    // Fills corners, planes, bounds and edge directions from the frame and the extents.
+    void finish_volume(std::array<DVec3, 8> corners, std::array<HalfSpace, 6> planes,
+                       std::array<DVec3, 6> edge_directions, int edge_direction_count);
+    // Box corners in local coordinates, clipped to lo <= z <= hi: the vertices of the clipped
+    // polytope (corners kept, edges cut), in local coordinates.
+    [[nodiscard]] std::vector<DVec3> clipped_local_points(const Aabb& box, double z_lo, double z_hi) const;
+
+    Frame frame_;
+    double half_w_ = 0, half_h_ = 0;
+    std::array<DVec3, 8> corners_{};
+    std::array<HalfSpace, 6> planes_{};
+    std::array<DVec3, 6> edges_{};
+    int edge_count_ = 0;
+    Aabb bounds_;
+};
+
+// Parallel rays: they start uniformly on the rectangle (centre, size) perpendicular to the
+// direction and travel along it to the depth. The volume is the swept box (an OBB).
+class PlaneArea final : public InfluenceArea {
+public:
+    PlaneArea(Vec3 center, Vec3 direction, float width, float height, float depth, Vec3 up = {0, 1, 0});
+
+    [[nodiscard]] double probability(const Aabb& box) const override;
+    [[nodiscard]] Vec3 direction_at(const Vec3&) const override { return direction_; }
+    [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
+    [[nodiscard]] double measure(const Polygon& window_polygon) const override;
+    [[nodiscard]] double depth() const { return depth_; }
+
+private:
+    Vec3 direction_;
+    double depth_;
+};
+
+// Radial rays from an eye through a window at distance 1, cut to [near, far] along the
+// forward axis. The volume is the frustum; for `angles` it is the frustum that bounds the
+// yaw/pitch ranges (its vertical half-size is tan(v/2) / cos(h/2)).
+class PointArea final : public InfluenceArea {
+public:
+    PointArea(Vec3 eye, Vec3 direction, float fov_h_deg, float fov_v_deg, float near, float far, Vec3 up = {0, 1, 0},
+              PointDistribution distribution = PointDistribution::image);
+
+    [[nodiscard]] double probability(const Aabb& box) const override;
+    [[nodiscard]] Vec3 direction_at(const Vec3& p) const override;
+    [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
+    [[nodiscard]] double measure(const Polygon& window_polygon) const override;
+    [[nodiscard]] PointDistribution distribution() const { return distribution_; }
+    [[nodiscard]] double near() const { return near_; }
+    [[nodiscard]] double far() const { return far_; }
+    [[nodiscard]] double fov_h() const { return fov_h_; }  // radians
+    [[nodiscard]] double fov_v() const { return fov_v_; }
+
+private:
+    [[nodiscard]] double solid_angle(const Polygon& poly) const;
+    [[nodiscard]] double angle_measure(const Polygon& poly) const;
+    [[nodiscard]] double silhouette(const Aabb& box) const;  // measure of a box inside the volume
+
+    PointDistribution distribution_;
+    double fov_h_, fov_v_, near_, far_;
+    double window_measure_ = 1;  // solid angle of the window, for `solid_angle`
+};
+
+}  // namespace bvhlab

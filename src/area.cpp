@@ -1,0 +1,396 @@
+#include "bvhlab/area.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <sstream>
+#include <stdexcept>
+
+namespace bvhlab {
+namespace {
+
+DVec3 d3(const Vec3& v) { return {v.x, v.y, v.z}; }
+DVec3 operator+(DVec3 a, DVec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+DVec3 operator-(DVec3 a, DVec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+DVec3 operator*(DVec3 a, double s) { return {a.x * s, a.y * s, a.z * s}; }
+double dot(DVec3 a, DVec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+DVec3 cross(DVec3 a, DVec3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
+double norm(DVec3 a) { return std::sqrt(dot(a, a)); }
+DVec3 abs(DVec3 a) { return {std::fabs(a.x), std::fabs(a.y), std::fabs(a.z)}; }
+
+[[noreturn]] void fail(const std::string& what) { throw std::invalid_argument(what); }
+
+std::string str(const Vec3& v) {
+    std::ostringstream s;
+    s << "(" << v.x << ", " << v.y << ", " << v.z << ")";
+    return s.str();
+}
+
+void check_finite(const Vec3& v, const char* what) {
+    if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
+        fail(std::string(what) + " must be finite, got " + str(v));
+}
+
+void check_positive(double v, const char* what) {
+    if (!(v > 0) || !std::isfinite(v)) {
+        std::ostringstream s;
+        s << what << " must be positive and finite, got " << v;
+        fail(s.str());
+    }
+}
+
+// The orthonormal frame looking along `direction` with `up` as the vertical hint (another
+// axis when `up` is parallel to the direction).
+Frame make_frame(const Vec3& origin, const Vec3& direction, const Vec3& up) {
+    check_finite(origin, "position");
+    check_finite(direction, "direction");
+    check_finite(up, "up");
+    const DVec3 d = d3(direction);
+    if (norm(d) == 0) fail("direction must be non-zero, got " + str(direction));
+    Frame f;
+    f.origin = d3(origin);
+    f.forward = d * (1 / norm(d));
+    DVec3 hint = d3(up);
+    if (norm(hint) == 0 || norm(cross(hint, f.forward)) < 1e-9 * norm(hint))
+        hint = std::fabs(f.forward.x) < 0.9 ? DVec3{1, 0, 0} : DVec3{0, 0, 1};
+    const DVec3 r = cross(hint, f.forward);
+    f.right = r * (1 / norm(r));
+    f.up = cross(f.forward, f.right);
+    return f;
+}
+
+HalfSpace half_space(DVec3 normal, const DVec3& through) {
+    normal = normal * (1 / norm(normal));
+    return {normal, dot(normal, through)};
+}
+
+DVec3 box_corner(const Aabb& b, int i) {
+    return {i & 1 ? b.hi.x : b.lo.x, i & 2 ? b.hi.y : b.lo.y, i & 4 ? b.hi.z : b.lo.z};
+}
+
+// Van Oosterom and Strackee (1983): the solid angle of the triangle (a, b, c) seen from 0.
+double triangle_solid_angle(const DVec3& a, const DVec3& b, const DVec3& c) {
+    const double la = norm(a), lb = norm(b), lc = norm(c);
+    const double num = std::fabs(dot(a, cross(b, c)));
+    const double den = la * lb * lc + dot(a, b) * lc + dot(a, c) * lb + dot(b, c) * la;
+    return 2 * std::atan2(num, den);
+}
+
+// Corners of box face (axis, side) in cyclic order.
+std::array<int, 4> face(int axis, int side) {
+    const int s = side << axis;
+    const int a = 1 << ((axis + 1) % 3), b = 1 << ((axis + 2) % 3);
+    return {s, s | a, s | a | b, s | b};
+}
+
+constexpr std::array<double, 8> kGaussX = {-0.9602898564975363, -0.7966664774136267, -0.5255324099163290,
+                                           -0.1834346424956498, 0.1834346424956498,  0.5255324099163290,
+                                           0.7966664774136267,  0.9602898564975363};
+constexpr std::array<double, 8> kGaussW = {0.1012285362903763, 0.2223810344533745, 0.3137066458778873,
+                                           0.3626837833783620, 0.3626837833783620, 0.3137066458778873,
+                                           0.2223810344533745, 0.1012285362903763};
+
+}  // namespace
+
+PointDistribution parse_distribution(const std::string& name) {
+    if (name == "image") return PointDistribution::image;
+    if (name == "solid_angle") return PointDistribution::solid_angle;
+    if (name == "angles") return PointDistribution::angles;
+    fail("unknown distribution '" + name + "' (expected 'image', 'solid_angle' or 'angles')");
+}
+
+DVec3 Frame::local(const DVec3& p) const {
+    const DVec3 q = p - origin;
+    return {dot(q, right), dot(q, up), dot(q, forward)};
+}
+
+DVec3 Frame::world(const DVec3& l) const { return origin + right * l.x + up * l.y + forward * l.z; }
+
+void InfluenceArea::finish_volume(std::array<DVec3, 8> corners, std::array<HalfSpace, 6> planes,
+                                  std::array<DVec3, 6> edges, int edge_count) {
+    corners_ = corners;
+    planes_ = planes;
+    edges_ = edges;
+    edge_count_ = edge_count;
+    bounds_ = Aabb{};
+    for (const DVec3& c : corners_) {
+        bounds_.extend(Vec3{float(std::nextafter(float(c.x), -kInf)), float(std::nextafter(float(c.y), -kInf)),
+                            float(std::nextafter(float(c.z), -kInf))});
+        bounds_.extend(Vec3{float(std::nextafter(float(c.x), kInf)), float(std::nextafter(float(c.y), kInf)),
+                            float(std::nextafter(float(c.z), kInf))});
+    }
+}
+
+bool InfluenceArea::contains(const Vec3& p) const {
+    const DVec3 q = d3(p);
+    return std::all_of(planes_.begin(), planes_.end(), [&](const HalfSpace& h) { return dot(h.normal, q) <= h.offset; });
+}
+
+bool InfluenceArea::box_inside(const Aabb& box) const {
+    const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5, e = (d3(box.hi) - d3(box.lo)) * 0.5;
+    return std::all_of(planes_.begin(), planes_.end(),
+                       [&](const HalfSpace& h) { return dot(h.normal, c) + dot(abs(h.normal), e) <= h.offset; });
+}
+
+bool InfluenceArea::box_outside(const Aabb& box) const {
+    if (box.lo.x > bounds_.hi.x || box.lo.y > bounds_.hi.y || box.lo.z > bounds_.hi.z || box.hi.x < bounds_.lo.x ||
+        box.hi.y < bounds_.lo.y || box.hi.z < bounds_.lo.z)
+        return true;
+    const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5, e = (d3(box.hi) - d3(box.lo)) * 0.5;
+    return std::any_of(planes_.begin(), planes_.end(),
+                       [&](const HalfSpace& h) { return dot(h.normal, c) - dot(abs(h.normal), e) > h.offset; });
+}
+
+bool InfluenceArea::meets(const Triangle& tri) const {
+    const DVec3 v[3] = {d3(tri.v0), d3(tri.v1), d3(tri.v2)};
+    auto separated = [&](const DVec3& axis) {
+        if (dot(axis, axis) == 0) return false;
+        double t0 = kInf, t1 = -kInf, c0 = kInf, c1 = -kInf;
+        for (const DVec3& p : v) {
+            t0 = std::min(t0, dot(axis, p));
+            t1 = std::max(t1, dot(axis, p));
+        }
+        for (const DVec3& p : corners_) {
+            c0 = std::min(c0, dot(axis, p));
+            c1 = std::max(c1, dot(axis, p));
+        }
+        // A relative margin keeps rounding from separating what touches.
+        const double slack = 1e-12 * (std::fabs(c0) + std::fabs(c1) + std::fabs(t0) + std::fabs(t1));
+        return t1 < c0 - slack || c1 + slack < t0;
+    };
+    for (const HalfSpace& h : planes_)
+        if (separated(h.normal)) return false;
+    const DVec3 e[3] = {v[1] - v[0], v[2] - v[1], v[0] - v[2]};
+    if (separated(cross(e[0], e[1]))) return false;
+    for (const DVec3& te : e)
+        for (int k = 0; k < edge_count_; ++k)
+            if (separated(cross(te, edges_[k]))) return false;
+    return true;
+}
+
+std::vector<DVec3> InfluenceArea::clipped_local_points(const Aabb& box, double z_lo, double z_hi) const {
+    std::array<DVec3, 8> c;
+    for (int i = 0; i < 8; ++i) c[i] = frame_.local(box_corner(box, i));
+    std::vector<DVec3> out;
+    for (const DVec3& p : c)
+        if (p.z >= z_lo && p.z <= z_hi) out.push_back(p);
+    for (int i = 0; i < 8; ++i)
+        for (int k = 0; k < 3; ++k) {
+            const int j = i | (1 << k);
+            if (j == i) continue;
+            for (const double z : {z_lo, z_hi}) {
+                const double a = c[i].z - z, b = c[j].z - z;
+                if ((a < 0 && b > 0) || (a > 0 && b < 0)) {
+                    const double s = a / (a - b);
+                    out.push_back(c[i] + (c[j] - c[i]) * s);
+                }
+            }
+        }
+    return out;
+}
+
+PlaneArea::PlaneArea(Vec3 center, Vec3 direction, float width, float height, float depth, Vec3 up)
+    : direction_(), depth_(depth) {
+    check_positive(width, "width");
+    check_positive(height, "height");
+    check_positive(depth, "depth");
+    frame_ = make_frame(center, direction, up);
+    direction_ = {float(frame_.forward.x), float(frame_.forward.y), float(frame_.forward.z)};
+    half_w_ = 0.5 * width;
+    half_h_ = 0.5 * height;
+    std::array<DVec3, 8> corners;
+    for (int i = 0; i < 8; ++i)
+        corners[i] = frame_.world({i & 1 ? half_w_ : -half_w_, i & 2 ? half_h_ : -half_h_, i & 4 ? depth_ : 0.0});
+    const Frame& f = frame_;
+    const std::array<HalfSpace, 6> planes = {
+        half_space(f.right, f.world({half_w_, 0, 0})),      half_space(f.right * -1, f.world({-half_w_, 0, 0})),
+        half_space(f.up, f.world({0, half_h_, 0})),         half_space(f.up * -1, f.world({0, -half_h_, 0})),
+        half_space(f.forward, f.world({0, 0, depth_})),     half_space(f.forward * -1, f.origin)};
+    finish_volume(corners, planes, {f.right, f.up, f.forward}, 3);
+}
+
+Polygon PlaneArea::projected_polygon(const Aabb& box, bool culled) const {
+    std::vector<Point2> pts;
+    for (const DVec3& p : clipped_local_points(box, 0, depth_)) pts.push_back({p.x, p.y});
+    Polygon hull = convex_hull(std::move(pts));
+    return culled ? clip_rect(hull, -half_w_, -half_h_, half_w_, half_h_) : hull;
+}
+
+double PlaneArea::measure(const Polygon& poly) const {
+    return poly.size() < 3 ? 0.0 : std::fabs(area(poly)) / (4 * half_w_ * half_h_);
+}
+
+double PlaneArea::probability(const Aabb& box) const {
+    if (box_outside(box)) return 0;
+    if (box_inside(box)) {
+        // The silhouette of a box seen along unit d: |dx| ey ez + |dy| ex ez + |dz| ex ey.
+        const DVec3 e = d3(box.hi) - d3(box.lo), d = abs(frame_.forward);
+        return (d.x * e.y * e.z + d.y * e.x * e.z + d.z * e.x * e.y) / (4 * half_w_ * half_h_);
+    }
+    return measure(projected_polygon(box, true));
+}
+
+PointArea::PointArea(Vec3 eye, Vec3 direction, float fov_h_deg, float fov_v_deg, float near, float far, Vec3 up,
+                     PointDistribution distribution)
+    : distribution_(distribution), near_(near), far_(far) {
+    for (const auto& [v, name] : {std::pair{fov_h_deg, "horizontal field of view"}, {fov_v_deg, "vertical field of view"}})
+        if (!(v > 0 && v < 180)) {
+            std::ostringstream s;
+            s << name << " must be in (0, 180) degrees, got " << v;
+            fail(s.str());
+        }
+    check_positive(near, "near");
+    check_positive(far, "far");
+    if (!(near < far)) {
+        std::ostringstream s;
+        s << "near (" << near << ") must be less than far (" << far << ")";
+        fail(s.str());
+    }
+    frame_ = make_frame(eye, direction, up);
+    fov_h_ = double(fov_h_deg) * std::numbers::pi / 180;
+    fov_v_ = double(fov_v_deg) * std::numbers::pi / 180;
+    half_w_ = std::tan(fov_h_ / 2);
+    half_h_ = std::tan(fov_v_ / 2);
+    if (distribution_ == PointDistribution::angles) half_h_ /= std::cos(fov_h_ / 2);
+    std::array<DVec3, 8> corners;
+    for (int i = 0; i < 8; ++i) {
+        const double z = i & 4 ? far_ : near_;
+        corners[i] = frame_.world({(i & 1 ? half_w_ : -half_w_) * z, (i & 2 ? half_h_ : -half_h_) * z, z});
+    }
+    const Frame& f = frame_;
+    const std::array<HalfSpace, 6> planes = {
+        half_space(f.right - f.forward * half_w_, f.origin),        half_space(f.right * -1 - f.forward * half_w_, f.origin),
+        half_space(f.up - f.forward * half_h_, f.origin),           half_space(f.up * -1 - f.forward * half_h_, f.origin),
+        half_space(f.forward, f.world({0, 0, far_})),               half_space(f.forward * -1, f.world({0, 0, near_}))};
+    std::array<DVec3, 6> edges = {f.right, f.up};
+    for (int i = 0; i < 4; ++i) edges[2 + i] = corners[4 + i] - corners[i];
+    finish_volume(corners, planes, edges, 6);
+    window_measure_ = solid_angle({{-half_w_, -half_h_}, {half_w_, -half_h_}, {half_w_, half_h_}, {-half_w_, half_h_}});
+}
+
+Vec3 PointArea::direction_at(const Vec3& p) const {
+    const DVec3 d = d3(p) - frame_.origin;
+    const double n = norm(d);
+    const DVec3 u = n > 0 ? d * (1 / n) : frame_.forward;
+    return {float(u.x), float(u.y), float(u.z)};
+}
+
+Polygon PointArea::projected_polygon(const Aabb& box, bool culled) const {
+    std::vector<Point2> pts;
+    for (const DVec3& p : clipped_local_points(box, near_, far_)) pts.push_back({p.x / p.z, p.y / p.z});
+    Polygon hull = convex_hull(std::move(pts));
+    return culled ? clip_rect(hull, -half_w_, -half_h_, half_w_, half_h_) : hull;
+}
+
+double PointArea::solid_angle(const Polygon& poly) const {
+    double omega = 0;
+    for (std::size_t i = 1; i + 1 < poly.size(); ++i)
+        omega += triangle_solid_angle({poly[0].x, poly[0].y, 1}, {poly[i].x, poly[i].y, 1},
+                                      {poly[i + 1].x, poly[i + 1].y, 1});
+    return omega;
+}
+
+// Rays uniform in yaw and pitch: the direction (cos p sin y, sin p, cos p cos y) meets the
+// image plane at (tan y, tan p / cos y). For each yaw the polygon's vertical extent maps to a
+// pitch interval; its length, integrated over yaw by Gauss-Legendre between the points where
+// the integrand is not smooth (vertices, and where an edge meets the pitch limits), is exact
+// to rounding.
+double PointArea::angle_measure(const Polygon& poly) const {
+    if (poly.size() < 3) return 0;
+    const double x_max = std::tan(fov_h_ / 2), t = std::tan(fov_v_ / 2), p_max = fov_v_ / 2;
+    std::vector<double> breaks;
+    const std::size_t n = poly.size();
+    double lo = kInf, hi = -kInf;
+    for (std::size_t i = 0; i < n; ++i) {
+        const Point2 &a = poly[i], &b = poly[(i + 1) % n];
+        lo = std::min(lo, a.x);
+        hi = std::max(hi, a.x);
+        breaks.push_back(a.x);
+        if (a.x == b.x) continue;
+        // y = p + q x meets y = +-t sqrt(1 + x^2): (q^2 - t^2) x^2 + 2 p q x + p^2 - t^2 = 0.
+        const double q = (b.y - a.y) / (b.x - a.x), p = a.y - q * a.x;
+        const double qa = q * q - t * t, qb = 2 * p * q, qc = p * p - t * t;
+        const double disc = qb * qb - 4 * qa * qc;
+        if (qa != 0 && disc >= 0)
+            for (const double s : {-1.0, 1.0}) breaks.push_back((-qb + s * std::sqrt(disc)) / (2 * qa));
+        else if (qa == 0 && qb != 0)
+            breaks.push_back(-qc / qb);
+    }
+    lo = std::max(lo, -x_max);
+    hi = std::min(hi, x_max);
+    if (!(lo < hi)) return 0;
+    breaks.push_back(lo);
+    breaks.push_back(hi);
+    std::sort(breaks.begin(), breaks.end());
+    auto pitch_length = [&](double yaw) {
+        const double x = std::tan(yaw);
+        double y0 = kInf, y1 = -kInf;
+        for (std::size_t i = 0; i < n; ++i) {
+            const Point2 &a = poly[i], &b = poly[(i + 1) % n];
+            if ((a.x <= x && x <= b.x) || (b.x <= x && x <= a.x)) {
+                const double y = a.x == b.x ? a.y : a.y + (x - a.x) * (b.y - a.y) / (b.x - a.x);
+                y0 = std::min(y0, y);
+                y1 = std::max(y1, y);
+                if (a.x == b.x) {
+                    y0 = std::min(y0, b.y);
+                    y1 = std::max(y1, b.y);
+                }
+            }
+        }
+        if (!(y0 <= y1)) return 0.0;
+        const double c = std::cos(yaw);
+        const double p0 = std::max(std::atan(y0 * c), -p_max), p1 = std::min(std::atan(y1 * c), p_max);
+        return std::max(0.0, p1 - p0);
+    };
+    double sum = 0;
+    for (std::size_t i = 0; i + 1 < breaks.size(); ++i) {
+        const double a = std::max(breaks[i], lo), b = std::min(breaks[i + 1], hi);
+        if (!(a < b)) continue;
+        const double ya = std::atan(a), yb = std::atan(b), mid = (ya + yb) / 2, half = (yb - ya) / 2;
+        for (std::size_t g = 0; g < kGaussX.size(); ++g) sum += kGaussW[g] * half * pitch_length(mid + half * kGaussX[g]);
+    }
+    return sum / (fov_h_ * fov_v_);
+}
+
+double PointArea::measure(const Polygon& poly) const {
+    if (poly.size() < 3) return 0;
+    switch (distribution_) {
+        case PointDistribution::image: return std::fabs(area(poly)) / (4 * half_w_ * half_h_);
+        case PointDistribution::solid_angle: return solid_angle(poly) / window_measure_;
+        case PointDistribution::angles: return angle_measure(poly);
+    }
+    return 0;
+}
+
+// A box inside the frustum is seen whole: the faces that look at the eye tile its silhouette.
+double PointArea::silhouette(const Aabb& box) const {
+    std::array<DVec3, 8> c;
+    for (int i = 0; i < 8; ++i) c[i] = frame_.local(box_corner(box, i));
+    const DVec3 eye = frame_.origin;
+    double total = 0;
+    for (int axis = 0; axis < 3; ++axis) {
+        const double e = eye[axis], lo = box.lo[axis], hi = box.hi[axis];
+        if (lo == hi) {  // a flat box: one face, seen from either side
+            if (e == lo) continue;
+        } else if (e >= lo && e <= hi) {
+            continue;
+        }
+        const auto q = face(axis, e > hi ? 1 : 0);
+        if (distribution_ == PointDistribution::image) {
+            Polygon proj;
+            for (const int i : q) proj.push_back({c[i].x / c[i].z, c[i].y / c[i].z});
+            total += std::fabs(area(proj));
+        } else {
+            total += triangle_solid_angle(c[q[0]], c[q[1]], c[q[2]]) + triangle_solid_angle(c[q[0]], c[q[2]], c[q[3]]);
+        }
+    }
+    return distribution_ == PointDistribution::image ? total / (4 * half_w_ * half_h_) : total / window_measure_;
+}
+
+double PointArea::probability(const Aabb& box) const {
+    if (box_outside(box)) return 0;
+    if (distribution_ != PointDistribution::angles && box_inside(box)) return silhouette(box);
+    return measure(projected_polygon(box, true));
+}
+
+}  // namespace bvhlab
