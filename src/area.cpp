@@ -126,6 +126,14 @@ bool InfluenceArea::contains(const Vec3& p) const {
     return std::all_of(planes_.begin(), planes_.end(), [&](const HalfSpace& h) { return dot(h.normal, q) <= h.offset; });
 }
 
+double InfluenceArea::overlap(const Aabb& a, const Aabb& b, bool culled) const {
+    const Polygon pa = projected_polygon(a, culled), pb = projected_polygon(b, culled);
+    if (pa.size() < 3 || pb.size() < 3) return 0;
+    const double both = std::fabs(area(clip_convex(pa, pb)));
+    const double either = std::fabs(area(pa)) + std::fabs(area(pb)) - both;
+    return either > 0 ? both / either : 0;
+}
+
 bool InfluenceArea::box_inside(const Aabb& box) const {
     const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5, e = (d3(box.hi) - d3(box.lo)) * 0.5;
     return std::all_of(planes_.begin(), planes_.end(),

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <array>
 #include <limits>
+#include <chrono>
 #include <memory>
 #include <utility>
 #include <stdexcept>
@@ -15,13 +16,11 @@
 
 #include "parallel.h"
 #include "simd.h"
+#include "bvhlab/traverse.h"
 
 namespace bvhlab {
 namespace {
 
-// Past this depth splits are object medians, so that any input gives a tree no deeper than
-// kMaxSahDepth + 32 levels (the traversal stack is sized for that).
-constexpr int kMaxSahDepth = 64;
 constexpr std::size_t kBinningGrain = 8192;
 constexpr int kMaxBins = 256;
 
@@ -88,16 +87,58 @@ struct TmpNode {
     std::uint32_t begin, end, split;  // split == 0: leaf
 };
 
-struct Split {
-    int axis = -1, bin = 0, bins = 0;
-    float cost = kInf;
-    Box4 left, right;
+// A candidate split: plane `bin` on `axis`, with cost C_tri (P_L n_L + P_R n_R).
+struct Candidate {
+    int axis = -1, bin = -1;
+    double cost = kInf, p_left = 0, p_right = 0;
+    [[nodiscard]] bool valid() const { return axis >= 0; }
 };
 
+struct NodeRecord {
+    SplitStrategy strategy = SplitStrategy::leaf;
+    int orientations_tried = 0;
+    Candidate split;
+    double p_father = -1;  // < 0: not computed
+    double seconds = 0;
+};
+
+Aabb aabb(const Box4& b) { return {{b.lo[0], b.lo[1], b.lo[2]}, {b.hi[0], b.hi[1], b.hi[2]}}; }
+
+// P(box) of SAH: SA(box) / SA(root).
+struct SahProbability {
+    double inv_root_area;
+    double operator()(const Box4& b) const { return b.half_area() * inv_root_area; }
+};
+
+// P(box) of PAH: the area's exact hit probability.
+struct AreaProbability {
+    const InfluenceArea* area;
+    double operator()(const Box4& b) const { return area->probability(aabb(b)); }
+};
+
+class Clock {
+public:
+#ifdef BVHLAB_NODE_TIMINGS
+    Clock() : start_(std::chrono::steady_clock::now()) {}
+    [[nodiscard]] double seconds() const {
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    }
+
+private:
+    std::chrono::steady_clock::time_point start_;
+#else
+    [[nodiscard]] double seconds() const { return 0; }  // per-node timings are compiled out
+#endif
+};
+
+template <class Probability>
 class Builder {
 public:
-    Builder(std::span<const Aabb> boxes, const BuildParams& params)
-        : params_(params), refs_(boxes.size()), tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * boxes.size())) {
+    Builder(std::span<const Aabb> boxes, const BuildParams& params, const InfluenceArea* area, Probability probability,
+            bool record)
+        : params_(params), area_(area), probability_(probability), refs_(boxes.size()),
+          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * boxes.size())) {
+        if (record) records_.resize(2 * boxes.size());
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 refs_[i].box = Box4(boxes[i]);
@@ -106,34 +147,26 @@ public:
         });
     }
 
-    Bvh run() {
+    Bvh run(const Box4& box, const Box4& centroids, BuildObserver* observer) {
         Bvh bvh;
-        if (refs_.empty()) return bvh;
-        using Bounds = std::pair<Box4, Box4>;  // of the boxes, of the centres (exact merge)
-        const auto [box, centroids] = tbb::parallel_reduce(
-            tbb::blocked_range<std::size_t>(0, refs_.size(), kBinningGrain), Bounds{},
-            [&](const auto& r, Bounds acc) {
-                for (std::size_t i = r.begin(); i < r.end(); ++i) {
-                    acc.first.extend(refs_[i].box);
-                    acc.second.extend(refs_[i].key());
-                }
-                return acc;
-            },
-            [](Bounds a, const Bounds& b) {
-                a.first.extend(b.first);
-                a.second.extend(b.second);
-                return a;
-            });
         build(0, 0, std::uint32_t(refs_.size()), box, centroids, 0);
-        flatten(bvh);
+        flatten(bvh, observer);
         bvh.prim_ids.resize(refs_.size());
         for (std::size_t i = 0; i < refs_.size(); ++i) bvh.prim_ids[i] = refs_[i].id();
+        if (observer) observer->on_finish(bvh);
         return bvh;
     }
 
 private:
+    struct Choice {
+        Candidate split;
+        SplitStrategy strategy = SplitStrategy::heuristic;
+        int tried = 0;
+    };
+
     void build(std::uint32_t index, std::uint32_t begin, std::uint32_t end, const Box4& box, const Box4& centroids,
                int depth) {
+        const Clock clock;
         TmpNode& node = tmp_[index];
         node.lo = box.lo;
         node.hi = box.hi;
@@ -141,28 +174,56 @@ private:
         node.end = end;
         node.split = 0;
         const std::uint32_t n = end - begin;
-        const bool fits = n <= std::uint32_t(params_.max_leaf_size);
-        if (n <= std::uint32_t(params_.min_leaf_size) || (fits && params_.always_split)) return;
+        if (n <= std::uint32_t(params_.max_triangles_per_leaf) || depth >= params_.max_levels) return;
 
+        const double p_father = probability_(box);
+        if (!records_.empty()) records_[index].p_father = p_father;
+        const double c_tri = params_.costs.c_tri, c_box = params_.costs.c_box;
+        if ((params_.max_leaf_cost > 0 && c_tri * n * p_father <= params_.max_leaf_cost) ||
+            (params_.max_leaf_area > 0 && 2 * box.half_area() <= params_.max_leaf_area) ||
+            (params_.max_leaf_hit_probability > 0 && p_father <= params_.max_leaf_hit_probability))
+            return;
+
+        const bool fits = n <= std::uint32_t(params_.max_leaf_size);
         const V4 spread = centroids.hi - centroids.lo;
-        const bool flat = !(spread[0] > 0.0f || spread[1] > 0.0f || spread[2] > 0.0f);
         std::uint32_t mid = 0;
         Box4 left_box, right_box, left_c, right_c;
-        if (!flat && depth < kMaxSahDepth) {
-            const Split split = find_split(begin, end, box, centroids);
-            const float leaf_cost = params_.costs.c_tri * float(n);
-            if (fits && leaf_cost <= split.cost) return;
-            if (split.axis >= 0) {
-                mid = partition(begin, end, BinMap(centroids, split.bins), split, left_c, right_c);
-                left_box = split.left;
-                right_box = split.right;
+        Choice choice;
+        if (spread[0] > 0.0f || spread[1] > 0.0f || spread[2] > 0.0f) {
+            const int nb = bins_for(n, params_.bins);
+            const BinMap map(centroids, nb);
+            thread_local Binning scratch;
+            std::unique_ptr<Binning> large;
+            const Binning& binning = bin(begin, end, map, scratch, large);
+            choice = choose(binning, n, box, spread, p_father, depth);
+            if (choice.split.valid()) {
+                const double split_cost = 2 * c_box * p_father + choice.split.cost;
+                if (!params_.always_split && fits && c_tri * n * p_father <= split_cost) return;
+                const Bin* bins = &binning.bins[std::size_t(choice.split.axis) * nb];
+                for (int b = 0; b < nb; ++b) (b <= choice.split.bin ? left_box : right_box).extend(bins[b].box);
+                mid = partition(begin, end, map, choice.split, left_c, right_c);
             }
-        } else if (fits) {
-            return;
         }
-        if (mid == 0) mid = median_split(begin, end, centroids, left_box, right_box, left_c, right_c);
-
+        if (mid == 0) {  // the centroids cannot be told apart
+            if (fits) return;
+            choice = {};
+            choice.strategy = SplitStrategy::median;
+            mid = median_split(begin, end, centroids, left_box, right_box, left_c, right_c);
+        }
         node.split = mid;
+        if (!records_.empty()) {
+            NodeRecord& r = records_[index];
+            r.strategy = choice.strategy;
+            r.orientations_tried = choice.tried;
+            r.split = choice.split;
+            if (choice.strategy == SplitStrategy::median) {
+                r.split.p_left = probability_(left_box);
+                r.split.p_right = probability_(right_box);
+                r.split.cost = c_tri * (r.split.p_left * (mid - begin) + r.split.p_right * (end - mid));
+            }
+            r.seconds = clock.seconds();
+        }
+
         auto left = [&] { build(2 * mid, begin, mid, left_box, left_c, depth + 1); };
         auto right = [&] { build(2 * mid + 1, mid, end, right_box, right_c, depth + 1); };
         if (n >= params_.parallel_threshold) {
@@ -171,6 +232,32 @@ private:
             left();
             right();
         }
+    }
+
+    // Bins of all three axes. Small nodes are the many: they use one thread's scratch. (A
+    // thread waiting in parallel_reduce may run another node's task, so a large node's bins
+    // are its own.)
+    const Binning& bin(std::uint32_t begin, std::uint32_t end, const BinMap& map, Binning& scratch,
+                       std::unique_ptr<Binning>& large) const {
+        const int nb = map.last + 1;
+        if (end - begin < params_.parallel_threshold) {
+            scratch.reset(nb);
+            bin_range(scratch, map, begin, end);
+            return scratch;
+        }
+        auto identity = std::make_unique<Binning>();
+        identity->reset(nb);
+        large = std::make_unique<Binning>(tbb::parallel_reduce(
+            tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), *identity,
+            [&](const tbb::blocked_range<std::uint32_t>& r, Binning acc) {
+                bin_range(acc, map, r.begin(), r.end());
+                return acc;
+            },
+            [](Binning a, const Binning& b) {
+                a.merge(b);
+                return a;
+            }));
+        return *large;
     }
 
     void bin_range(Binning& binning, const BinMap& map, std::uint32_t begin, std::uint32_t end) const {
@@ -186,78 +273,129 @@ private:
         }
     }
 
-    // Best SAH split over all axes; cost is relative to the node's own hit probability:
-    // 2 C_box (the two child-box tests) + C_tri (A_L n_L + A_R n_R) / A.
-    Split find_split(std::uint32_t begin, std::uint32_t end, const Box4& box, const Box4& centroids) const {
-        const std::uint32_t n = end - begin;
-        const int nb = bins_for(n, params_.bins);
-        const BinMap map(centroids, nb);
-        // Small nodes are the many: they reuse one thread's scratch. (A thread waiting in
-        // parallel_reduce may run another node's task, so large nodes' bins are not the scratch.)
-        thread_local Binning scratch;
-        std::unique_ptr<Binning> large;
-        const Binning* binning = &scratch;
-        if (n >= params_.parallel_threshold) {
-            auto identity = std::make_unique<Binning>();
-            identity->reset(nb);
-            large = std::make_unique<Binning>(tbb::parallel_reduce(
-                tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), *identity,
-                [&](const tbb::blocked_range<std::uint32_t>& r, Binning acc) {
-                    bin_range(acc, map, r.begin(), r.end());
-                    return acc;
-                },
-                [](Binning a, const Binning& b) {
-                    a.merge(b);
-                    return a;
-                }));
-            binning = large.get();
-        } else {
-            scratch.reset(nb);
-            bin_range(scratch, map, begin, end);
-        }
-
-        Split best;
-        best.bins = nb;
-        const float inv_area = 1.0f / std::max(box.half_area(), std::numeric_limits<float>::min());
-        std::array<float, kMaxBins> right_cost;  // A_R n_R of the bins right of each plane
-        const V4 spread = centroids.hi - centroids.lo;
-        for (int k = 0; k < 3; ++k) {
-            if (!(spread[k] > 0.0f)) continue;
-            const Bin* bins = &binning->bins[std::size_t(k) * nb];
-            Box4 acc;
-            std::uint32_t count = 0;
-            for (int b = nb - 1; b > 0; --b) {
-                acc.extend(bins[b].box);
-                count += bins[b].count;
-                right_cost[b] = acc.half_area() * float(count);
+    // The cheapest plane on one axis under P. An empty bin adds a plane that splits exactly
+    // as its neighbour does, so it is passed over (and P, dear under PAH, is not evaluated).
+    template <class P>
+    Candidate sweep(const Binning& binning, int axis, std::uint32_t n, const P& probability) const {
+        const int nb = binning.n;
+        const Bin* bins = &binning.bins[std::size_t(axis) * nb];
+        std::array<double, kMaxBins> right_p;
+        std::array<std::uint32_t, kMaxBins> right_n;
+        Box4 acc;
+        std::uint32_t count = 0;
+        for (int b = nb - 1; b > 0; --b) {
+            count += bins[b].count;
+            right_n[b] = count;
+            if (bins[b].count == 0 && b < nb - 1) {
+                right_p[b] = right_p[b + 1];
+                continue;
             }
-            acc = Box4{};
-            count = 0;
-            for (int b = 0; b < nb - 1; ++b) {
-                acc.extend(bins[b].box);
-                count += bins[b].count;
-                if (count == 0 || count == n) continue;
-                const float cost = 2.0f * params_.costs.c_box +
-                                   params_.costs.c_tri * (acc.half_area() * float(count) + right_cost[b + 1]) * inv_area;
-                if (cost < best.cost) {
-                    best.cost = cost;
-                    best.axis = k;
-                    best.bin = b;
+            acc.extend(bins[b].box);
+            right_p[b] = count ? probability(acc) : 0.0;
+        }
+        Candidate best;
+        acc = Box4{};
+        count = 0;
+        const double c_tri = params_.costs.c_tri;
+        for (int b = 0; b < nb - 1; ++b) {
+            if (bins[b].count == 0) continue;
+            acc.extend(bins[b].box);
+            count += bins[b].count;
+            if (count == n) break;
+            const double p_left = probability(acc);
+            const double cost = c_tri * (p_left * count + right_p[b + 1] * right_n[b + 1]);
+            if (cost < best.cost) best = {axis, b, cost, p_left, right_p[b + 1]};
+        }
+        return best;
+    }
+
+    // DESIGN.md section 3: the orientation loop of SPFH and LSPH, with the fallback.
+    Choice choose(const Binning& binning, std::uint32_t n, const Box4& box, const V4& spread, double p_father,
+                  int depth) const {
+        Choice choice;
+        const bool pah_blind = params_.heuristic == Heuristic::pah && !(p_father > 0);
+        if (depth < params_.max_non_fallback_levels && !pah_blind) {
+            if (params_.orientation == Orientation::all) {
+                for (int k = 0; k < 3; ++k) {
+                    if (!(spread[k] > 0.0f)) continue;
+                    ++choice.tried;
+                    const Candidate c = sweep(binning, k, n, probability_);
+                    if (c.cost < choice.split.cost) choice.split = c;
+                }
+                if (choice.split.valid()) return choice;
+            } else {
+                std::array<double, 3> quality;
+                const auto order = orientations(box, quality);
+                for (int i = 0; i < 3; ++i) {
+                    const int k = order[i];
+                    if (!(spread[k] > 0.0f)) continue;
+                    ++choice.tried;
+                    const Candidate c = sweep(binning, k, n, probability_);
+                    if (c.cost < choice.split.cost) choice.split = c;
+                    if (!choice.split.valid()) continue;
+                    const double q = (choice.split.p_left + choice.split.p_right) / p_father;
+                    if (q <= params_.excellent_children_father_hit_probability_ratio) return choice;
+                    int next = i + 1;
+                    while (next < 3 && !(spread[order[next]] > 0.0f)) ++next;
+                    if (next < 3 && quality[order[next]] >= params_.split_plane_quality_threshold) continue;
+                    if (q <= params_.acceptable_children_father_hit_probability_ratio) return choice;
+                    break;
                 }
             }
         }
-        if (best.axis >= 0) {
-            const Bin* bins = &binning->bins[std::size_t(best.axis) * nb];
-            for (int b = 0; b < nb; ++b) (b <= best.bin ? best.left : best.right).extend(bins[b].box);
+        // Fallback: SAH on the longest axis that can be split.
+        const V4 e = box.hi - box.lo;
+        std::array<int, 3> axes = {0, 1, 2};
+        std::stable_sort(axes.begin(), axes.end(), [&](int a, int b) { return e[a] > e[b]; });
+        const SahProbability sah{1.0 / std::max(double(box.half_area()), 1e-300)};
+        choice.strategy = SplitStrategy::fallback;
+        choice.split = {};
+        for (const int k : axes) {
+            if (!(spread[k] > 0.0f)) continue;
+            choice.split = sweep(binning, k, n, sah);
+            if (!choice.split.valid()) continue;
+            // Costs and probabilities are reported under the build's heuristic.
+            const Bin* bins = &binning.bins[std::size_t(k) * binning.n];
+            Box4 l, r;
+            std::uint32_t nl = 0;
+            for (int b = 0; b < binning.n; ++b) {
+                (b <= choice.split.bin ? l : r).extend(bins[b].box);
+                if (b <= choice.split.bin) nl += bins[b].count;
+            }
+            choice.split.p_left = probability_(l);
+            choice.split.p_right = probability_(r);
+            choice.split.cost = params_.costs.c_tri * (choice.split.p_left * nl + choice.split.p_right * (n - nl));
+            break;
         }
-        return best;
+        return choice;
+    }
+
+    // Axes in decreasing quality: LSPH, length over the longest length; SPFH, (1 - s_k)^2 with
+    // s_k = |v_k| / (|v_x| + |v_y| + |v_z|) and v the area's ray direction at the node's centre.
+    std::array<int, 3> orientations(const Box4& box, std::array<double, 3>& quality) const {
+        const V4 e = box.hi - box.lo;
+        if (params_.orientation == Orientation::longest) {
+            const double longest = std::max({e[0], e[1], e[2]});
+            for (int k = 0; k < 3; ++k) quality[k] = longest > 0 ? e[k] / longest : 1.0;
+        } else {
+            const V4 c = (xyz(box.lo) + box.hi) * 0.5f;
+            const Vec3 v = area_->direction_at({c[0], c[1], c[2]});
+            const double sum = std::fabs(v.x) + std::fabs(v.y) + std::fabs(v.z);
+            for (int k = 0; k < 3; ++k) {
+                const double s = std::fabs(v[k]) / sum;
+                quality[k] = (1 - s) * (1 - s);
+            }
+        }
+        std::array<int, 3> order = {0, 1, 2};
+        std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return quality[a] > quality[b]; });
+        return order;
     }
 
     // Moves the primitives left of the split plane to the front (in order) and the others to
     // the back (in reverse order); returns the first right index. Branch-free, through a scratch
     // buffer: which side a primitive goes is data, and mispredicted branches would cost more
     // than the copy.
-    std::uint32_t partition(std::uint32_t begin, std::uint32_t end, const BinMap& map, const Split& split,
+    std::uint32_t partition(std::uint32_t begin, std::uint32_t end, const BinMap& map, const Candidate& split,
                             Box4& left_c, Box4& right_c) {
         thread_local std::vector<PrimRef> scratch;
         scratch.resize(std::max<std::size_t>(scratch.size(), end - begin));
@@ -300,15 +438,17 @@ private:
     }
 
     // Lays the temporary tree out depth first: each sibling pair is emitted when its parent
-    // is reached, so a left subtree follows its pair directly.
-    void flatten(Bvh& bvh) const {
+    // is reached, so a left subtree follows its pair directly. The observer hears of each
+    // node here, in that order.
+    void flatten(Bvh& bvh, BuildObserver* observer) const {
         auto& out = bvh.nodes;
         out.reserve(2 * refs_.size());
         out.resize(2);
         struct Item {
             std::uint32_t tmp, out;
+            int depth;
         };
-        std::vector<Item> stack{{0, 0}};
+        std::vector<Item> stack{{0, 0, 0}};
         while (!stack.empty()) {
             const Item item = stack.back();
             stack.pop_back();
@@ -316,6 +456,7 @@ private:
             Node& node = out[item.out];
             node.lo = {t.lo[0], t.lo[1], t.lo[2]};
             node.hi = {t.hi[0], t.hi[1], t.hi[2]};
+            if (observer) observer->on_node(info(item.tmp, item.out, item.depth));
             if (t.split == 0) {
                 node.first = t.begin;
                 node.count = t.end - t.begin;
@@ -325,23 +466,106 @@ private:
             node.first = pair;
             node.count = 0;
             out.resize(out.size() + 2);  // invalidates `node`
-            stack.push_back({2 * t.split + 1, pair + 1});
-            stack.push_back({2 * t.split, pair});
+            stack.push_back({2 * t.split + 1, pair + 1, item.depth + 1});
+            stack.push_back({2 * t.split, pair, item.depth + 1});
         }
     }
 
+    NodeInfo info(std::uint32_t tmp, std::uint32_t index, int depth) const {
+        const TmpNode& t = tmp_[tmp];
+        NodeInfo i;
+        i.index = index;
+        i.depth = depth;
+        i.bounds = aabb(Box4(t.lo, t.hi));
+        i.count = t.end - t.begin;
+        i.leaf = t.split == 0;
+        if (records_.empty()) return i;
+        const NodeRecord& r = records_[tmp];
+        i.p_father = r.p_father >= 0 ? r.p_father : probability_(Box4(t.lo, t.hi));
+        if (i.leaf) return i;
+        i.strategy = r.strategy;
+        i.orientations_tried = r.orientations_tried;
+        i.axis = r.split.axis;
+        i.bin = r.split.bin;
+        i.split_cost = r.split.cost;
+        i.p_left = r.split.p_left;
+        i.p_right = r.split.p_right;
+        i.seconds = r.seconds;
+        return i;
+    }
+
     const BuildParams& params_;
+    const InfluenceArea* area_;
+    Probability probability_;
     std::vector<PrimRef> refs_;
     std::unique_ptr<TmpNode[]> tmp_;
+    std::vector<NodeRecord> records_;  // by temporary index, when an observer listens
 };
 
 }  // namespace
 
-Bvh build_sah(std::span<const Aabb> boxes, const BuildParams& params, int threads) {
+void BuildParams::validate() const {
+    auto fail = [](const std::string& field, const std::string& why) {
+        throw std::invalid_argument("build parameter '" + field + "' " + why);
+    };
+    auto positive_int = [&](const char* field, int v, int lo, int hi) {
+        if (v < lo || v > hi)
+            fail(field, "must be in [" + std::to_string(lo) + ", " + std::to_string(hi) + "], got " + std::to_string(v));
+    };
+    auto non_negative = [&](const char* field, float v) {
+        if (!(v >= 0) || std::isinf(v)) fail(field, "must be finite and >= 0, got " + std::to_string(v));
+    };
+    positive_int("bins", bins, 2, kMaxBins);
+    positive_int("max_triangles_per_leaf", max_triangles_per_leaf, 1, 1 << 30);
+    positive_int("max_leaf_size", max_leaf_size, max_triangles_per_leaf, 1 << 30);
+    positive_int("max_levels", max_levels, 1, kTraversalStackSize - 8);
+    positive_int("max_non_fallback_levels", max_non_fallback_levels, 0, 1 << 30);
+    non_negative("max_leaf_cost", max_leaf_cost);
+    non_negative("max_leaf_area", max_leaf_area);
+    non_negative("max_leaf_hit_probability", max_leaf_hit_probability);
+    non_negative("split_plane_quality_threshold", split_plane_quality_threshold);
+    non_negative("acceptable_children_father_hit_probability_ratio", acceptable_children_father_hit_probability_ratio);
+    non_negative("excellent_children_father_hit_probability_ratio", excellent_children_father_hit_probability_ratio);
+    non_negative("c_box", costs.c_box);
+    if (!(costs.c_tri > 0) || std::isinf(costs.c_tri)) fail("c_tri", "must be finite and > 0");
+}
+
+Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const InfluenceArea* area, int threads,
+          BuildObserver* observer) {
     params.validate();
-    if (boxes.size() >= (std::size_t(1) << 31)) throw std::invalid_argument("build_sah: too many primitives");
+    if ((params.heuristic == Heuristic::pah || params.orientation == Orientation::facing) && !area)
+        throw std::invalid_argument("build: PAH and SPFH (orientation 'facing') need an influence area");
+    if (boxes.size() >= (std::size_t(1) << 31)) throw std::invalid_argument("build: too many primitives");
     Bvh bvh;
-    detail::run_with_threads(threads, [&] { bvh = Builder(boxes, params).run(); });
+    if (boxes.empty()) {
+        if (observer) observer->on_finish(bvh);
+        return bvh;
+    }
+    detail::run_with_threads(threads, [&] {
+        using Bounds = std::pair<Box4, Box4>;  // of the boxes, of the centres (exact merge)
+        const auto [box, centroids] = tbb::parallel_reduce(
+            tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), Bounds{},
+            [&](const auto& r, Bounds acc) {
+                for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                    const Box4 b(boxes[i]);
+                    acc.first.extend(b);
+                    acc.second.extend(b.lo + b.hi);
+                }
+                return acc;
+            },
+            [](Bounds a, const Bounds& b) {
+                a.first.extend(b.first);
+                a.second.extend(b.second);
+                return a;
+            });
+        const bool record = observer != nullptr;
+        if (params.heuristic == Heuristic::pah) {
+            bvh = Builder<AreaProbability>(boxes, params, area, {area}, record).run(box, centroids, observer);
+        } else {
+            const SahProbability sah{1.0 / std::max(double(box.half_area()), 1e-300)};
+            bvh = Builder<SahProbability>(boxes, params, area, sah, record).run(box, centroids, observer);
+        }
+    });
     return bvh;
 }
 

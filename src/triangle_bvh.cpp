@@ -10,31 +10,38 @@
 
 namespace bvhlab {
 
-TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads) {
+TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
+                         BuildObserver* observer, std::span<const std::uint32_t> subset) {
     mesh.validate();
-    const std::size_t m = mesh.faces.size();
+    for (std::size_t i = 0; i < subset.size(); ++i)
+        if (subset[i] >= mesh.faces.size())
+            throw std::invalid_argument("triangle subset entry " + std::to_string(i) + " is " +
+                                        std::to_string(subset[i]) + ", out of range for " +
+                                        std::to_string(mesh.faces.size()) + " faces");
+    const std::size_t m = subset.empty() ? mesh.faces.size() : subset.size();
+    auto face_of = [&](std::size_t i) { return subset.empty() ? std::uint32_t(i) : subset[i]; };
     std::vector<Aabb> boxes(m);
-    std::vector<std::uint32_t> faces;  // kept faces, when some are degenerate
+    std::vector<std::uint32_t> faces;  // the face of each box, unless it is the identity
     std::vector<char> degenerate(m);
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 4096), [&](const auto& r) {
-            for (std::size_t f = r.begin(); f < r.end(); ++f) {
-                const Triangle tri = mesh.triangle(f);
-                degenerate[f] = tri.degenerate();
-                boxes[f] = tri.bounds();
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                const Triangle tri = mesh.triangle(face_of(i));
+                degenerate[i] = tri.degenerate();
+                boxes[i] = tri.bounds();
             }
         });
     });
-    if (std::find(degenerate.begin(), degenerate.end(), 1) != degenerate.end()) {
+    if (!subset.empty() || std::find(degenerate.begin(), degenerate.end(), 1) != degenerate.end()) {
         std::size_t kept = 0;
-        for (std::size_t f = 0; f < m; ++f) {
-            if (degenerate[f]) continue;
-            faces.push_back(std::uint32_t(f));
-            boxes[kept++] = boxes[f];
+        for (std::size_t i = 0; i < m; ++i) {
+            if (degenerate[i]) continue;
+            faces.push_back(face_of(i));
+            boxes[kept++] = boxes[i];
         }
         boxes.resize(kept);
     }
-    bvh_ = build_sah(boxes, params, threads);
+    bvh_ = build(boxes, params, area, threads, observer);
     tris_.resize(bvh_.prim_ids.size());
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, tris_.size(), 4096), [&](const auto& r) {

@@ -65,6 +65,9 @@ public:
     [[nodiscard]] double half_height() const { return half_h_; }
 
     [[nodiscard]] bool contains(const Vec3& p) const;
+    // How much two boxes' projections overlap: |pi(a) n pi(b)| / |pi(a) u pi(b)| in the window
+    // plane (0 when both are empty), with `culled` after clipping both to the window.
+    [[nodiscard]] double overlap(const Aabb& a, const Aabb& b, bool culled) const;
     // Separating-axis test: does the triangle meet the closed volume? Touching counts.
     [[nodiscard]] bool meets(const Triangle& tri) const;
     // Does the box lie inside the volume / miss it? (Both false: it straddles the boundary

@@ -1,43 +1,89 @@
-// Top-down binned SAH construction over primitive boxes. The builder knows boxes, not
-// triangles, so it serves any primitive.
+// Top-down binned construction over primitive boxes (DESIGN.md section 3). The builder knows
+// boxes, not triangles, so it serves any primitive; what varies is plugged in: the cost (SAH,
+// or PAH under an influence area), the choice of split orientation (every axis, LSPH or SPFH),
+// the fallback, and the stop criteria. Parameter names are the paper's.
 #pragma once
 
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <span>
 #include <stdexcept>
 #include <string>
 
+#include "bvhlab/area.h"
 #include "bvhlab/bvh.h"
 #include "bvhlab/geometry.h"
 
 namespace bvhlab {
 
+enum class Heuristic {
+    sah,  // P(box) = SA(box) / SA(root)
+    pah,  // P(box) = the influence area's exact hit probability
+};
+
+enum class Orientation {
+    all,      // every axis; the cheapest split wins
+    longest,  // LSPH: axes by length, longest first
+    facing,   // SPFH: axes by how parallel their planes are to the area's rays
+};
+
+// How a node was made.
+enum class SplitStrategy : std::uint8_t {
+    leaf,       // not split
+    heuristic,  // the cost under the chosen heuristic and orientations
+    fallback,   // SAH on the longest axis (past max_non_fallback_levels, or no acceptable orientation)
+    median,     // object median: the centroids cannot be binned apart
+};
+
 struct BuildParams {
-    int bins = 32;              // candidate split planes per axis are bins - 1
-    int min_leaf_size = 1;      // a node with at most this many primitives is always a leaf
-    int max_leaf_size = 8;      // a node with more primitives is always split
-    bool always_split = false;  // split down to max_leaf_size, never weighing a split against a leaf
+    Heuristic heuristic = Heuristic::sah;
+    Orientation orientation = Orientation::all;
+    int bins = 32;                    // candidate split planes per axis are bins - 1
+    int max_triangles_per_leaf = 2;   // a node with at most this many primitives is a leaf
+    int max_leaf_size = 8;            // a node with more primitives is always split
+    bool always_split = false;        // never weigh a split against a leaf (the paper's builder)
+    float max_leaf_cost = 0;          // a node is a leaf when C_tri n P <= this (0: off)
+    float max_leaf_area = 0;          // ... when its surface area <= this (0: off)
+    float max_leaf_hit_probability = 0;  // ... when its P <= this (0: off)
+    int max_levels = 100;             // nodes at this depth are leaves (root: depth 0)
+    int max_non_fallback_levels = 100;   // from this depth on, only fallback splits
+    float split_plane_quality_threshold = 0.4f;
+    float acceptable_children_father_hit_probability_ratio = 1.3f;
+    float excellent_children_father_hit_probability_ratio = 0.9f;
     CostConstants costs;
     std::size_t parallel_threshold = 4096;  // nodes at least this large bin and recurse in parallel
 
     // Throws std::invalid_argument naming the offending field and value.
-    void validate() const {
-        auto fail = [](const std::string& field, const std::string& why) {
-            throw std::invalid_argument("build parameter '" + field + "' " + why);
-        };
-        if (bins < 2 || bins > 256) fail("bins", "must be in [2, 256], got " + std::to_string(bins));
-        if (min_leaf_size < 1) fail("min_leaf_size", "must be >= 1, got " + std::to_string(min_leaf_size));
-        if (max_leaf_size < min_leaf_size)
-            fail("max_leaf_size", "must be >= min_leaf_size (" + std::to_string(min_leaf_size) + "), got " +
-                                      std::to_string(max_leaf_size));
-        if (!(costs.c_box >= 0.0f) || !(costs.c_tri > 0.0f) || std::isinf(costs.c_box) || std::isinf(costs.c_tri))
-            fail("c_box/c_tri", "must be finite, c_box >= 0 and c_tri > 0");
-    }
+    void validate() const;
 };
 
-// Builds the tree over `boxes`; primitives go left or right by the centre of their box. The
-// result is the same for every thread count; `threads` <= 0 means all cores.
-[[nodiscard]] Bvh build_sah(std::span<const Aabb> boxes, const BuildParams& params = {}, int threads = 0);
+// What an observer learns of each node (in depth-first order, after the build).
+struct NodeInfo {
+    std::uint32_t index = 0;  // into Bvh::nodes
+    int depth = 0;
+    Aabb bounds;
+    std::uint32_t count = 0;  // primitives below
+    bool leaf = false;
+    SplitStrategy strategy = SplitStrategy::leaf;
+    int orientations_tried = 0;
+    int axis = -1, bin = -1;
+    double split_cost = 0;  // C_tri (P_L n_L + P_R n_R) of the chosen split, under the heuristic
+    double p_father = 0, p_left = 0, p_right = 0;  // under the heuristic
+    double seconds = 0;     // time spent on this node (with BVHLAB_NODE_TIMINGS, else 0)
+};
+
+class BuildObserver {
+public:
+    virtual ~BuildObserver() = default;
+    virtual void on_node(const NodeInfo&) {}
+    virtual void on_finish(const Bvh&) {}
+};
+
+// Builds the tree over `boxes`; primitives go left or right by the centre of their box. PAH
+// and SPFH need the influence area. The result is the same for every thread count;
+// `threads` <= 0 means all cores.
+[[nodiscard]] Bvh build(std::span<const Aabb> boxes, const BuildParams& params = {},
+                        const InfluenceArea* area = nullptr, int threads = 0, BuildObserver* observer = nullptr);
 
 }  // namespace bvhlab

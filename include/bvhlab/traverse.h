@@ -17,7 +17,7 @@ enum class Mode {
     all,      // every hit: never stops, never shrinks (the cost model's traversal)
 };
 
-// Deep enough for any tree build_sah makes (at most 96 levels).
+// Deeper than any tree `build` makes (BuildParams::max_levels is at most this less 8).
 inline constexpr int kTraversalStackSize = 128;
 
 // Walks the nodes whose boxes the segment [ray.tmin, tmax] meets. `leaf(node, tmax)` handles

@@ -15,8 +15,11 @@ namespace bvhlab {
 
 class TriangleBvh {
 public:
-    // Validates the mesh (see Mesh::validate) and builds over its non-degenerate triangles.
-    explicit TriangleBvh(const Mesh& mesh, const BuildParams& params = {}, int threads = 0);
+    // Validates the mesh (see Mesh::validate) and builds over its non-degenerate triangles, or
+    // over those of `subset` (face indices) when it is not empty. PAH and SPFH need `area`.
+    explicit TriangleBvh(const Mesh& mesh, const BuildParams& params = {}, int threads = 0,
+                         const InfluenceArea* area = nullptr, BuildObserver* observer = nullptr,
+                         std::span<const std::uint32_t> subset = {});
 
     [[nodiscard]] const Bvh& bvh() const { return bvh_; }
     [[nodiscard]] std::size_t triangle_count() const { return tris_.size(); }

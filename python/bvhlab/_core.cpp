@@ -64,6 +64,12 @@ Aabb box_of(const In<float, 3>& lo, const In<float, 3>& hi) {
 
 Vec3 vec(const std::array<float, 3>& a) { return {a[0], a[1], a[2]}; }
 
+// Keeps what the builder reports of each node, for Python's DataFrame.
+struct Construction final : BuildObserver {
+    std::vector<NodeInfo> nodes;
+    void on_node(const NodeInfo& n) override { nodes.push_back(n); }
+};
+
 }  // namespace
 
 namespace {
@@ -132,6 +138,19 @@ void bind_areas(nb::module_& m) {
                          const Frame& f = a.frame();
                          return as_rows(std::array<DVec3, 4>{f.origin, f.right, f.up, f.forward});
                      })
+        .def(
+            "overlap",
+            [](const InfluenceArea& a, const In<float, -1, 3>& lo_a, const In<float, -1, 3>& hi_a,
+               const In<float, -1, 3>& lo_b, const In<float, -1, 3>& hi_b, bool culled, Out<double, -1> out) {
+                const auto* la = reinterpret_cast<const Vec3*>(lo_a.data());
+                const auto* ha = reinterpret_cast<const Vec3*>(hi_a.data());
+                const auto* lb = reinterpret_cast<const Vec3*>(lo_b.data());
+                const auto* hb = reinterpret_cast<const Vec3*>(hi_b.data());
+                nb::gil_scoped_release release;
+                for (std::size_t i = 0; i < lo_a.shape(0); ++i)
+                    out.data()[i] = a.overlap({la[i], ha[i]}, {lb[i], hb[i]}, culled);
+            },
+            "lo_a"_a, "hi_a"_a, "lo_b"_a, "hi_b"_a, "culled"_a, "out"_a)
         .def_prop_ro("half_width", &InfluenceArea::half_width)
         .def_prop_ro("half_height", &InfluenceArea::half_height);
 
@@ -166,12 +185,30 @@ NB_MODULE(_core, m) {
     m.doc() = "bvhlab C++ core";
     bind_areas(m);
 
+    nb::enum_<Heuristic>(m, "Heuristic").value("sah", Heuristic::sah).value("pah", Heuristic::pah);
+    nb::enum_<Orientation>(m, "Orientation")
+        .value("all", Orientation::all)
+        .value("longest", Orientation::longest)
+        .value("facing", Orientation::facing);
+
     nb::class_<BuildParams>(m, "BuildParams")
         .def(nb::init<>())
+        .def_rw("heuristic", &BuildParams::heuristic)
+        .def_rw("orientation", &BuildParams::orientation)
         .def_rw("bins", &BuildParams::bins)
-        .def_rw("min_leaf_size", &BuildParams::min_leaf_size)
+        .def_rw("max_triangles_per_leaf", &BuildParams::max_triangles_per_leaf)
         .def_rw("max_leaf_size", &BuildParams::max_leaf_size)
         .def_rw("always_split", &BuildParams::always_split)
+        .def_rw("max_leaf_cost", &BuildParams::max_leaf_cost)
+        .def_rw("max_leaf_area", &BuildParams::max_leaf_area)
+        .def_rw("max_leaf_hit_probability", &BuildParams::max_leaf_hit_probability)
+        .def_rw("max_levels", &BuildParams::max_levels)
+        .def_rw("max_non_fallback_levels", &BuildParams::max_non_fallback_levels)
+        .def_rw("split_plane_quality_threshold", &BuildParams::split_plane_quality_threshold)
+        .def_rw("acceptable_children_father_hit_probability_ratio",
+                &BuildParams::acceptable_children_father_hit_probability_ratio)
+        .def_rw("excellent_children_father_hit_probability_ratio",
+                &BuildParams::excellent_children_father_hit_probability_ratio)
         .def_rw("parallel_threshold", &BuildParams::parallel_threshold)
         .def_prop_rw(
             "c_box", [](const BuildParams& p) { return p.costs.c_box; },
@@ -181,16 +218,44 @@ NB_MODULE(_core, m) {
             [](BuildParams& p, float v) { p.costs.c_tri = v; })
         .def("validate", &BuildParams::validate);
 
+    nb::class_<Construction>(m, "Construction")
+        .def(nb::init<>())
+        .def_prop_ro("size", [](const Construction& c) { return c.nodes.size(); })
+        .def(
+            "copy",
+            [](const Construction& c, Out<double, -1, 20> out) {
+                if (out.shape(0) != c.nodes.size()) throw std::invalid_argument("copy: wrong size");
+                for (std::size_t i = 0; i < c.nodes.size(); ++i) {
+                    const NodeInfo& n = c.nodes[i];
+                    const double row[20] = {double(n.index), double(n.depth), double(n.leaf), double(n.count),
+                                            n.bounds.lo.x, n.bounds.lo.y, n.bounds.lo.z, n.bounds.hi.x, n.bounds.hi.y,
+                                            n.bounds.hi.z, double(n.strategy), double(n.orientations_tried),
+                                            double(n.axis), double(n.bin), n.split_cost, n.p_father, n.p_left,
+                                            n.p_right, n.seconds, 0.0};
+                    std::copy(row, row + 20, out.data() + 20 * i);
+                }
+            },
+            "out"_a);
+
     nb::class_<TriangleBvh>(m, "TriangleBvh")
         .def(
             "__init__",
             [](TriangleBvh* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
-               const BuildParams& params, int threads) {
+               const BuildParams& params, int threads, const InfluenceArea* area, Construction* record,
+               std::optional<In<std::uint32_t, -1>> subset) {
                 const Mesh mesh = as_mesh(vertices, faces);
+                std::span<const std::uint32_t> faces_subset;
+                if (subset) faces_subset = {subset->data(), subset->shape(0)};
                 nb::gil_scoped_release release;
-                new (self) TriangleBvh(mesh, params, threads);
+                new (self) TriangleBvh(mesh, params, threads, area, record, faces_subset);
             },
-            "vertices"_a, "faces"_a, "params"_a, "threads"_a = 0)
+            "vertices"_a, "faces"_a, "params"_a, "threads"_a, "area"_a.none(), "record"_a.none(), "subset"_a.none())
+        .def(
+            "pah_cost",
+            [](const TriangleBvh& b, const InfluenceArea& area, float c_box, float c_tri) {
+                return b.bvh().predicted_cost({c_box, c_tri}, [&](const Aabb& box) { return area.probability(box); });
+            },
+            "area"_a, "c_box"_a, "c_tri"_a)
         .def_prop_ro("node_count", [](const TriangleBvh& b) { return b.bvh().node_count(); })
         .def_prop_ro("leaf_count", [](const TriangleBvh& b) { return b.bvh().leaf_count(); })
         .def_prop_ro("depth", [](const TriangleBvh& b) { return b.bvh().depth(); })

@@ -12,8 +12,22 @@ from .mesh import Mesh, MeshError
 from .rays import check_rays
 
 MODES = ("closest", "any", "all")
-HEURISTICS = ("sah",)
-BUILD_PARAMETERS = ("bins", "min_leaf_size", "max_leaf_size", "always_split", "c_box", "c_tri", "parallel_threshold")
+HEURISTICS = ("sah", "pah")
+ORIENTATIONS = ("all", "longest", "facing")
+BUILD_PARAMETERS = (
+    "bins", "max_triangles_per_leaf", "max_leaf_size", "always_split", "max_leaf_cost", "max_leaf_area",
+    "max_leaf_hit_probability", "max_levels", "max_non_fallback_levels", "split_plane_quality_threshold",
+    "acceptable_children_father_hit_probability_ratio", "excellent_children_father_hit_probability_ratio",
+    "c_box", "c_tri", "parallel_threshold",
+)
+# The paper's values, for builds that reproduce it (bvhlab's defaults differ only in `bins`).
+PAPER_PARAMETERS = dict(
+    max_triangles_per_leaf=2, max_levels=100, bins=40, max_non_fallback_levels=100,
+    split_plane_quality_threshold=0.4, acceptable_children_father_hit_probability_ratio=1.3,
+    excellent_children_father_hit_probability_ratio=0.9, max_leaf_cost=0.0, max_leaf_area=0.0,
+    max_leaf_hit_probability=0.0,
+)
+STRATEGIES = ("leaf", "heuristic", "fallback", "median")
 NODE_DTYPE = np.dtype(
     [("lo", np.float32, 3), ("first", np.uint32), ("hi", np.float32, 3), ("count", np.uint32)]
 )
@@ -68,11 +82,14 @@ class Hits:
 class Bvh:
     """A BVH over a mesh's triangles; made by `build_bvh`."""
 
-    def __init__(self, core: _core.TriangleBvh, params: _core.BuildParams, mesh: Mesh, build_seconds: float):
+    def __init__(self, core: _core.TriangleBvh, params: _core.BuildParams, mesh: Mesh, build_seconds: float,
+                 heuristic: str = "sah", orientation: str = "all", area=None, record=None):
         self._core = core
         self._params = params
+        self._record = record
         self.mesh = mesh
         self.build_seconds = build_seconds
+        self.heuristic, self.orientation, self.area = heuristic, orientation, area
 
     @property
     def node_count(self) -> int:
@@ -103,9 +120,33 @@ class Bvh:
     def c_tri(self) -> float:
         return self._params.c_tri
 
-    def cost(self) -> float:
-        """SAH estimate of the cost of a ray that never stops early, the root's box test counted."""
-        return self._core.sah_cost(self._params.c_box, self._params.c_tri)
+    def cost(self, area=None) -> float:
+        """Predicted cost of a ray that never stops early, the root's box test counted:
+        C_box P(root) + sum of 2 C_box P(n) over interior nodes + sum of C_tri |leaf| P(leaf).
+        With P = SA(n) / SA(root) (no area) it is the SAH estimate; with an influence area, P is
+        the area's exact hit probability and the estimate is PAH's: the expected all-hits cost of
+        the area's own rays."""
+        if area is None:
+            return self._core.sah_cost(self._params.c_box, self._params.c_tri)
+        return self._core.pah_cost(area._core, self._params.c_box, self._params.c_tri)
+
+    def construction(self):
+        """Per-node records of the build, depth-first, as a pandas DataFrame: index (into
+        nodes()), depth, leaf, count, lo_x .. hi_z, strategy (leaf, heuristic, fallback,
+        median), orientations_tried, axis, bin, split_cost, p_father (the node's P under the
+        build's heuristic), p_left, p_right, seconds (with BVHLAB_NODE_TIMINGS, else 0)."""
+        import pandas as pd
+
+        raw = np.empty((self._record.size, 20))
+        self._record.copy(raw)
+        cols = ["index", "depth", "leaf", "count", "lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "strategy",
+                "orientations_tried", "axis", "bin", "split_cost", "p_father", "p_left", "p_right", "seconds"]
+        df = pd.DataFrame(raw[:, :19], columns=cols)
+        for c in ("index", "depth", "count", "orientations_tried", "axis", "bin"):
+            df[c] = df[c].astype(np.int64)
+        df["leaf"] = df["leaf"].astype(bool)
+        df["strategy"] = pd.Categorical.from_codes(df["strategy"].astype(int), categories=list(STRATEGIES))
+        return df
 
     def nodes(self) -> np.ndarray:
         """The node array (structured: lo, first, hi, count); index 1 is padding."""
@@ -146,21 +187,51 @@ class Bvh:
         return hits
 
 
-def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, **params) -> Bvh:
-    """Builds a BVH over `mesh`.
+def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *, orientation: str | None = None,
+              area=None, triangles=None, **params) -> Bvh:
+    """Builds a BVH over `mesh`, or over the faces listed in `triangles`.
 
-    Parameters (all optional): `bins` (32), `min_leaf_size` (1), `max_leaf_size` (8),
-    `always_split` (False: a node becomes a leaf when that is cheaper than its best split),
-    `c_box` (1.0), `c_tri` (1.2), `parallel_threshold` (4096). `threads=None` uses all cores;
-    the tree is the same for every thread count.
+    `heuristic`: "sah" (surface area) or "pah" (projected area under `area`, an influence
+    area). `orientation`: "all" (every axis, the cheapest split wins; the default for SAH),
+    "longest" (LSPH) or "facing" (SPFH, needs `area`; the default for PAH).
+
+    Parameters, with bvhlab's defaults (the paper's names; `PAPER_PARAMETERS` has the paper's
+    values): `bins` 32, `max_triangles_per_leaf` 2 (a node with at most this many triangles is
+    a leaf), `max_leaf_size` 8 (a node with more is always split), `always_split` False (when
+    True, never weigh a split against a leaf, as the paper's builder did), `max_leaf_cost`,
+    `max_leaf_area`, `max_leaf_hit_probability` 0 (off), `max_levels` 100,
+    `max_non_fallback_levels` 100, `split_plane_quality_threshold` 0.4,
+    `acceptable_children_father_hit_probability_ratio` 1.3,
+    `excellent_children_father_hit_probability_ratio` 0.9, `c_box` 1.0, `c_tri` 1.2,
+    `parallel_threshold` 4096. `threads=None` uses all cores; the tree is the same for every
+    thread count.
 
     >>> bvh = build_bvh(load_mesh(scene_path("bunny")))  # doctest: +SKIP
+    >>> local = build_bvh(mesh, heuristic="pah", orientation="facing", area=area,
+    ...                   triangles=area.select_triangles(mesh))  # doctest: +SKIP
     """
     if not isinstance(mesh, Mesh):
         raise TypeError(f"mesh must be a bvhlab.Mesh (see bvhlab.load_mesh), got {type(mesh).__name__}")
     if heuristic not in HEURISTICS:
         raise ValueError(f"unknown heuristic '{heuristic}' (available: {', '.join(HEURISTICS)})")
+    orientation = orientation or ("facing" if heuristic == "pah" else "all")
+    if orientation not in ORIENTATIONS:
+        raise ValueError(f"unknown orientation '{orientation}' (available: {', '.join(ORIENTATIONS)})")
+    if (heuristic == "pah" or orientation == "facing") and area is None:
+        raise ValueError(f"heuristic '{heuristic}' with orientation '{orientation}' needs an influence area (area=...)")
+    if area is not None and not hasattr(area, "_core"):
+        raise TypeError(f"area must be a bvhlab.PlaneArea or PointArea, got {type(area).__name__}")
+    subset = None
+    if triangles is not None:
+        subset = np.asarray(triangles)
+        if subset.ndim != 1 or (subset.size and not np.issubdtype(subset.dtype, np.integer)):
+            raise ValueError("triangles must be a 1-d array of face indices")
+        if subset.size and (subset.min() < 0 or subset.max() >= mesh.triangle_count):
+            raise ValueError(f"triangles: face index out of range for {mesh.triangle_count} faces")
+        subset = np.ascontiguousarray(subset, dtype=np.uint32)
     core_params = _core.BuildParams()
+    core_params.heuristic = getattr(_core.Heuristic, heuristic)
+    core_params.orientation = getattr(_core.Orientation, orientation)
     for key, value in params.items():
         if key not in BUILD_PARAMETERS:
             raise TypeError(f"unknown build parameter '{key}' (known: {', '.join(BUILD_PARAMETERS)})")
@@ -169,12 +240,16 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, **
         except TypeError as e:
             raise TypeError(f"build parameter '{key}' has the wrong type: {value!r}") from e
     nthreads = _threads(threads)
+    record = _core.Construction()
     start = time.perf_counter()
     try:
-        core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads)
+        core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads,
+                                 area._core if area is not None else None, record, subset)
     except ValueError as e:
-        raise MeshError(f"{mesh.name}: {e}") if "parameter" not in str(e) else ValueError(str(e)) from e
-    return Bvh(core, core_params, mesh, time.perf_counter() - start)
+        if "parameter" in str(e):
+            raise ValueError(str(e)) from e
+        raise MeshError(f"{mesh.name}: {e}") from e
+    return Bvh(core, core_params, mesh, time.perf_counter() - start, heuristic, orientation, area, record)
 
 
 def brute_force_intersect(mesh: Mesh, rays: np.ndarray, mode: str = "closest") -> tuple[Hits, np.ndarray]:

@@ -57,9 +57,10 @@ TEST(Build, InvariantsOnRandomSoups) {
         const Boxes in = boxes_of(soup);
         BuildParams params;
         params.bins = 4 + int(seed % 13);
+        params.max_triangles_per_leaf = 1;
         params.max_leaf_size = 1 + int(seed % 6);
         params.always_split = seed % 2 == 0;
-        const Bvh bvh = build_sah(in.boxes, params, 1);
+        const Bvh bvh = build(in.boxes, params, nullptr, 1);
         check_invariants(bvh, in, params);
         EXPECT_GT(bvh.sah_cost(), 0.0);
         EXPECT_LE(bvh.depth(), kTraversalStackSize);
@@ -71,9 +72,9 @@ TEST(Build, SameTreeForAnyThreadCount) {
     const Boxes in = boxes_of(soup);
     BuildParams params;
     params.parallel_threshold = 1024;  // make both thread counts take the parallel paths
-    const Bvh one = build_sah(in.boxes, params, 1);
-    const Bvh two = build_sah(in.boxes, params, 2);
-    const Bvh all = build_sah(in.boxes, params, 0);
+    const Bvh one = build(in.boxes, params, nullptr, 1);
+    const Bvh two = build(in.boxes, params, nullptr, 2);
+    const Bvh all = build(in.boxes, params, nullptr, 0);
     check_invariants(two, in, params);
     EXPECT_TRUE(same_tree(one, two));
     EXPECT_TRUE(same_tree(one, all));
@@ -83,7 +84,7 @@ TEST(Build, IdenticalCentroidsFallBackToMedianSplits) {
     std::vector<Aabb> boxes(1000, Aabb{{0, 0, 0}, {1, 1, 1}});
     BuildParams params;
     params.max_leaf_size = 4;
-    const Bvh bvh = build_sah(boxes, params, 1);
+    const Bvh bvh = build(boxes, params, nullptr, 1);
     bvh.for_each_node([&](std::uint32_t i, int) {
         if (bvh.nodes[i].is_leaf()) { EXPECT_LE(bvh.nodes[i].count, 4u); }
     });
@@ -94,9 +95,9 @@ TEST(Build, AlwaysSplitSplitsDownToLeafSize) {
     const auto soup = test::random_soup(3, 500);
     const Boxes in = boxes_of(soup);
     BuildParams params;
-    params.max_leaf_size = 2;
+    params.max_triangles_per_leaf = 2;
     params.always_split = true;
-    const Bvh bvh = build_sah(in.boxes, params, 1);
+    const Bvh bvh = build(in.boxes, params, nullptr, 1);
     bvh.for_each_node([&](std::uint32_t i, int) {
         if (bvh.nodes[i].is_leaf()) { EXPECT_LE(bvh.nodes[i].count, 2u); }
     });
@@ -107,14 +108,14 @@ TEST(Build, SahTerminationMakesCheaperTreesThanForcedSplitting) {
     const Boxes in = boxes_of(soup);
     BuildParams sah;
     BuildParams forced;
-    forced.min_leaf_size = forced.max_leaf_size = 1;
-    const double c_sah = build_sah(in.boxes, sah, 1).sah_cost();
-    const double c_forced = build_sah(in.boxes, forced, 1).sah_cost();
+    forced.max_triangles_per_leaf = forced.max_leaf_size = 1;
+    const double c_sah = build(in.boxes, sah, nullptr, 1).sah_cost();
+    const double c_forced = build(in.boxes, forced, nullptr, 1).sah_cost();
     EXPECT_LE(c_sah, c_forced * 1.0001);
 }
 
 TEST(Build, EmptyInputGivesEmptyTree) {
-    const Bvh bvh = build_sah({}, {}, 1);
+    const Bvh bvh = build({}, {}, nullptr, 1);
     EXPECT_TRUE(bvh.empty());
     EXPECT_EQ(bvh.node_count(), 0u);
 }

@@ -24,6 +24,7 @@ TEST_P(TraverseRandom, EveryModeAgreesWithBruteForce) {
     const auto soup = test::random_soup(seed, 50 + 300 * int(seed), seed % 2 ? 1.0f : 3.0f);
     const auto rays = test::random_rays(seed + 100, 2000);
     BuildParams params;
+    params.max_triangles_per_leaf = 1;
     params.max_leaf_size = 1 + int(seed % 8);
     const TriangleBvh bvh(soup.mesh(), params, 1);
     std::vector<Hit> closest(rays.size()), any(rays.size()), all(rays.size());

@@ -17,7 +17,7 @@ def walk(nodes):
     return out
 
 
-@pytest.mark.parametrize("params", [{}, {"max_leaf_size": 2, "always_split": True}, {"bins": 4, "max_leaf_size": 16}])
+@pytest.mark.parametrize("params", [{}, {"max_triangles_per_leaf": 2, "always_split": True}, {"bins": 4, "max_leaf_size": 16}])
 def test_invariants(bunny, params):
     bvh = bvhlab.build_bvh(bunny, **params)
     nodes, prims = bvh.nodes(), bvh.prim_ids()
@@ -52,7 +52,7 @@ def test_counts_and_cost(suzanne):
     bvh = bvhlab.build_bvh(suzanne)
     assert bvh.node_count == 2 * bvh.leaf_count - 1
     assert bvh.cost() > 0
-    forced = bvhlab.build_bvh(suzanne, min_leaf_size=1, max_leaf_size=1)
+    forced = bvhlab.build_bvh(suzanne, max_triangles_per_leaf=1, max_leaf_size=1)
     assert bvh.cost() <= forced.cost() * 1.0001
     assert bvhlab.build_bvh(suzanne, c_box=1.0, c_tri=1.0).cost() != bvh.cost()
 

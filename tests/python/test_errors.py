@@ -91,8 +91,8 @@ def test_build_arguments_are_checked(suzanne):
         bvhlab.build_bvh(suzanne, leaf_size=4)
     with pytest.raises(ValueError, match="'bins' must be in"):
         bvhlab.build_bvh(suzanne, bins=1)
-    with pytest.raises(ValueError, match="'max_leaf_size' must be >= min_leaf_size"):
-        bvhlab.build_bvh(suzanne, min_leaf_size=4, max_leaf_size=2)
+    with pytest.raises(ValueError, match=r"'max_leaf_size' must be in \[4, "):
+        bvhlab.build_bvh(suzanne, max_triangles_per_leaf=4, max_leaf_size=2)
     with pytest.raises(TypeError, match="'bins' has the wrong type"):
         bvhlab.build_bvh(suzanne, bins="many")
     with pytest.raises(TypeError, match="bvhlab.Mesh"):

@@ -50,7 +50,7 @@ def ray_batches(draw, mesh):
 def test_every_mode_matches_brute_force(data, max_leaf, bins):
     mesh = data.draw(soups())
     rays = data.draw(ray_batches(mesh))
-    bvh = bvhlab.build_bvh(mesh, max_leaf_size=max_leaf, bins=bins)
+    bvh = bvhlab.build_bvh(mesh, max_triangles_per_leaf=1, max_leaf_size=max_leaf, bins=bins)
     want, want_count = bvhlab.brute_force_intersect(mesh, rays, mode="all")
     closest = bvh.intersect(rays, mode="closest")
     np.testing.assert_array_equal(closest.t, want.t)
