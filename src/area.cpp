@@ -229,11 +229,19 @@ double PlaneArea::measure(const Polygon& poly) const {
 }
 
 double PlaneArea::probability(const Aabb& box) const {
-    if (box_outside(box)) return 0;
-    if (box_inside(box)) {
-        // The silhouette of a box seen along unit d: |dx| ey ez + |dy| ex ez + |dz| ex ey.
-        const DVec3 e = d3(box.hi) - d3(box.lo), d = abs(frame_.forward);
-        return (d.x * e.y * e.z + d.y * e.x * e.z + d.z * e.x * e.y) / (4 * half_w_ * half_h_);
+    // The box's extent along each axis of the OBB decides the common cases cheaply.
+    const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5 - frame_.origin, e = (d3(box.hi) - d3(box.lo)) * 0.5;
+    const double x = dot(c, frame_.right), rx = dot(abs(frame_.right), e);
+    const double y = dot(c, frame_.up), ry = dot(abs(frame_.up), e);
+    const double z = dot(c, frame_.forward), rz = dot(abs(frame_.forward), e);
+    if (x - rx > half_w_ || x + rx < -half_w_ || y - ry > half_h_ || y + ry < -half_h_ || z - rz > depth_ ||
+        z + rz < 0)
+        return 0;
+    if (x + rx <= half_w_ && x - rx >= -half_w_ && y + ry <= half_h_ && y - ry >= -half_h_ && z + rz <= depth_ &&
+        z - rz >= 0) {
+        // Inside: the silhouette of a box seen along unit d is |dx| ey ez + |dy| ex ez + |dz| ex ey.
+        const DVec3 d = abs(frame_.forward);
+        return 4 * (d.x * e.y * e.z + d.y * e.x * e.z + d.z * e.x * e.y) / (4 * half_w_ * half_h_);
     }
     return measure(projected_polygon(box, true));
 }
