@@ -176,12 +176,13 @@ bool InfluenceArea::meets(const Triangle& tri) const {
     return true;
 }
 
-std::vector<DVec3> InfluenceArea::clipped_local_points(const Aabb& box, double z_lo, double z_hi) const {
+Polygon InfluenceArea::clipped_projection(const Aabb& box, double z_lo, double z_hi, bool perspective) const {
     std::array<DVec3, 8> c;
     for (int i = 0; i < 8; ++i) c[i] = frame_.local(box_corner(box, i));
-    std::vector<DVec3> out;
+    Polygon out;
+    auto add = [&](const DVec3& p) { out.push_back(perspective ? Point2{p.x / p.z, p.y / p.z} : Point2{p.x, p.y}); };
     for (const DVec3& p : c)
-        if (p.z >= z_lo && p.z <= z_hi) out.push_back(p);
+        if (p.z >= z_lo && p.z <= z_hi) add(p);
     for (int i = 0; i < 8; ++i)
         for (int k = 0; k < 3; ++k) {
             const int j = i | (1 << k);
@@ -189,8 +190,9 @@ std::vector<DVec3> InfluenceArea::clipped_local_points(const Aabb& box, double z
             for (const double z : {z_lo, z_hi}) {
                 const double a = c[i].z - z, b = c[j].z - z;
                 if ((a < 0 && b > 0) || (a > 0 && b < 0)) {
-                    const double s = a / (a - b);
-                    out.push_back(c[i] + (c[j] - c[i]) * s);
+                    DVec3 p = c[i] + (c[j] - c[i]) * (a / (a - b));
+                    p.z = z;  // exactly on the plane, so the perspective division is safe
+                    add(p);
                 }
             }
         }
@@ -218,9 +220,7 @@ PlaneArea::PlaneArea(Vec3 center, Vec3 direction, float width, float height, flo
 }
 
 Polygon PlaneArea::projected_polygon(const Aabb& box, bool culled) const {
-    std::vector<Point2> pts;
-    for (const DVec3& p : clipped_local_points(box, 0, depth_)) pts.push_back({p.x, p.y});
-    Polygon hull = convex_hull(std::move(pts));
+    const Polygon hull = convex_hull(clipped_projection(box, 0, depth_, false));
     return culled ? clip_rect(hull, -half_w_, -half_h_, half_w_, half_h_) : hull;
 }
 
@@ -292,9 +292,7 @@ Vec3 PointArea::direction_at(const Vec3& p) const {
 }
 
 Polygon PointArea::projected_polygon(const Aabb& box, bool culled) const {
-    std::vector<Point2> pts;
-    for (const DVec3& p : clipped_local_points(box, near_, far_)) pts.push_back({p.x / p.z, p.y / p.z});
-    Polygon hull = convex_hull(std::move(pts));
+    const Polygon hull = convex_hull(clipped_projection(box, near_, far_, true));
     return culled ? clip_rect(hull, -half_w_, -half_h_, half_w_, half_h_) : hull;
 }
 

@@ -29,12 +29,14 @@ Polygon clip_half_plane(const Polygon& poly, F&& f) {
 
 }  // namespace
 
-Polygon convex_hull(std::vector<Point2> p) {
+Polygon convex_hull(Polygon p) {
     std::sort(p.begin(), p.end(), [](const Point2& a, const Point2& b) { return a.x < b.x || (a.x == b.x && a.y < b.y); });
-    p.erase(std::unique(p.begin(), p.end(), [](const Point2& a, const Point2& b) { return a.x == b.x && a.y == b.y; }),
-            p.end());
+    p.resize(std::size_t(
+        std::unique(p.begin(), p.end(), [](const Point2& a, const Point2& b) { return a.x == b.x && a.y == b.y; }) -
+        p.begin()));
     if (p.size() < 3) return p;
-    Polygon hull(2 * p.size());
+    Polygon hull;
+    for (std::size_t i = 0; i < 2 * p.size() && i < Polygon::kCapacity; ++i) hull.push_back({0, 0});
     std::size_t k = 0;
     for (std::size_t i = 0; i < p.size(); ++i) {  // lower hull
         while (k >= 2 && cross(hull[k - 2], hull[k - 1], p[i]) <= 0) --k;

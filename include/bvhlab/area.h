@@ -79,9 +79,9 @@ protected:
     // Fills corners, planes, bounds and edge directions from the frame and the extents.
     void finish_volume(std::array<DVec3, 8> corners, std::array<HalfSpace, 6> planes,
                        std::array<DVec3, 6> edge_directions, int edge_direction_count);
-    // Box corners in local coordinates, clipped to lo <= z <= hi: the vertices of the clipped
-    // polytope (corners kept, edges cut), in local coordinates.
-    [[nodiscard]] std::vector<DVec3> clipped_local_points(const Aabb& box, double z_lo, double z_hi) const;
+    // The vertices of the box clipped to z_lo <= z <= z_hi in local coordinates (corners kept,
+    // edges cut), projected to the window: (x, y), or (x / z, y / z) when `perspective`.
+    [[nodiscard]] Polygon clipped_projection(const Aabb& box, double z_lo, double z_hi, bool perspective) const;
 
     Frame frame_;
     double half_w_ = 0, half_h_ = 0;
