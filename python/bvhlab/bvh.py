@@ -148,6 +148,14 @@ class Bvh:
         df["strategy"] = pd.Categorical.from_codes(df["strategy"].astype(int), categories=list(STRATEGIES))
         return df
 
+    def summary(self, area=None, levels=(1, 2, 3, 4, 5)) -> dict:
+        """The built-in collectors (see bvhlab.construction.summarize): max level, node and leaf
+        counts, leaf-size histogram, SAH and PAH cost, fallback share, mean orientations
+        tried, sibling projected overlap per level (plain and culled), timings."""
+        from .construction import summarize
+
+        return summarize(self, area, levels)
+
     def nodes(self) -> np.ndarray:
         """The node array (structured: lo, first, hi, count); index 1 is padding."""
         out = np.zeros(self._core.node_storage, dtype=NODE_DTYPE)
