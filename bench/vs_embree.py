@@ -1,5 +1,6 @@
 """bvhlab against Embree 3 (Debian's libembree-dev): build time and single-ray closest-hit
-throughput on the same meshes and the same rays, with one thread and with all threads.
+throughput on the same meshes and the same rays, with one thread and with all threads; and
+bvhlab's PAH builds against its SAH builds of the same triangles.
 
     python bench/vs_embree.py [MESH ...] [--rays 262144] [--repeats 5]
 
@@ -7,6 +8,10 @@ With no meshes it uses the bundled Suzanne, Stanford bunny and Crytek Sponza. Pr
 of medians and the bvhlab/Embree ratios (build: lower is better; Mrays/s: higher is better),
 the number of rays whose hits differ from Embree's (hit/miss, or t beyond 1e-4 relative), and
 how many of those bvhlab answers wrongly, settled by brute force over every triangle.
+
+The second table times PAH + SPFH builds against SAH builds over the same triangles (those that
+meet a plane and a point area framing each mesh), and gives both trees' predicted cost under
+the area (the expected all-hits cost of its rays).
 """
 
 from __future__ import annotations
@@ -65,6 +70,38 @@ def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int) ->
     return result
 
 
+def framing_areas(mesh: bvhlab.Mesh) -> dict[str, bvhlab.InfluenceArea]:
+    lo, hi = mesh.bounds.astype(np.float64)
+    c, r = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
+    d = np.array([-0.48, -0.6, -0.64])
+    return {
+        "plane": bvhlab.PlaneArea(c - d * r * 1.1, d, size=(2 * r, 2 * r), depth=2.2 * r),
+        "point": bvhlab.PointArea(c - d * 2.5 * r, d, fov=(50, 50), near=0.5 * r, far=5 * r),
+    }
+
+
+def pah_table(paths: list[Path], repeats: int, console: Console) -> Table:
+    table = Table(title=f"PAH + SPFH against SAH builds of the same triangles (median of {repeats})")
+    for col in ("mesh", "area", "tris", "threads", "SAH ms", "PAH ms", "PAH/SAH", "SAH tree cost", "PAH tree cost"):
+        table.add_column(col, justify="left" if col in ("mesh", "area") else "right")
+    with console.status("PAH builds") as status:
+        for path in paths:
+            mesh = bvhlab.load_mesh(path)
+            for name, area in framing_areas(mesh).items():
+                tris = area.select_triangles(mesh)
+                for threads in (1, os.cpu_count() or 1):
+                    status.update(f"{path.name}: {name} area, {threads} thread(s)")
+                    times = {}
+                    for h in ("sah", "pah"):
+                        runs = [bvhlab.build_bvh(mesh, heuristic=h, orientation="facing" if h == "pah" else "all",
+                                                 area=area, triangles=tris, threads=threads) for _ in range(repeats)]
+                        times[h] = (float(np.median([b.build_seconds for b in runs])), runs[0])
+                    (ts, sah), (tp, pah) = times["sah"], times["pah"]
+                    table.add_row(path.name, name, str(len(tris)), str(threads), f"{ts * 1e3:.1f}", f"{tp * 1e3:.1f}",
+                                  f"{tp / ts:.2f}x", f"{sah.cost(area=area):.2f}", f"{pah.cost(area=area):.2f}")
+    return table
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("meshes", nargs="*", help="mesh files (default: bundled suzanne, bunny, sponza)")
@@ -105,6 +142,7 @@ def main() -> int:
     for line in notes:
         console.print(line, soft_wrap=True)
     console.print("build ratio: bvhlab time / Embree time (lower is better); Mrays/s ratio: bvhlab / Embree.")
+    console.print(pah_table(paths, args.repeats, console))
     return 1 if worst else 0
 
 

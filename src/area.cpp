@@ -134,19 +134,18 @@ double InfluenceArea::overlap(const Aabb& a, const Aabb& b, bool culled) const {
     return either > 0 ? both / either : 0;
 }
 
-bool InfluenceArea::box_inside(const Aabb& box) const {
-    const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5, e = (d3(box.hi) - d3(box.lo)) * 0.5;
-    return std::all_of(planes_.begin(), planes_.end(),
-                       [&](const HalfSpace& h) { return dot(h.normal, c) + dot(abs(h.normal), e) <= h.offset; });
-}
-
-bool InfluenceArea::box_outside(const Aabb& box) const {
+InfluenceArea::Placement InfluenceArea::place(const Aabb& box) const {
     if (box.lo.x > bounds_.hi.x || box.lo.y > bounds_.hi.y || box.lo.z > bounds_.hi.z || box.hi.x < bounds_.lo.x ||
         box.hi.y < bounds_.lo.y || box.hi.z < bounds_.lo.z)
-        return true;
+        return Placement::outside;
     const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5, e = (d3(box.hi) - d3(box.lo)) * 0.5;
-    return std::any_of(planes_.begin(), planes_.end(),
-                       [&](const HalfSpace& h) { return dot(h.normal, c) - dot(abs(h.normal), e) > h.offset; });
+    bool inside = true;
+    for (const HalfSpace& h : planes_) {
+        const double m = dot(h.normal, c), r = dot(abs(h.normal), e);
+        if (m - r > h.offset) return Placement::outside;
+        inside = inside && m + r <= h.offset;
+    }
+    return inside ? Placement::inside : Placement::straddling;
 }
 
 bool InfluenceArea::meets(const Triangle& tri) const {
@@ -378,9 +377,22 @@ double PointArea::measure(const Polygon& poly) const {
 
 // A box inside the frustum is seen whole: the faces that look at the eye tile its silhouette.
 double PointArea::silhouette(const Aabb& box) const {
+    // Corners in local coordinates by linearity: the low corner plus the box's edge vectors.
+    const DVec3 o = frame_.local(d3(box.lo));
+    const DVec3 e = d3(box.hi) - d3(box.lo);
+    const DVec3 ex{frame_.right.x * e.x, frame_.up.x * e.x, frame_.forward.x * e.x};
+    const DVec3 ey{frame_.right.y * e.y, frame_.up.y * e.y, frame_.forward.y * e.y};
+    const DVec3 ez{frame_.right.z * e.z, frame_.up.z * e.z, frame_.forward.z * e.z};
     std::array<DVec3, 8> c;
-    for (int i = 0; i < 8; ++i) c[i] = frame_.local(box_corner(box, i));
+    for (int i = 0; i < 8; ++i)
+        c[i] = o + (i & 1 ? ex : DVec3{}) + (i & 2 ? ey : DVec3{}) + (i & 4 ? ez : DVec3{});
     const DVec3 eye = frame_.origin;
+    std::array<Point2, 8> proj;  // the corners on the image plane
+    if (distribution_ == PointDistribution::image)
+        for (int i = 0; i < 8; ++i) {
+            const double inv_z = 1 / c[i].z;
+            proj[i] = {c[i].x * inv_z, c[i].y * inv_z};
+        }
     double total = 0;
     for (int axis = 0; axis < 3; ++axis) {
         const double e = eye[axis], lo = box.lo[axis], hi = box.hi[axis];
@@ -391,9 +403,12 @@ double PointArea::silhouette(const Aabb& box) const {
         }
         const auto q = face(axis, e > hi ? 1 : 0);
         if (distribution_ == PointDistribution::image) {
-            Polygon proj;
-            for (const int i : q) proj.push_back({c[i].x / c[i].z, c[i].y / c[i].z});
-            total += std::fabs(area(proj));
+            double twice = 0;
+            for (int k = 0; k < 4; ++k) {
+                const Point2 &a = proj[q[k]], &b = proj[q[(k + 1) % 4]];
+                twice += a.x * b.y - a.y * b.x;
+            }
+            total += 0.5 * std::fabs(twice);
         } else {
             total += triangle_solid_angle(c[q[0]], c[q[1]], c[q[2]]) + triangle_solid_angle(c[q[0]], c[q[2]], c[q[3]]);
         }
@@ -402,8 +417,9 @@ double PointArea::silhouette(const Aabb& box) const {
 }
 
 double PointArea::probability(const Aabb& box) const {
-    if (box_outside(box)) return 0;
-    if (distribution_ != PointDistribution::angles && box_inside(box)) return silhouette(box);
+    const Placement where = place(box);
+    if (where == Placement::outside) return 0;
+    if (where == Placement::inside && distribution_ != PointDistribution::angles) return silhouette(box);
     return measure(projected_polygon(box, true));
 }
 

@@ -70,10 +70,10 @@ public:
     [[nodiscard]] double overlap(const Aabb& a, const Aabb& b, bool culled) const;
     // Separating-axis test: does the triangle meet the closed volume? Touching counts.
     [[nodiscard]] bool meets(const Triangle& tri) const;
-    // Does the box lie inside the volume / miss it? (Both false: it straddles the boundary
-    // or the test cannot tell cheaply.)
-    [[nodiscard]] bool box_inside(const Aabb& box) const;
-    [[nodiscard]] bool box_outside(const Aabb& box) const;
+    // Where a box lies: inside the volume, outside it (proved by one of the volume's planes),
+    // or neither (it straddles the boundary, or one plane cannot tell).
+    enum class Placement { inside, outside, straddling };
+    [[nodiscard]] Placement place(const Aabb& box) const;
 
 protected:
     // Fills corners, planes, bounds and edge directions from the frame and the extents.

@@ -133,3 +133,56 @@ TEST(Build, BadParametersAreNamed) {
     p.max_leaf_size = 0;
     EXPECT_THROW(p.validate(), std::invalid_argument);
 }
+
+namespace {
+
+struct Counting final : BuildObserver {
+    std::vector<NodeInfo> nodes;
+    int finished = 0;
+    void on_node(const NodeInfo& n) override { nodes.push_back(n); }
+    void on_finish(const Bvh&) override { ++finished; }
+};
+
+}  // namespace
+
+TEST(Build, ObserverHearsOfEveryNodeInDepthFirstOrder) {
+    const auto soup = test::random_soup(21, 2000);
+    const Boxes in = boxes_of(soup);
+    const PlaneArea area({5, 5, -2}, {0, 0, 1}, 12, 12, 20);
+    for (const Heuristic h : {Heuristic::sah, Heuristic::pah}) {
+        BuildParams params;
+        params.heuristic = h;
+        params.orientation = Orientation::facing;
+        Counting observer;
+        const Bvh bvh = build(in.boxes, params, &area, 2, &observer);
+        EXPECT_EQ(observer.finished, 1);
+        ASSERT_EQ(observer.nodes.size(), bvh.node_count());
+        std::vector<std::uint32_t> order;
+        bvh.for_each_node([&](std::uint32_t i, int) { order.push_back(i); });
+        for (std::size_t k = 0; k < order.size(); ++k) {
+            const NodeInfo& n = observer.nodes[k];
+            EXPECT_EQ(n.index, order[k]);
+            EXPECT_EQ(n.leaf, bvh.nodes[n.index].is_leaf());
+            if (!n.leaf) {
+                EXPECT_NE(n.strategy, SplitStrategy::leaf);
+                EXPECT_GE(n.p_father, 0.0);
+            }
+        }
+        // The same tree for one thread and two.
+        Counting again;
+        const Bvh one = build(in.boxes, params, &area, 1, &again);
+        EXPECT_EQ(one.prim_ids, bvh.prim_ids);
+        ASSERT_EQ(again.nodes.size(), observer.nodes.size());
+        for (std::size_t k = 0; k < again.nodes.size(); ++k) {
+            EXPECT_EQ(again.nodes[k].axis, observer.nodes[k].axis);
+            EXPECT_EQ(again.nodes[k].p_left, observer.nodes[k].p_left);
+        }
+    }
+}
+
+TEST(Build, PahAndSpfhNeedAnArea) {
+    const std::vector<Aabb> boxes(4, Aabb{{0, 0, 0}, {1, 1, 1}});
+    BuildParams params;
+    params.heuristic = Heuristic::pah;
+    EXPECT_THROW((void)build(boxes, params, nullptr, 1), std::invalid_argument);
+}

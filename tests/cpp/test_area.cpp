@@ -1,0 +1,59 @@
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "bvhlab/area.h"
+
+using namespace bvhlab;
+
+TEST(Area, FastPathsAgreeWithTheClippedPolygon) {
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-1, 1), s(0.05f, 1.5f);
+    const PlaneArea plane({0, 0, -5}, {0.2f, 0.1f, 1}, 6, 5, 12);
+    const PointArea image({0, 0, -5}, {0.2f, 0.1f, 1}, 70, 50, 1, 14);
+    const PointArea solid({0, 0, -5}, {0.2f, 0.1f, 1}, 70, 50, 1, 14, {0, 1, 0}, PointDistribution::solid_angle);
+    int inside = 0;
+    for (int i = 0; i < 2000; ++i) {
+        const Vec3 c{3 * u(rng), 3 * u(rng), 3 * u(rng) + 1};
+        const Vec3 e{s(rng), s(rng), s(rng)};
+        const Aabb box{c - e, c + e};
+        for (const InfluenceArea* a : {static_cast<const InfluenceArea*>(&plane), static_cast<const InfluenceArea*>(&image),
+                                       static_cast<const InfluenceArea*>(&solid)}) {
+            const double p = a->probability(box);
+            EXPECT_NEAR(p, a->measure(a->projected_polygon(box, true)), 1e-9 * (1 + p));
+            EXPECT_GE(p, 0.0);
+            EXPECT_LE(p, 1.0 + 1e-12);
+            inside += a->place(box) == InfluenceArea::Placement::inside;
+            if (a->place(box) == InfluenceArea::Placement::outside) {
+                EXPECT_EQ(p, 0.0);
+            }
+        }
+    }
+    EXPECT_GT(inside, 100);  // the fast path was exercised
+}
+
+TEST(Area, VolumeContainsItsCornersAndSelectsCrossingTriangles) {
+    const PointArea area({1, 2, 3}, {0, -1, 0.5f}, 40, 30, 0.5f, 8);
+    for (const DVec3& c : area.corners()) {
+        const Vec3 inward{float(c.x * 0.999 + area.frame().origin.x * 0.001 + area.frame().forward.x * 0.001),
+                          float(c.y * 0.999 + area.frame().origin.y * 0.001 + area.frame().forward.y * 0.001),
+                          float(c.z * 0.999 + area.frame().origin.z * 0.001 + area.frame().forward.z * 0.001)};
+        EXPECT_TRUE(area.contains(inward));
+    }
+    EXPECT_FALSE(area.contains({1, 2, 3}));  // the eye is before the near plane
+    const DVec3 mid = area.frame().world({0, 0, 4});
+    const Vec3 m{float(mid.x), float(mid.y), float(mid.z)};
+    const DVec3 r = area.frame().right;
+    const Vec3 far_r{float(r.x * 100), float(r.y * 100), float(r.z * 100)};
+    // A huge triangle through the middle with every vertex outside.
+    EXPECT_TRUE(area.meets({m - far_r, m + far_r, m + Vec3{0, 0, 100}}));
+    EXPECT_FALSE(area.meets({{100, 100, 100}, {101, 100, 100}, {100, 101, 100}}));
+}
+
+TEST(Area, BadSettingsAreNamed) {
+    EXPECT_THROW(PlaneArea({0, 0, 0}, {0, 0, 0}, 1, 1, 1), std::invalid_argument);
+    EXPECT_THROW(PlaneArea({0, 0, 0}, {0, 0, 1}, 0, 1, 1), std::invalid_argument);
+    EXPECT_THROW(PointArea({0, 0, 0}, {0, 0, 1}, 180, 30, 1, 2), std::invalid_argument);
+    EXPECT_THROW(PointArea({0, 0, 0}, {0, 0, 1}, 30, 30, 2, 1), std::invalid_argument);
+    EXPECT_THROW((void)parse_distribution("cosine"), std::invalid_argument);
+}
