@@ -7,16 +7,23 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def blocks(lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+
+
 def block(lang: str) -> str:
-    text = (ROOT / "README.md").read_text()
-    return re.search(rf"```{lang}\n(.*?)```", text, re.S).group(1)
+    return blocks(lang)[0]
 
 
-def test_python_example_runs(capsys):
-    code = block("python")
-    assert len(code.strip().splitlines()) <= 12
-    exec(compile(code, "README.md", "exec"), {})
+def test_python_examples_run(capsys):
+    first, pah = blocks("python")
+    assert len(first.strip().splitlines()) <= 12
+    exec(compile(first, "README.md", "exec"), {})
     assert "hit, mean cost" in capsys.readouterr().out
+    exec(compile(pah, "README.md", "exec"), {})
+    out = capsys.readouterr().out
+    estimate, measured = (float(x.rstrip(",")) for x in out.split()[2:5:2])
+    assert abs(estimate - measured) < 0.01 * estimate
 
 
 def test_cpp_example_is_the_tested_file():
