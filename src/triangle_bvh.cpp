@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <chrono>
 #include <stdexcept>
 
 #include "parallel.h"
@@ -12,6 +13,9 @@ namespace bvhlab {
 
 TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
                          BuildObserver* observer, std::span<const std::uint32_t> subset) {
+    using Clock = std::chrono::steady_clock;
+    const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
+    auto start = Clock::now();
     mesh.validate();
     for (std::size_t i = 0; i < subset.size(); ++i)
         if (subset[i] >= mesh.faces.size())
@@ -41,7 +45,11 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
         }
         boxes.resize(kept);
     }
+    timings_.prepare = seconds_since(start);
+    start = Clock::now();
     bvh_ = build(boxes, params, area, threads, observer);
+    timings_.tree = seconds_since(start);
+    start = Clock::now();
     tris_.resize(bvh_.prim_ids.size());
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, tris_.size(), 4096), [&](const auto& r) {
@@ -51,6 +59,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
             }
         });
     });
+    timings_.reorder = seconds_since(start);
 }
 
 namespace {

@@ -13,6 +13,13 @@
 
 namespace bvhlab {
 
+// Wall-clock seconds of the phases of a TriangleBvh's construction.
+struct BuildTimings {
+    double prepare = 0;  // validation, triangle boxes, degenerate triangles set aside
+    double tree = 0;     // the builder: binning, splitting, partitioning, layout
+    double reorder = 0;  // triangles copied into leaf order
+};
+
 class TriangleBvh {
 public:
     // Validates the mesh (see Mesh::validate) and builds over its non-degenerate triangles, or
@@ -22,6 +29,7 @@ public:
                          std::span<const std::uint32_t> subset = {});
 
     [[nodiscard]] const Bvh& bvh() const { return bvh_; }
+    [[nodiscard]] const BuildTimings& timings() const { return timings_; }
     [[nodiscard]] std::size_t triangle_count() const { return tris_.size(); }
     [[nodiscard]] std::size_t memory_bytes() const { return bvh_.memory_bytes() + tris_.size() * sizeof(Triangle); }
 
@@ -62,6 +70,7 @@ public:
 private:
     Bvh bvh_;
     std::vector<Triangle> tris_;  // tris_[i] is face bvh_.prim_ids[i]
+    BuildTimings timings_;
 };
 
 }  // namespace bvhlab

@@ -260,6 +260,11 @@ NB_MODULE(_core, m) {
         .def_prop_ro("leaf_count", [](const TriangleBvh& b) { return b.bvh().leaf_count(); })
         .def_prop_ro("depth", [](const TriangleBvh& b) { return b.bvh().depth(); })
         .def_prop_ro("triangle_count", &TriangleBvh::triangle_count)
+        .def_prop_ro("timings",
+                     [](const TriangleBvh& b) {
+                         const BuildTimings& t = b.timings();
+                         return std::array<double, 3>{t.prepare, t.tree, t.reorder};
+                     })
         .def_prop_ro("memory_bytes", &TriangleBvh::memory_bytes)
         .def_prop_ro("node_storage", [](const TriangleBvh& b) { return b.bvh().nodes.size(); })
         .def(

@@ -26,8 +26,9 @@ def sibling_overlap(bvh, area, depth: int, culled: bool) -> float:
 def summarize(bvh, area=None, levels=(1, 2, 3, 4, 5)) -> dict:
     """max_level, node_count, leaf_count, leaf_size_histogram ({size: leaves}), sah_cost,
     pah_cost (with an area), fallback_share (of the interior nodes), mean_orientations_tried,
-    overlapping_pct_<level> and overlapping_pct_culled_<level> (with an area), build_seconds
-    and, with per-node timings compiled in, node_seconds (their sum)."""
+    overlapping_pct_<level> and overlapping_pct_culled_<level> (with an area), build_seconds,
+    the phases build_prepare_seconds, build_tree_seconds and build_reorder_seconds, and, with
+    per-node timings compiled in (CMake option BVHLAB_NODE_TIMINGS), node_seconds (their sum)."""
     area = area if area is not None else bvh.area
     df = bvh.construction()
     interior = df[~df.leaf]
@@ -41,6 +42,7 @@ def summarize(bvh, area=None, levels=(1, 2, 3, 4, 5)) -> dict:
         "fallback_share": float((interior.strategy == "fallback").mean()) if len(interior) else 0.0,
         "mean_orientations_tried": float(interior.orientations_tried.mean()) if len(interior) else 0.0,
         "build_seconds": bvh.build_seconds,
+        **{f"build_{phase}_seconds": t for phase, t in zip(("prepare", "tree", "reorder"), bvh._core.timings)},
         "node_seconds": float(df.seconds.sum()),
     }
     if area is not None:

@@ -144,6 +144,8 @@ def test_construction_records_and_summary(suzanne):
     assert sum(k * v for k, v in s["leaf_size_histogram"].items()) == bvh.triangle_count
     assert s["pah_cost"] == pytest.approx(bvh.cost(area=area))
     assert 0 <= s["fallback_share"] <= 1 and s["mean_orientations_tried"] >= 1
+    phases = s["build_prepare_seconds"] + s["build_tree_seconds"] + s["build_reorder_seconds"]
+    assert 0 < phases <= s["build_seconds"]
     for level in (1, 2, 3):
         assert 0 <= s[f"overlapping_pct_{level}"] <= 100
         assert 0 <= s[f"overlapping_pct_culled_{level}"] <= 100
