@@ -24,6 +24,8 @@ add_library(bvhlab STATIC
   src/mesh.cpp
   src/polygon.cpp
   src/reference.cpp
+  src/scene.cpp
+  src/toplevel.cpp
   src/triangle_bvh.cpp)
 add_library(bvhlab::bvhlab ALIAS bvhlab)
 target_include_directories(bvhlab PUBLIC

@@ -148,6 +148,37 @@ InfluenceArea::Placement InfluenceArea::place(const Aabb& box) const {
     return inside ? Placement::inside : Placement::straddling;
 }
 
+InfluenceArea::Placement InfluenceArea::place_strictly(const Aabb& box) const {
+    const Placement where = place(box);
+    if (where != Placement::inside) return where;
+    const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5, e = (d3(box.hi) - d3(box.lo)) * 0.5;
+    for (const HalfSpace& h : planes_) {
+        const double m = dot(h.normal, c), r = dot(abs(h.normal), e);
+        if (m + r > h.offset - 1e-9 * (std::fabs(h.offset) + std::fabs(m) + r + 1e-30)) return Placement::straddling;
+    }
+    return Placement::inside;
+}
+
+bool InfluenceArea::meets(const Aabb& box) const {
+    if (place(box) == Placement::outside) return false;
+    const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5, e = (d3(box.hi) - d3(box.lo)) * 0.5;
+    const DVec3 axes[3] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+    for (const DVec3& a : axes)
+        for (int k = 0; k < edge_count_; ++k) {
+            const DVec3 axis = cross(a, edges_[k]);
+            if (dot(axis, axis) == 0) continue;
+            const double m = dot(axis, c), r = dot(abs(axis), e);
+            double lo = kInf, hi = -kInf;
+            for (const DVec3& p : corners_) {
+                lo = std::min(lo, dot(axis, p));
+                hi = std::max(hi, dot(axis, p));
+            }
+            const double slack = 1e-12 * (std::fabs(lo) + std::fabs(hi) + std::fabs(m) + r);
+            if (m + r < lo - slack || hi + slack < m - r) return false;
+        }
+    return true;
+}
+
 bool InfluenceArea::meets(const Triangle& tri) const {
     const DVec3 v[3] = {d3(tri.v0), d3(tri.v1), d3(tri.v2)};
     auto separated = [&](const DVec3& axis) {

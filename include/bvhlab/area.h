@@ -68,12 +68,17 @@ public:
     // How much two boxes' projections overlap: |pi(a) n pi(b)| / |pi(a) u pi(b)| in the window
     // plane (0 when both are empty), with `culled` after clipping both to the window.
     [[nodiscard]] double overlap(const Aabb& a, const Aabb& b, bool culled) const;
-    // Separating-axis test: does the triangle meet the closed volume? Touching counts.
+    // Separating-axis tests: does the triangle, or the box, meet the closed volume? Touching
+    // counts.
     [[nodiscard]] bool meets(const Triangle& tri) const;
+    [[nodiscard]] bool meets(const Aabb& box) const;
     // Where a box lies: inside the volume, outside it (proved by one of the volume's planes),
     // or neither (it straddles the boundary, or one plane cannot tell).
     enum class Placement { inside, outside, straddling };
     [[nodiscard]] Placement place(const Aabb& box) const;
+    // As `place`, but `inside` only with a margin, so that every point of the box passes
+    // `contains` despite rounding.
+    [[nodiscard]] Placement place_strictly(const Aabb& box) const;
 
 protected:
     // Fills corners, planes, bounds and edge directions from the frame and the extents.

@@ -10,12 +10,15 @@ from . import rays
 from .area import InfluenceArea, PlaneArea, PointArea
 from .bvh import Bvh, Hits, brute_force_all_hits_stats, brute_force_intersect, build_bvh
 from .mesh import Mesh, MeshError, load_mesh, scene_path
+from .scene import Scene, SceneHits
 
 __all__ = [
     "Bvh",
     "InfluenceArea",
     "PlaneArea",
     "PointArea",
+    "Scene",
+    "SceneHits",
     "Hits",
     "Mesh",
     "MeshError",

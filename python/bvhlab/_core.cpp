@@ -18,6 +18,8 @@
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
 #include "bvhlab/reference.h"
+#include "bvhlab/scene.h"
+#include "bvhlab/toplevel.h"
 #include "bvhlab/triangle_bvh.h"
 
 namespace nb = nanobind;
@@ -318,6 +320,105 @@ NB_MODULE(_core, m) {
                 for (std::size_t i = 0; i < r.size(); ++i) out[i] = brute_force_all_hits_stats(b.bvh(), r[i]);
             },
             "rays"_a, "stats"_a);
+
+    nb::class_<Scene>(m, "Scene")
+        .def(
+            "__init__",
+            [](Scene* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
+               const std::vector<const InfluenceArea*>& areas, const BuildParams& local, const BuildParams& global,
+               const std::string& index, int max_depth, int resolution, double affinity_deg, bool compat_paper,
+               int threads) {
+                SceneParams p;
+                p.local = local;
+                p.global = global;
+                p.index = parse_index_kind(index);
+                p.index_params.max_depth = max_depth;
+                p.index_params.resolution = resolution;
+                p.affinity_deg = affinity_deg;
+                p.compat_paper = compat_paper;
+                const Mesh mesh = as_mesh(vertices, faces);
+                nb::gil_scoped_release release;
+                new (self) Scene(mesh, areas, p, threads);
+            },
+            "vertices"_a, "faces"_a, "areas"_a, "local"_a, "global_"_a, "index"_a, "max_depth"_a, "resolution"_a,
+            "affinity_deg"_a, "compat_paper"_a, "threads"_a)
+        .def(
+            "trace",
+            [](const Scene& scene, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
+               std::optional<Out<std::int32_t, -1, 12>> stats, std::optional<Out<std::uint32_t, -1, 4>> global_stats,
+               int threads) {
+                const auto r = as_rays(rays);
+                check_rows(hits, r.size(), "hits");
+                const Mode md = as_mode(mode);
+                std::vector<SceneRayStats> s(stats ? r.size() : 0);
+                std::span<TraversalStats> g;
+                if (stats) check_rows(*stats, r.size(), "stats");
+                if (global_stats) {
+                    check_rows(*global_stats, r.size(), "global stats");
+                    g = {reinterpret_cast<TraversalStats*>(global_stats->data()), r.size()};
+                }
+                {
+                    nb::gil_scoped_release release;
+                    scene.trace(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, g, threads);
+                }
+                for (std::size_t i = 0; i < s.size(); ++i) {
+                    const SceneRayStats& x = s[i];
+                    const std::int32_t row[12] = {x.area, x.resolved_locally, std::int32_t(x.local.box_tests),
+                                                  std::int32_t(x.local.triangle_tests), std::int32_t(x.local.interior_visits),
+                                                  std::int32_t(x.local.leaf_visits), std::int32_t(x.fallback.box_tests),
+                                                  std::int32_t(x.fallback.triangle_tests),
+                                                  std::int32_t(x.fallback.interior_visits),
+                                                  std::int32_t(x.fallback.leaf_visits),
+                                                  std::int32_t(x.lookup.nodes_visited), std::int32_t(x.lookup.volume_tests)};
+                    std::copy(row, row + 12, stats->data() + 12 * i);
+                }
+            },
+            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "global_stats"_a.none(), "threads"_a)
+        .def(
+            "lookup",
+            [](const Scene& scene, const In<float, -1, 3>& points) {
+                const auto* p = reinterpret_cast<const Vec3*>(points.data());
+                std::vector<std::vector<std::uint32_t>> out(points.shape(0));
+                std::vector<std::array<std::uint32_t, 2>> cost(points.shape(0));
+                for (std::size_t i = 0; i < out.size(); ++i) {
+                    LookupStats st;
+                    scene.index().lookup(p[i], out[i], st);
+                    cost[i] = {st.nodes_visited, st.volume_tests};
+                }
+                return std::make_tuple(out, cost);
+            },
+            "points"_a)
+        .def(
+            "affine_area",
+            [](const Scene& scene, const In<float, -1, 8>& rays, Out<std::int32_t, -1> out) {
+                const auto r = as_rays(rays);
+                for (std::size_t i = 0; i < r.size(); ++i) {
+                    LookupStats st;
+                    out.data()[i] = scene.affine_area(r[i], st);
+                }
+            },
+            "rays"_a, "out"_a)
+        .def_prop_ro("index_stats",
+                     [](const Scene& s) {
+                         const IndexStats st = s.index().stats();
+                         return std::array<std::size_t, 3>{st.nodes, st.leaves, st.bytes};
+                     })
+        .def_prop_ro("global_memory_bytes", [](const Scene& s) { return s.global().memory_bytes(); })
+        .def("local_memory_bytes",
+             [](const Scene& s, std::size_t i) { return s.local(i) ? s.local(i)->memory_bytes() : std::size_t(0); })
+        .def("local_triangle_count",
+             [](const Scene& s, std::size_t i) { return s.local(i) ? s.local(i)->triangle_count() : std::size_t(0); })
+        .def("local_node_count",
+             [](const Scene& s, std::size_t i) { return s.local(i) ? s.local(i)->bvh().node_count() : std::size_t(0); })
+        .def(
+            "local_pah_cost",
+            [](const Scene& s, std::size_t i, const InfluenceArea& area, float c_box, float c_tri) {
+                const TriangleBvh* l = s.local(i);
+                if (!l) return 0.0;
+                return l->bvh().predicted_cost({c_box, c_tri}, [&](const Aabb& b) { return area.probability(b); });
+            },
+            "index"_a, "area"_a, "c_box"_a, "c_tri"_a)
+        .def_prop_ro("global_node_count", [](const Scene& s) { return s.global().bvh().node_count(); });
 
     m.def(
         "brute_force_intersect",

@@ -195,13 +195,37 @@ class Bvh:
         return hits
 
 
+def make_build_params(heuristic: str = "sah", orientation: str | None = None, area=None, **params):
+    """Checked core build parameters: (BuildParams, heuristic, orientation). Unknown names,
+    wrong types and bad values raise errors that name the parameter."""
+    if heuristic not in HEURISTICS:
+        raise ValueError(f"unknown heuristic '{heuristic}' (available: {', '.join(HEURISTICS)})")
+    orientation = orientation or "all"
+    if orientation not in ORIENTATIONS:
+        raise ValueError(f"unknown orientation '{orientation}' (available: {', '.join(ORIENTATIONS)})")
+    if area is not None and not hasattr(area, "_core"):
+        raise TypeError(f"area must be a bvhlab.PlaneArea or PointArea, got {type(area).__name__}")
+    core_params = _core.BuildParams()
+    core_params.heuristic = getattr(_core.Heuristic, heuristic)
+    core_params.orientation = getattr(_core.Orientation, orientation)
+    for key, value in params.items():
+        if key not in BUILD_PARAMETERS:
+            raise TypeError(f"unknown build parameter '{key}' (known: {', '.join(BUILD_PARAMETERS)})")
+        try:
+            setattr(core_params, key, value)
+        except TypeError as e:
+            raise TypeError(f"build parameter '{key}' has the wrong type: {value!r}") from e
+    core_params.validate()
+    return core_params, heuristic, orientation
+
+
 def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *, orientation: str | None = None,
               area=None, triangles=None, **params) -> Bvh:
     """Builds a BVH over `mesh`, or over the faces listed in `triangles`.
 
     `heuristic`: "sah" (surface area) or "pah" (projected area under `area`, an influence
-    area). `orientation`: "all" (every axis, the cheapest split wins; the default for SAH),
-    "longest" (LSPH) or "facing" (SPFH, needs `area`; the default for PAH).
+    area). `orientation`: "all" (every axis, the cheapest split wins; the default), "longest"
+    (LSPH) or "facing" (SPFH, needs `area`).
 
     Parameters, with bvhlab's defaults (the paper's names; `PAPER_PARAMETERS` has the paper's
     values): `bins` 32, `max_triangles_per_leaf` 2 (a node with at most this many triangles is
@@ -220,15 +244,9 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     """
     if not isinstance(mesh, Mesh):
         raise TypeError(f"mesh must be a bvhlab.Mesh (see bvhlab.load_mesh), got {type(mesh).__name__}")
-    if heuristic not in HEURISTICS:
-        raise ValueError(f"unknown heuristic '{heuristic}' (available: {', '.join(HEURISTICS)})")
-    orientation = orientation or ("facing" if heuristic == "pah" else "all")
-    if orientation not in ORIENTATIONS:
-        raise ValueError(f"unknown orientation '{orientation}' (available: {', '.join(ORIENTATIONS)})")
+    core_params, heuristic, orientation = make_build_params(heuristic, orientation, area, **params)
     if (heuristic == "pah" or orientation == "facing") and area is None:
         raise ValueError(f"heuristic '{heuristic}' with orientation '{orientation}' needs an influence area (area=...)")
-    if area is not None and not hasattr(area, "_core"):
-        raise TypeError(f"area must be a bvhlab.PlaneArea or PointArea, got {type(area).__name__}")
     subset = None
     if triangles is not None:
         subset = np.asarray(triangles)
@@ -237,16 +255,6 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
         if subset.size and (subset.min() < 0 or subset.max() >= mesh.triangle_count):
             raise ValueError(f"triangles: face index out of range for {mesh.triangle_count} faces")
         subset = np.ascontiguousarray(subset, dtype=np.uint32)
-    core_params = _core.BuildParams()
-    core_params.heuristic = getattr(_core.Heuristic, heuristic)
-    core_params.orientation = getattr(_core.Orientation, orientation)
-    for key, value in params.items():
-        if key not in BUILD_PARAMETERS:
-            raise TypeError(f"unknown build parameter '{key}' (known: {', '.join(BUILD_PARAMETERS)})")
-        try:
-            setattr(core_params, key, value)
-        except TypeError as e:
-            raise TypeError(f"build parameter '{key}' has the wrong type: {value!r}") from e
     nthreads = _threads(threads)
     record = _core.Construction()
     start = time.perf_counter()

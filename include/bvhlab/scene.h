@@ -1,0 +1,77 @@
+// The specialised scene (DESIGN.md section 2): one local BVH per influence area over exactly
+// the triangles its volume meets, one global BVH over all, a top-level index over the volumes,
+// and the exact rule that makes specialisation never change an answer.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include "bvhlab/area.h"
+#include "bvhlab/build.h"
+#include "bvhlab/mesh.h"
+#include "bvhlab/stats.h"
+#include "bvhlab/toplevel.h"
+#include "bvhlab/triangle_bvh.h"
+
+namespace bvhlab {
+
+struct SceneParams {
+    BuildParams local;   // heuristic pah (every orientation) by default
+    BuildParams global;  // heuristic sah
+    IndexKind index = IndexKind::octree;
+    IndexParams index_params;
+    double affinity_deg = 5.0;  // a ray is affine within this angle of its area's direction
+    // The paper's protocol: affinity |cos| > 0.99 (opposite directions too), any local hit
+    // final, the whole segment traced again globally on a local miss. Not exact.
+    bool compat_paper = false;
+
+    SceneParams() { local.heuristic = Heuristic::pah; }
+};
+
+// What one ray cost, and how it was answered.
+struct SceneRayStats {
+    std::int32_t area = -1;         // the affine area whose local BVH was used, or -1
+    bool resolved_locally = false;  // settled without the global BVH (a final miss included)
+    TraversalStats local;           // in the local BVH (plus the test of the rest against the scene bounds)
+    TraversalStats fallback;        // in the global BVH
+    LookupStats lookup;
+};
+
+class Scene {
+public:
+    // `areas` must outlive the scene. Throws std::invalid_argument for an area whose volume
+    // misses the mesh's bounds. An area whose volume meets no triangle gets no local BVH.
+    Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, const SceneParams& params = {},
+          int threads = 0);
+
+    template <Mode mode>
+    [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats* stats = nullptr) const;
+
+    // A batch in parallel (mode closest or any). `stats` and `global_stats` (the global BVH
+    // alone on each ray) are filled when not empty.
+    void trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats = {},
+               std::span<TraversalStats> global_stats = {}, int threads = 0) const;
+
+    // The first area (in order) the ray is affine to: origin in the volume, direction within
+    // the tolerance of the area's direction there; -1 if none.
+    [[nodiscard]] std::int32_t affine_area(const Ray& ray, LookupStats& lookup) const;
+
+    [[nodiscard]] const TriangleBvh& global() const { return *global_; }
+    // The local BVH of an area, or nullptr when its volume meets no triangle.
+    [[nodiscard]] const TriangleBvh* local(std::size_t area) const { return locals_[area].get(); }
+    [[nodiscard]] const TopLevelIndex& index() const { return *index_; }
+    [[nodiscard]] std::size_t area_count() const { return areas_.size(); }
+
+private:
+    std::vector<const InfluenceArea*> areas_;
+    std::vector<std::unique_ptr<TriangleBvh>> locals_;
+    std::unique_ptr<TriangleBvh> global_;
+    std::unique_ptr<TopLevelIndex> index_;
+    SceneParams params_;
+    double cos_tolerance_;
+    double scale_;  // the scene's diagonal, for the margins at a volume's boundary
+};
+
+}  // namespace bvhlab

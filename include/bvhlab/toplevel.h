@@ -1,0 +1,49 @@
+// Top-level indices over influence volumes: which areas' volumes contain a point
+// (DESIGN.md section 2). Every kind answers exactly; they differ in what a lookup costs.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "bvhlab/area.h"
+#include "bvhlab/geometry.h"
+
+namespace bvhlab {
+
+enum class IndexKind { list, octree, grid, kdtree };
+
+[[nodiscard]] IndexKind parse_index_kind(const std::string& name);  // throws on unknown
+
+struct IndexParams {
+    int max_depth = 5;        // octree and kdtree
+    int resolution = 16;      // grid cells per axis
+};
+
+struct IndexStats {
+    std::size_t nodes = 0, leaves = 0, bytes = 0;
+};
+
+// What one lookup cost.
+struct LookupStats {
+    std::uint32_t nodes_visited = 0;  // index nodes or cells touched
+    std::uint32_t volume_tests = 0;   // point-in-volume tests
+};
+
+class TopLevelIndex {
+public:
+    virtual ~TopLevelIndex() = default;
+    // Appends to `out` the indices of the areas whose closed volume contains p, in
+    // increasing order.
+    virtual void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const = 0;
+    [[nodiscard]] virtual IndexStats stats() const = 0;
+};
+
+// Builds an index over `areas` (which must outlive it).
+[[nodiscard]] std::unique_ptr<TopLevelIndex> make_index(IndexKind kind, std::span<const InfluenceArea* const> areas,
+                                                        const IndexParams& params = {});
+
+}  // namespace bvhlab

@@ -1,0 +1,196 @@
+"""The specialised scene: local BVHs for influence areas, a global BVH, a top-level index,
+and the exact rule that keeps every answer the global BVH's."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+from .area import InfluenceArea
+from .bvh import _threads, make_build_params
+from .mesh import Mesh, MeshError
+from .rays import check_rays
+
+TOP_LEVELS = ("list", "octree", "grid", "kdtree")
+TOP_LEVEL_PARAMETERS = {"max_depth": 5, "resolution": 16}
+COUNTERS = ("box_tests", "triangle_tests", "interior_visits", "leaf_visits")
+
+
+class SceneHits:
+    """Answers for a batch: `t`, `prim`, `u`, `v` as Bvh.intersect gives them; with stats also
+    per ray `area` (-1: no area affine), `resolved_locally`, `local_<counter>`,
+    `fallback_<counter>` (counters: box_tests, triangle_tests, interior_visits, leaf_visits),
+    `lookup_nodes`, `lookup_tests`, and the costs `local_cost`, `fallback_cost`, `lookup_cost`
+    (C_box per node visited and per volume test) and `cost` (their sum); with compare_global
+    also `global_box_tests`, `global_triangle_tests` and `global_cost` (the global BVH alone)."""
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.prim >= 0
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return dict(vars(self))
+
+    def to_frame(self):
+        import pandas as pd
+
+        return pd.DataFrame(self.arrays())
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+class Scene:
+    """A mesh with influence areas, traced exactly and faster where rays are predictable.
+
+    >>> scene = Scene(mesh, areas=[area], local=dict(heuristic="pah", orientation="facing"),
+    ...               global_=dict(heuristic="sah"), top_level="octree",
+    ...               top_level_params=dict(max_depth=5), affinity_deg=5)   # doctest: +SKIP
+    >>> hits = scene.trace(area.sample_rays(10000), stats=True)           # doctest: +SKIP
+
+    `local` and `global_` take build_bvh's heuristic, orientation and parameters (local:
+    PAH over every axis by default; global: SAH over every axis). `top_level` is "list", "octree",
+    "grid" or "kdtree" (a BSP over the volumes' face planes); `top_level_params`: `max_depth`
+    (octree, kdtree; 5) and `resolution` (grid cells per axis; 16). A ray is affine to an
+    area when its origin is in the volume and its direction is within `affinity_deg` of the
+    area's direction there; the first affine area (in list order) is used. `compat="paper"`
+    is the paper's protocol (|cos| > 0.99, opposite directions too; any local hit final; the
+    whole segment traced again globally on a miss): it can answer wrongly.
+
+    An area whose volume misses the mesh's bounds is an error; one whose volume meets no
+    triangle has no local BVH (its rays go on to the global BVH).
+    """
+
+    def __init__(self, mesh: Mesh, areas, local: dict | None = None, global_: dict | None = None,
+                 top_level: str = "octree", top_level_params: dict | None = None, affinity_deg: float = 5.0,
+                 compat: str | None = None, threads: int | None = None):
+        if not isinstance(mesh, Mesh):
+            raise TypeError(f"mesh must be a bvhlab.Mesh, got {type(mesh).__name__}")
+        self.areas = list(areas)
+        for i, a in enumerate(self.areas):
+            if not isinstance(a, InfluenceArea):
+                raise TypeError(f"areas[{i}] must be a PlaneArea or PointArea, got {type(a).__name__}")
+        if top_level not in TOP_LEVELS:
+            raise ValueError(f"unknown top-level index '{top_level}' (available: {', '.join(TOP_LEVELS)})")
+        tl = dict(TOP_LEVEL_PARAMETERS)
+        for key, value in (top_level_params or {}).items():
+            if key not in TOP_LEVEL_PARAMETERS:
+                raise TypeError(f"unknown top-level parameter '{key}' (known: {', '.join(TOP_LEVEL_PARAMETERS)})")
+            tl[key] = value
+        if compat not in (None, "paper"):
+            raise ValueError(f"unknown compat '{compat}' (expected None or 'paper')")
+        local = dict(local or {})
+        global_ = dict(global_ or {})
+        self._local_params, *_ = make_build_params(local.pop("heuristic", "pah"), local.pop("orientation", None),
+                                                   **local)
+        self._global_params, *_ = make_build_params(global_.pop("heuristic", "sah"),
+                                                    global_.pop("orientation", None), **global_)
+        if self._global_params.heuristic == _core.Heuristic.pah or \
+                self._global_params.orientation == _core.Orientation.facing:
+            raise ValueError("the global BVH serves every ray: it cannot use PAH or SPFH (no single area)")
+        self.mesh, self.top_level, self.top_level_params = mesh, top_level, tl
+        self.affinity_deg, self.compat = float(affinity_deg), compat
+        try:
+            self._core = _core.Scene(mesh.vertices, mesh.faces, [a._core for a in self.areas], self._local_params,
+                                     self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
+                                     self.affinity_deg, compat == "paper", _threads(threads))
+        except ValueError as e:
+            if "parameter" in str(e) or "area " in str(e):
+                raise
+            raise MeshError(f"{mesh.name}: {e}") from e
+
+    def trace(self, rays: np.ndarray, mode: str = "closest", stats: bool = False, threads: int | None = None,
+              compare_global: bool = False) -> SceneHits:
+        """Traces a (n, 8) float32 batch; the answers are the global BVH's, ray by ray."""
+        rays = check_rays(rays)
+        if mode not in ("closest", "any"):
+            raise ValueError(f"unknown mode '{mode}' (a scene traces 'closest' or 'any')")
+        n = len(rays)
+        raw = np.empty((n, 4), dtype=np.float32)
+        counters = np.empty((n, 12), dtype=np.int32) if stats else None
+        glob = np.empty((n, 4), dtype=np.uint32) if compare_global else None
+        self._core.trace(rays, mode, raw, counters, glob, _threads(threads))
+        out = dict(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
+        lc, lt = self._local_params.c_box, self._local_params.c_tri
+        gc, gt = self._global_params.c_box, self._global_params.c_tri
+        if counters is not None:
+            out["area"] = counters[:, 0].copy()
+            out["resolved_locally"] = counters[:, 1].astype(bool)
+            for k, name in enumerate(COUNTERS):
+                out[f"local_{name}"] = counters[:, 2 + k].copy()
+                out[f"fallback_{name}"] = counters[:, 6 + k].copy()
+            out["lookup_nodes"], out["lookup_tests"] = counters[:, 10].copy(), counters[:, 11].copy()
+            out["local_cost"] = lc * out["local_box_tests"] + lt * out["local_triangle_tests"].astype(np.float64)
+            out["fallback_cost"] = gc * out["fallback_box_tests"] + gt * out["fallback_triangle_tests"].astype(np.float64)
+            out["lookup_cost"] = gc * (out["lookup_nodes"] + out["lookup_tests"]).astype(np.float64)
+            out["cost"] = out["local_cost"] + out["fallback_cost"] + out["lookup_cost"]
+        if glob is not None:
+            out["global_box_tests"], out["global_triangle_tests"] = glob[:, 0].copy(), glob[:, 1].copy()
+            out["global_cost"] = gc * out["global_box_tests"] + gt * out["global_triangle_tests"].astype(np.float64)
+        return SceneHits(**out)
+
+    def affine_area(self, rays: np.ndarray) -> np.ndarray:
+        """The area each ray is affine to (-1: none), as trace decides it."""
+        rays = check_rays(rays)
+        out = np.empty(len(rays), dtype=np.int32)
+        self._core.affine_area(rays, out)
+        return out
+
+    def lookup(self, points) -> tuple[list[np.ndarray], np.ndarray]:
+        """For each point, the areas whose volume contains it (from the top-level index), and
+        the (n, 2) lookup cost: nodes visited, volume tests."""
+        p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=np.float32)))
+        found, cost = self._core.lookup(p)
+        return [np.asarray(f, dtype=np.int64) for f in found], np.asarray(cost, dtype=np.int64).reshape(-1, 2)
+
+    def break_even(self, rays: np.ndarray, threads: int | None = None):
+        """Per area, from measured costs of the rays affine to it (DESIGN.md section 2): h
+        (share resolved locally), the lookup, local, fallback (of the rays that fell back) and
+        global-only mean costs, the specialised cost L + C_loc + (1 - h) C_fb, the threshold
+        h* = 1 - (C_glob - L - C_loc) / C_fb and the verdict ('specialise' when the specialised
+        cost is below the global one)."""
+        import pandas as pd
+
+        hits = self.trace(rays, stats=True, compare_global=True, threads=threads)
+        rows = []
+        for i in range(len(self.areas)):
+            sel = hits.area == i
+            row = dict(area=i, kind=self.areas[i].kind, rays=int(sel.sum()))
+            if not sel.any():
+                rows.append(row | dict(h=np.nan, h_star=np.nan, verdict="no affine rays"))
+                continue
+            h = float(hits.resolved_locally[sel].mean())
+            lookup, loc = float(hits.lookup_cost[sel].mean()), float(hits.local_cost[sel].mean())
+            fell = sel & ~hits.resolved_locally
+            fb = float(hits.fallback_cost[fell].mean()) if fell.any() else 0.0
+            glob = float(hits.global_cost[sel].mean())
+            special = lookup + loc + (1 - h) * fb
+            h_star = 1 - (glob - lookup - loc) / fb if fb > 0 else (-np.inf if glob > lookup + loc else np.inf)
+            rows.append(row | dict(h=h, h_star=h_star, lookup_cost=lookup, local_cost=loc, fallback_cost=fb,
+                                   global_cost=glob, specialised_cost=special,
+                                   verdict="specialise" if special < glob else "global"))
+        return pd.DataFrame(rows)
+
+    @property
+    def memory(self) -> dict:
+        """Bytes of the local BVHs (a list, per area), the global BVH, the index, and in total."""
+        local = [self._core.local_memory_bytes(i) for i in range(len(self.areas))]
+        index = self._core.index_stats[2]
+        return {"local": local, "global": self._core.global_memory_bytes, "index": index,
+                "total": sum(local) + self._core.global_memory_bytes + index}
+
+    @property
+    def index_stats(self) -> dict:
+        nodes, leaves, size = self._core.index_stats
+        return {"kind": self.top_level, "nodes": nodes, "leaves": leaves, "bytes": size}
+
+    def local_triangle_count(self, area: int) -> int:
+        return self._core.local_triangle_count(area)
+
+    def local_cost(self, area: int) -> float:
+        """The PAH estimate of an area's local BVH under that area."""
+        return self._core.local_pah_cost(area, self.areas[area]._core, self._local_params.c_box,
+                                         self._local_params.c_tri)

@@ -1,0 +1,175 @@
+#include "bvhlab/scene.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <cmath>
+#include <numbers>
+#include <stdexcept>
+#include <string>
+
+#include "parallel.h"
+
+namespace bvhlab {
+namespace {
+
+void add(TraversalStats& into, const TraversalStats& s) {
+    into.box_tests += s.box_tests;
+    into.triangle_tests += s.triangle_tests;
+    into.interior_visits += s.interior_visits;
+    into.leaf_visits += s.leaf_visits;
+}
+
+// The part of the ray's line inside the volume: [t_in, t_out] (empty when t_in > t_out).
+void clip(const InfluenceArea& area, const Ray& ray, double& t_in, double& t_out) {
+    t_in = -kInf;
+    t_out = kInf;
+    for (const HalfSpace& h : area.planes()) {
+        const double nd = h.normal.x * ray.dir.x + h.normal.y * ray.dir.y + h.normal.z * ray.dir.z;
+        const double gap = h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
+        if (nd > 0) t_out = std::min(t_out, gap / nd);
+        else if (nd < 0) t_in = std::max(t_in, gap / nd);
+        else if (gap < 0) t_in = kInf;  // parallel to the plane, outside it
+    }
+}
+
+}  // namespace
+
+Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, const SceneParams& params, int threads)
+    : areas_(areas.begin(), areas.end()), params_(params) {
+    mesh.validate();
+    if (!(params.affinity_deg >= 0 && params.affinity_deg <= 180))
+        throw std::invalid_argument("scene parameter 'affinity_deg' must be in [0, 180], got " +
+                                    std::to_string(params.affinity_deg));
+    cos_tolerance_ = std::cos(params.affinity_deg * std::numbers::pi / 180);
+    global_ = std::make_unique<TriangleBvh>(mesh, params.global, threads);
+    const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
+    scale_ = bounds.empty() ? 1.0 : double(length(bounds.extent()));
+    for (std::size_t i = 0; i < areas_.size(); ++i) {
+        const InfluenceArea& a = *areas_[i];
+        if (bounds.empty() || !a.meets(bounds))
+            throw std::invalid_argument("area " + std::to_string(i) + " lies outside the scene's bounds");
+        std::vector<std::uint32_t> faces;
+        for (std::size_t f = 0; f < mesh.faces.size(); ++f)
+            if (a.meets(mesh.triangle(f))) faces.push_back(std::uint32_t(f));
+        // An area whose volume meets no triangle has no local BVH: its rays go on to the global one.
+        locals_.push_back(faces.empty() ? nullptr
+                                        : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, nullptr, faces));
+    }
+    index_ = make_index(params.index, areas_, params.index_params);
+}
+
+std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
+    thread_local std::vector<std::uint32_t> candidates;
+    candidates.clear();
+    index_->lookup(ray.org, candidates, lookup);
+    const double len = std::sqrt(double(ray.dir.x) * ray.dir.x + double(ray.dir.y) * ray.dir.y +
+                                 double(ray.dir.z) * ray.dir.z);
+    for (const std::uint32_t i : candidates) {
+        const Vec3 v = areas_[i]->direction_at(ray.org);
+        const double c = (double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z) / len;
+        if (params_.compat_paper ? std::fabs(c) > 0.99 : c >= cos_tolerance_) return std::int32_t(i);
+    }
+    return -1;
+}
+
+template <Mode mode>
+Hit Scene::trace(const Ray& ray, SceneRayStats* stats) const {
+    SceneRayStats local_stats;
+    SceneRayStats& s = stats ? *stats : local_stats;
+    s = {};
+    s.area = affine_area(ray, s.lookup);
+    auto global = [&](float t0, float t1) {
+        Ray r = ray;
+        r.tmin = t0;
+        r.tmax = t1;
+        TraversalStats t;
+        const Hit h = global_->intersect<mode>(r, t);
+        add(s.fallback, t);
+        return h;
+    };
+    if (s.area < 0) return global(ray.tmin, ray.tmax);
+
+    const TriangleBvh* local = locals_[std::size_t(s.area)].get();
+    auto local_hit = [&](float t0, float t1) {
+        if (!local) return Hit{};
+        Ray r = ray;
+        r.tmin = t0;
+        r.tmax = t1;
+        TraversalStats t;
+        const Hit h = local->intersect<mode>(r, t);
+        add(s.local, t);
+        return h;
+    };
+    if (params_.compat_paper) {
+        const Hit h = local_hit(ray.tmin, ray.tmax);
+        if (h.found()) {
+            s.resolved_locally = true;
+            return h;
+        }
+        return global(ray.tmin, ray.tmax);
+    }
+
+    // Inside the volume the local BVH holds every triangle the ray can meet. The margin keeps
+    // rounding at the boundary on the global BVH's side.
+    double t_in, t_out;
+    clip(*areas_[std::size_t(s.area)], ray, t_in, t_out);
+    const double len = length(ray.dir);
+    const double margin = 1e-6 * (std::fabs(t_out) + std::fabs(t_in) + scale_ / len);
+    // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
+    // negative tmin can reach back to a part before the volume.
+    const bool before = ray.tmin < 0 && ray.tmin < t_in + margin;
+    const double in = before ? t_in + margin : double(ray.tmin), out = t_out - margin;
+    Hit hit;
+    if (before) {  // the global BVH first, on the part before the volume
+        hit = global(ray.tmin, float(std::min<double>(in, ray.tmax)));
+        if (hit.found()) return hit;
+    }
+    const float a = float(std::max<double>(ray.tmin, in)), b = float(std::min<double>(ray.tmax, out));
+    if (a <= b) {
+        hit = local_hit(a, b);
+        if (hit.found()) {
+            s.resolved_locally = !before;
+            return hit;
+        }
+    }
+    const float rest = std::max(a, b);
+    if (rest < ray.tmax) {
+        // Nothing is left to trace when the rest of the segment misses the scene's bounds.
+        s.local.box(1);
+        const BoxRay box_ray(ray);
+        if (!global_->bvh().empty() && box_ray.enter(global_->bvh().nodes[0].box(), rest, ray.tmax) != kInf) {
+            hit = global(rest, ray.tmax);
+            return hit;
+        }
+    }
+    s.resolved_locally = !before;
+    return hit;
+}
+
+template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
+template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
+
+void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats,
+                  std::span<TraversalStats> global_stats, int threads) const {
+    if (mode == Mode::all) throw std::invalid_argument("Scene::trace: mode must be 'closest' or 'any'");
+    if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
+        (!global_stats.empty() && global_stats.size() != rays.size()))
+        throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
+    validate_rays(rays);
+    detail::run_with_threads(threads, [&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                SceneRayStats* s = stats.empty() ? nullptr : &stats[i];
+                hits[i] = mode == Mode::closest ? trace<Mode::closest>(rays[i], s) : trace<Mode::any>(rays[i], s);
+                if (!global_stats.empty()) {
+                    global_stats[i] = {};
+                    (void)(mode == Mode::closest ? global_->intersect<Mode::closest>(rays[i], global_stats[i])
+                                                 : global_->intersect<Mode::any>(rays[i], global_stats[i]));
+                }
+            }
+        });
+    });
+}
+
+}  // namespace bvhlab

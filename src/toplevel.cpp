@@ -1,0 +1,300 @@
+#include "bvhlab/toplevel.h"
+
+#include <algorithm>
+#include <array>
+#include <stdexcept>
+
+namespace bvhlab {
+namespace {
+
+// An area listed by a cell: certainly containing the whole cell, or to be tested.
+struct Entry {
+    std::uint32_t area;
+    bool certain;
+};
+
+Aabb union_bounds(std::span<const InfluenceArea* const> areas) {
+    Aabb b;
+    for (const InfluenceArea* a : areas) b.extend(a->bounds());
+    return b;
+}
+
+// Lists of entries stored flat: cell i owns entries [offset[i], offset[i + 1]).
+struct EntryLists {
+    std::vector<Entry> entries;
+    std::vector<std::uint32_t> offset{0};
+
+    void add(const std::vector<Entry>& list) {
+        entries.insert(entries.end(), list.begin(), list.end());
+        offset.push_back(std::uint32_t(entries.size()));
+    }
+    void answer(std::size_t cell, std::span<const InfluenceArea* const> areas, const Vec3& p,
+                std::vector<std::uint32_t>& out, LookupStats& stats) const {
+        for (std::uint32_t i = offset[cell]; i < offset[cell + 1]; ++i) {
+            const Entry& e = entries[i];
+            if (e.certain) {
+                out.push_back(e.area);
+                continue;
+            }
+            ++stats.volume_tests;
+            if (areas[e.area]->contains(p)) out.push_back(e.area);
+        }
+    }
+    [[nodiscard]] std::size_t bytes() const { return entries.size() * sizeof(Entry) + offset.size() * sizeof(std::uint32_t); }
+};
+
+// The entries of a cell, from its parent's: areas that contain the parent stay certain.
+std::vector<Entry> classify(const Aabb& cell, std::span<const InfluenceArea* const> areas, const std::vector<Entry>& from) {
+    std::vector<Entry> out;
+    for (const Entry& e : from) {
+        if (e.certain) {
+            out.push_back(e);
+            continue;
+        }
+        const InfluenceArea& a = *areas[e.area];
+        if (!a.meets(cell)) continue;
+        out.push_back({e.area, a.place_strictly(cell) == InfluenceArea::Placement::inside});
+    }
+    return out;
+}
+
+bool inside_box(const Aabb& b, const Vec3& p) {
+    return p.x >= b.lo.x && p.y >= b.lo.y && p.z >= b.lo.z && p.x <= b.hi.x && p.y <= b.hi.y && p.z <= b.hi.z;
+}
+
+class ListIndex final : public TopLevelIndex {
+public:
+    explicit ListIndex(std::span<const InfluenceArea* const> areas) : areas_(areas.begin(), areas.end()) {}
+    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+        for (std::uint32_t i = 0; i < areas_.size(); ++i) {
+            ++stats.volume_tests;
+            if (areas_[i]->contains(p)) out.push_back(i);
+        }
+    }
+    [[nodiscard]] IndexStats stats() const override { return {1, 1, areas_.size() * sizeof(void*)}; }
+
+private:
+    std::vector<const InfluenceArea*> areas_;
+};
+
+// The paper's octree: a cell is a leaf when every area contains it or misses it, or at the
+// maximum depth; cells and volumes are classified by separating axes.
+class OctreeIndex final : public TopLevelIndex {
+public:
+    OctreeIndex(std::span<const InfluenceArea* const> areas, int max_depth) : areas_(areas.begin(), areas.end()) {
+        std::vector<Entry> all;
+        for (std::uint32_t i = 0; i < areas.size(); ++i) all.push_back({i, false});
+        nodes_.push_back({union_bounds(areas), -1, 0});
+        build(0, classify(nodes_[0].box, areas_, all), 0, max_depth);
+    }
+
+    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+        ++stats.nodes_visited;
+        if (!inside_box(nodes_[0].box, p)) return;
+        std::uint32_t i = 0;
+        while (nodes_[i].children >= 0) {
+            const Vec3 c = nodes_[i].box.center();
+            i = std::uint32_t(nodes_[i].children) + (p.x > c.x) + 2 * (p.y > c.y) + 4 * (p.z > c.z);
+            ++stats.nodes_visited;
+        }
+        lists_.answer(nodes_[i].list, areas_, p, out, stats);
+    }
+    [[nodiscard]] IndexStats stats() const override {
+        std::size_t leaves = 0;
+        for (const Node& n : nodes_) leaves += n.children < 0;
+        return {nodes_.size(), leaves, nodes_.size() * sizeof(Node) + lists_.bytes()};
+    }
+
+private:
+    struct Node {
+        Aabb box;
+        std::int32_t children;  // first of 8, or -1 for a leaf
+        std::uint32_t list;     // a leaf's entry list
+    };
+
+    void build(std::uint32_t index, std::vector<Entry> entries, int depth, int max_depth) {
+        const bool settled = std::all_of(entries.begin(), entries.end(), [](const Entry& e) { return e.certain; });
+        if (settled || depth >= max_depth) {
+            nodes_[index].list = std::uint32_t(lists_.offset.size() - 1);
+            lists_.add(entries);
+            return;
+        }
+        const Aabb box = nodes_[index].box;
+        const Vec3 c = box.center();
+        const auto first = std::int32_t(nodes_.size());
+        nodes_[index].children = first;
+        for (int k = 0; k < 8; ++k) {
+            const Aabb child{{k & 1 ? c.x : box.lo.x, k & 2 ? c.y : box.lo.y, k & 4 ? c.z : box.lo.z},
+                             {k & 1 ? box.hi.x : c.x, k & 2 ? box.hi.y : c.y, k & 4 ? box.hi.z : c.z}};
+            nodes_.push_back({child, -1, 0});
+        }
+        for (int k = 0; k < 8; ++k) build(std::uint32_t(first + k), classify(nodes_[first + k].box, areas_, entries), depth + 1, max_depth);
+    }
+
+    std::vector<const InfluenceArea*> areas_;
+    std::vector<Node> nodes_;
+    EntryLists lists_;
+};
+
+// Uniform cells over the volumes' bounds.
+class GridIndex final : public TopLevelIndex {
+public:
+    GridIndex(std::span<const InfluenceArea* const> areas, int resolution)
+        : areas_(areas.begin(), areas.end()), box_(union_bounds(areas)), n_(resolution) {
+        std::vector<Entry> all;
+        for (std::uint32_t i = 0; i < areas.size(); ++i) all.push_back({i, false});
+        const Vec3 e = box_.extent();
+        for (int z = 0; z < n_; ++z)
+            for (int y = 0; y < n_; ++y)
+                for (int x = 0; x < n_; ++x) {
+                    const Aabb cell{box_.lo + Vec3{e.x * x / n_, e.y * y / n_, e.z * z / n_},
+                                    box_.lo + Vec3{e.x * (x + 1) / n_, e.y * (y + 1) / n_, e.z * (z + 1) / n_}};
+                    // Cells are widened by a hair so that a point on a shared face is listed by both.
+                    Aabb wide = cell;
+                    const Vec3 pad = e * 1e-6f;
+                    wide.lo = wide.lo - pad;
+                    wide.hi = wide.hi + pad;
+                    lists_.add(classify(wide, areas_, all));
+                }
+    }
+
+    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+        ++stats.nodes_visited;
+        if (!inside_box(box_, p)) return;
+        const Vec3 e = box_.extent();
+        auto cell = [&](int k) {
+            const float t = e[k] > 0 ? (p[k] - box_.lo[k]) / e[k] : 0.0f;
+            return std::clamp(int(t * float(n_)), 0, n_ - 1);
+        };
+        lists_.answer(std::size_t((cell(2) * n_ + cell(1)) * n_ + cell(0)), areas_, p, out, stats);
+    }
+    [[nodiscard]] IndexStats stats() const override {
+        const std::size_t cells = std::size_t(n_) * n_ * n_;
+        return {cells, cells, lists_.bytes()};
+    }
+
+private:
+    std::vector<const InfluenceArea*> areas_;
+    Aabb box_;
+    int n_;
+    EntryLists lists_;
+};
+
+// A BSP over the volumes' own face planes: each node splits by the plane that best divides
+// its candidate areas; an area that straddles a plane goes to both sides. Leaves test their
+// candidates.
+class BspIndex final : public TopLevelIndex {
+public:
+    BspIndex(std::span<const InfluenceArea* const> areas, int max_depth) : areas_(areas.begin(), areas.end()) {
+        std::vector<std::uint32_t> all(areas.size());
+        for (std::uint32_t i = 0; i < all.size(); ++i) all[i] = i;
+        build(all, 0, max_depth);
+    }
+
+    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+        std::uint32_t i = 0;
+        ++stats.nodes_visited;
+        while (nodes_[i].left >= 0) {
+            const HalfSpace& h = nodes_[i].plane;
+            const double s = h.normal.x * p.x + h.normal.y * p.y + h.normal.z * p.z - h.offset;
+            i = std::uint32_t(s <= 0 ? nodes_[i].left : nodes_[i].right);
+            ++stats.nodes_visited;
+        }
+        lists_.answer(nodes_[i].list, areas_, p, out, stats);
+    }
+    [[nodiscard]] IndexStats stats() const override {
+        std::size_t leaves = 0;
+        for (const Node& n : nodes_) leaves += n.left < 0;
+        return {nodes_.size(), leaves, nodes_.size() * sizeof(Node) + lists_.bytes()};
+    }
+
+private:
+    struct Node {
+        HalfSpace plane;
+        std::int32_t left = -1, right = -1;
+        std::uint32_t list = 0;
+    };
+
+    // -1: the volume lies on the plane's inner side, +1: outer side, 0: both.
+    int side(const InfluenceArea& a, const HalfSpace& h) const {
+        bool below = false, above = false;
+        for (const DVec3& c : a.corners()) {
+            const double s = h.normal.x * c.x + h.normal.y * c.y + h.normal.z * c.z - h.offset;
+            const double eps = 1e-9 * (std::fabs(h.offset) + 1);
+            below = below || s < -eps;
+            above = above || s > eps;
+        }
+        return below && above ? 0 : (above ? 1 : -1);
+    }
+
+    std::uint32_t build(const std::vector<std::uint32_t>& candidates, int depth, int max_depth) {
+        const auto index = std::uint32_t(nodes_.size());
+        nodes_.push_back({});
+        std::vector<std::uint32_t> best_left, best_right;
+        HalfSpace best_plane{};
+        std::size_t best_score = candidates.size() * 2;
+        if (depth < max_depth && candidates.size() > 1)
+            for (const std::uint32_t c : candidates)
+                for (const HalfSpace& h : areas_[c]->planes()) {
+                    std::vector<std::uint32_t> l, r;
+                    for (const std::uint32_t d : candidates) {
+                        const int s = side(*areas_[d], h);
+                        if (s <= 0) l.push_back(d);
+                        if (s >= 0) r.push_back(d);
+                    }
+                    const std::size_t score = std::max(l.size(), r.size()) + (l.size() + r.size() - candidates.size());
+                    if (l.size() < candidates.size() && r.size() < candidates.size() && score < best_score) {
+                        best_score = score;
+                        best_plane = h;
+                        best_left = std::move(l);
+                        best_right = std::move(r);
+                    }
+                }
+        if (best_left.empty() && best_right.empty()) {
+            std::vector<Entry> entries;
+            for (const std::uint32_t c : candidates) entries.push_back({c, false});
+            nodes_[index].list = std::uint32_t(lists_.offset.size() - 1);
+            lists_.add(entries);
+            return index;
+        }
+        nodes_[index].plane = best_plane;
+        const std::uint32_t left = build(best_left, depth + 1, max_depth);
+        const std::uint32_t right = build(best_right, depth + 1, max_depth);
+        nodes_[index].left = std::int32_t(left);
+        nodes_[index].right = std::int32_t(right);
+        return index;
+    }
+
+    std::vector<const InfluenceArea*> areas_;
+    std::vector<Node> nodes_;
+    EntryLists lists_;
+};
+
+}  // namespace
+
+IndexKind parse_index_kind(const std::string& name) {
+    if (name == "list") return IndexKind::list;
+    if (name == "octree") return IndexKind::octree;
+    if (name == "grid") return IndexKind::grid;
+    if (name == "kdtree") return IndexKind::kdtree;
+    throw std::invalid_argument("unknown top-level index '" + name + "' (expected 'list', 'octree', 'grid' or 'kdtree')");
+}
+
+std::unique_ptr<TopLevelIndex> make_index(IndexKind kind, std::span<const InfluenceArea* const> areas,
+                                          const IndexParams& params) {
+    if (params.max_depth < 0 || params.max_depth > 12)
+        throw std::invalid_argument("top-level parameter 'max_depth' must be in [0, 12], got " +
+                                    std::to_string(params.max_depth));
+    if (params.resolution < 1 || params.resolution > 256)
+        throw std::invalid_argument("top-level parameter 'resolution' must be in [1, 256], got " +
+                                    std::to_string(params.resolution));
+    switch (kind) {
+        case IndexKind::list: return std::make_unique<ListIndex>(areas);
+        case IndexKind::octree: return std::make_unique<OctreeIndex>(areas, params.max_depth);
+        case IndexKind::grid: return std::make_unique<GridIndex>(areas, params.resolution);
+        case IndexKind::kdtree: return std::make_unique<BspIndex>(areas, params.max_depth);
+    }
+    return nullptr;
+}
+
+}  // namespace bvhlab
