@@ -9,6 +9,12 @@ of medians and the bvhlab/Embree ratios (build: lower is better; Mrays/s: higher
 the number of rays whose hits differ from Embree's (hit/miss, or t beyond 1e-4 relative), and
 how many of those bvhlab answers wrongly, settled by brute force over every triangle.
 
+The third table traces each area's own rays through a specialised Scene (one local PAH BVH
+for the area, the global SAH BVH for what is left) against bvhlab's global BVH alone (both
+timed through the Python API) and Embree (timed in the C++ harness, so without Python's
+overhead), with the share resolved locally and the number of answers that differ from the
+global BVH's (must be 0).
+
 The second table times PAH + SPFH builds against SAH builds over the same triangles (those that
 meet a plane and a point area framing each mesh), and gives both trees' predicted cost under
 the area (the expected all-hits cost of its rays).
@@ -102,6 +108,66 @@ def pah_table(paths: list[Path], repeats: int, console: Console) -> Table:
     return table
 
 
+def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
+    """(label, mesh, case, area): framing areas for the bunny and Sponza, and some of the
+    paper's cases (paper-suite.md; Sponza at the paper's scale)."""
+    cases = []
+    for name in ("bunny", "sponza"):
+        mesh = bvhlab.load_mesh(bvhlab.scene_path(name))
+        cases += [(name, mesh, kind, area) for kind, area in framing_areas(mesh).items()]
+    sponza = bvhlab.load_mesh(bvhlab.scene_path("sponza"))
+    paper_sponza = bvhlab.Mesh(sponza.vertices * 0.1, sponza.faces, name="sponza x0.1")
+    cottage = bvhlab.load_mesh(bvhlab.scene_path("upstream/Cottage"))
+    wood = bvhlab.load_mesh(bvhlab.scene_path("upstream/WoodScene"))
+    cases += [
+        ("sponza x0.1", paper_sponza, "plane parallel", bvhlab.PlaneArea((-9, 11, -1), (1, 0, 0), (32, 22), 50)),
+        ("sponza x0.1", paper_sponza, "point parallel", bvhlab.PointArea((-9, 11, -1), (1, 0, 0), (70, 50), 1, 50)),
+        ("Cottage", cottage, "plane parallel", bvhlab.PlaneArea((10, 2.8, 0), (-1, 0, 0), (12, 5.2), 35)),
+        ("Cottage", cottage, "point oblique", bvhlab.PointArea((15, 7, -11), (-1, -0.45, 0.75), (50, 30), 1, 35)),
+        ("WoodScene", wood, "plane 45", bvhlab.PlaneArea((2.5, 0.8, -3), (-1, 0, 1), (3, 2), 10)),
+        ("WoodScene", wood, "point 15", bvhlab.PointArea((2.5, 0.8, -0.3), (-0.966, 0, 0.259), (90, 60), 1, 10)),
+    ]
+    return cases
+
+
+def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
+    import time
+
+    table = Table(title=f"Specialised Scene on each area's own rays ({count} rays, median of {repeats})")
+    for col in ("mesh", "area", "threads", "Mrays/s scene", "Mrays/s global", "Mrays/s Embree", "scene/Embree",
+                "scene/global", "local %", "verdict", "differ"):
+        table.add_column(col, justify="left" if col in ("mesh", "area", "verdict") else "right")
+    worst = 0
+    with console.status("scenes") as status:
+        for label, mesh, case, area in scene_cases():
+            rays = area.sample_rays(count, seed=1)
+            scene = bvhlab.Scene(mesh, [area])
+            glob = bvhlab.build_bvh(mesh)
+            verdict = scene.break_even(rays).verdict.iloc[0]
+            for threads in (1, os.cpu_count() or 1):
+                status.update(f"{label}: {case}, {threads} thread(s)")
+
+                def rate(fn):
+                    times = []
+                    for _ in range(repeats):
+                        start = time.perf_counter()
+                        fn()
+                        times.append(time.perf_counter() - start)
+                    return len(rays) / float(np.median(times)) / 1e6
+
+                ours = rate(lambda: scene.trace(rays, threads=threads))
+                alone = rate(lambda: glob.intersect(rays, threads=threads))
+                embree = run_case(mesh, rays, threads, repeats)
+                theirs = embree["rays"] / embree["trace_embree_s"] / 1e6
+                hits, ref = scene.trace(rays, stats=True), glob.intersect(rays)
+                differ = int(np.sum((hits.t != ref.t) | (hits.prim != ref.prim)))
+                worst = max(worst, differ)
+                table.add_row(label, case, str(threads), f"{ours:.2f}", f"{alone:.2f}", f"{theirs:.2f}",
+                              f"{ours / theirs:.2f}x", f"{ours / alone:.2f}x",
+                              f"{100 * hits.resolved_locally.mean():.1f}", verdict, str(differ))
+    return table, worst
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("meshes", nargs="*", help="mesh files (default: bundled suzanne, bunny, sponza)")
@@ -143,7 +209,9 @@ def main() -> int:
         console.print(line, soft_wrap=True)
     console.print("build ratio: bvhlab time / Embree time (lower is better); Mrays/s ratio: bvhlab / Embree.")
     console.print(pah_table(paths, args.repeats, console))
-    return 1 if worst else 0
+    table, differ = scene_table(args.rays, args.repeats, console)
+    console.print(table)
+    return 1 if worst or differ else 0
 
 
 if __name__ == "__main__":
