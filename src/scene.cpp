@@ -3,6 +3,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <array>
 #include <cmath>
 #include <numbers>
 #include <stdexcept>
@@ -19,17 +20,19 @@ void add(TraversalStats& into, const TraversalStats& s) {
     into.interior_visits += s.interior_visits;
     into.leaf_visits += s.leaf_visits;
 }
+void add(TraversalStats&, const NoStats&) {}
 
-// The part of the ray's line inside the volume: [t_in, t_out] (empty when t_in > t_out).
-void clip(const InfluenceArea& area, const Ray& ray, double& t_in, double& t_out) {
+// Where the ray's line leaves the volume (t_out) and, when `entry` is asked for, where it
+// enters it (t_in).
+void clip(const InfluenceArea& area, const Ray& ray, bool entry, double& t_in, double& t_out) {
     t_in = -kInf;
     t_out = kInf;
     for (const HalfSpace& h : area.planes()) {
         const double nd = h.normal.x * ray.dir.x + h.normal.y * ray.dir.y + h.normal.z * ray.dir.z;
+        if (nd == 0 || (nd < 0 && !entry)) continue;
         const double gap = h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
         if (nd > 0) t_out = std::min(t_out, gap / nd);
-        else if (nd < 0) t_in = std::max(t_in, gap / nd);
-        else if (gap < 0) t_in = kInf;  // parallel to the plane, outside it
+        else t_in = std::max(t_in, gap / nd);
     }
 }
 
@@ -60,30 +63,39 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
 }
 
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
-    thread_local std::vector<std::uint32_t> candidates;
-    candidates.clear();
-    index_->lookup(ray.org, candidates, lookup);
+    // Room for every area: on the stack for the usual few.
+    std::array<std::uint32_t, 32> inline_room;
+    std::vector<std::uint32_t> heap_room(areas_.size() > inline_room.size() ? areas_.size() : 0);
+    std::uint32_t* candidates = heap_room.empty() ? inline_room.data() : heap_room.data();
+    const std::size_t count = index_->lookup(ray.org, candidates, lookup);
+    if (count == 0) return -1;
     const double len = std::sqrt(double(ray.dir.x) * ray.dir.x + double(ray.dir.y) * ray.dir.y +
                                  double(ray.dir.z) * ray.dir.z);
-    for (const std::uint32_t i : candidates) {
+    for (std::size_t k = 0; k < count; ++k) {
+        const std::uint32_t i = candidates[k];
         const Vec3 v = areas_[i]->direction_at(ray.org);
-        const double c = (double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z) / len;
-        if (params_.compat_paper ? std::fabs(c) > 0.99 : c >= cos_tolerance_) return std::int32_t(i);
+        const double c = double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z;
+        if (params_.compat_paper ? std::fabs(c) > 0.99 * len : c >= cos_tolerance_ * len) return std::int32_t(i);
     }
     return -1;
 }
 
 template <Mode mode>
 Hit Scene::trace(const Ray& ray, SceneRayStats* stats) const {
-    SceneRayStats local_stats;
-    SceneRayStats& s = stats ? *stats : local_stats;
+    if (stats) return trace<mode, TraversalStats>(ray, *stats);
+    SceneRayStats unused;
+    return trace<mode, NoStats>(ray, unused);
+}
+
+template <Mode mode, class Counter>
+Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
     s = {};
     s.area = affine_area(ray, s.lookup);
     auto global = [&](float t0, float t1) {
         Ray r = ray;
         r.tmin = t0;
         r.tmax = t1;
-        TraversalStats t;
+        Counter t;
         const Hit h = global_->intersect<mode>(r, t);
         add(s.fallback, t);
         return h;
@@ -96,7 +108,7 @@ Hit Scene::trace(const Ray& ray, SceneRayStats* stats) const {
         Ray r = ray;
         r.tmin = t0;
         r.tmax = t1;
-        TraversalStats t;
+        Counter t;
         const Hit h = local->intersect<mode>(r, t);
         add(s.local, t);
         return h;
@@ -113,9 +125,9 @@ Hit Scene::trace(const Ray& ray, SceneRayStats* stats) const {
     // Inside the volume the local BVH holds every triangle the ray can meet. The margin keeps
     // rounding at the boundary on the global BVH's side.
     double t_in, t_out;
-    clip(*areas_[std::size_t(s.area)], ray, t_in, t_out);
+    clip(*areas_[std::size_t(s.area)], ray, ray.tmin < 0, t_in, t_out);
     const double len = length(ray.dir);
-    const double margin = 1e-6 * (std::fabs(t_out) + std::fabs(t_in) + scale_ / len);
+    const double margin = 1e-6 * (std::fabs(t_out) + (ray.tmin < 0 ? std::fabs(t_in) : 0.0) + scale_ / len);
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume.
     const bool before = ray.tmin < 0 && ray.tmin < t_in + margin;

@@ -28,17 +28,15 @@ struct EntryLists {
         entries.insert(entries.end(), list.begin(), list.end());
         offset.push_back(std::uint32_t(entries.size()));
     }
-    void answer(std::size_t cell, std::span<const InfluenceArea* const> areas, const Vec3& p,
-                std::vector<std::uint32_t>& out, LookupStats& stats) const {
+    std::size_t answer(std::size_t cell, std::span<const InfluenceArea* const> areas, const Vec3& p,
+                       std::uint32_t* out, LookupStats& stats) const {
+        std::size_t n = 0;
         for (std::uint32_t i = offset[cell]; i < offset[cell + 1]; ++i) {
             const Entry& e = entries[i];
-            if (e.certain) {
-                out.push_back(e.area);
-                continue;
-            }
-            ++stats.volume_tests;
-            if (areas[e.area]->contains(p)) out.push_back(e.area);
+            if (!e.certain) ++stats.volume_tests;
+            if (e.certain || areas[e.area]->contains(p)) out[n++] = e.area;
         }
+        return n;
     }
     [[nodiscard]] std::size_t bytes() const { return entries.size() * sizeof(Entry) + offset.size() * sizeof(std::uint32_t); }
 };
@@ -65,11 +63,13 @@ bool inside_box(const Aabb& b, const Vec3& p) {
 class ListIndex final : public TopLevelIndex {
 public:
     explicit ListIndex(std::span<const InfluenceArea* const> areas) : areas_(areas.begin(), areas.end()) {}
-    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+    std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const override {
+        std::size_t n = 0;
         for (std::uint32_t i = 0; i < areas_.size(); ++i) {
             ++stats.volume_tests;
-            if (areas_[i]->contains(p)) out.push_back(i);
+            if (areas_[i]->contains(p)) out[n++] = i;
         }
+        return n;
     }
     [[nodiscard]] IndexStats stats() const override { return {1, 1, areas_.size() * sizeof(void*)}; }
 
@@ -84,20 +84,21 @@ public:
     OctreeIndex(std::span<const InfluenceArea* const> areas, int max_depth) : areas_(areas.begin(), areas.end()) {
         std::vector<Entry> all;
         for (std::uint32_t i = 0; i < areas.size(); ++i) all.push_back({i, false});
-        nodes_.push_back({union_bounds(areas), -1, 0});
+        const Aabb root = union_bounds(areas);
+        nodes_.push_back({root, root.center(), -1, 0});
         build(0, classify(nodes_[0].box, areas_, all), 0, max_depth);
     }
 
-    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+    std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const override {
         ++stats.nodes_visited;
-        if (!inside_box(nodes_[0].box, p)) return;
+        if (!inside_box(nodes_[0].box, p)) return 0;
         std::uint32_t i = 0;
         while (nodes_[i].children >= 0) {
-            const Vec3 c = nodes_[i].box.center();
+            const Vec3& c = nodes_[i].center;
             i = std::uint32_t(nodes_[i].children) + (p.x > c.x) + 2 * (p.y > c.y) + 4 * (p.z > c.z);
             ++stats.nodes_visited;
         }
-        lists_.answer(nodes_[i].list, areas_, p, out, stats);
+        return lists_.answer(nodes_[i].list, areas_, p, out, stats);
     }
     [[nodiscard]] IndexStats stats() const override {
         std::size_t leaves = 0;
@@ -108,6 +109,7 @@ public:
 private:
     struct Node {
         Aabb box;
+        Vec3 center;            // where the children meet
         std::int32_t children;  // first of 8, or -1 for a leaf
         std::uint32_t list;     // a leaf's entry list
     };
@@ -120,13 +122,13 @@ private:
             return;
         }
         const Aabb box = nodes_[index].box;
-        const Vec3 c = box.center();
+        const Vec3 c = nodes_[index].center;
         const auto first = std::int32_t(nodes_.size());
         nodes_[index].children = first;
         for (int k = 0; k < 8; ++k) {
             const Aabb child{{k & 1 ? c.x : box.lo.x, k & 2 ? c.y : box.lo.y, k & 4 ? c.z : box.lo.z},
                              {k & 1 ? box.hi.x : c.x, k & 2 ? box.hi.y : c.y, k & 4 ? box.hi.z : c.z}};
-            nodes_.push_back({child, -1, 0});
+            nodes_.push_back({child, child.center(), -1, 0});
         }
         for (int k = 0; k < 8; ++k) build(std::uint32_t(first + k), classify(nodes_[first + k].box, areas_, entries), depth + 1, max_depth);
     }
@@ -158,15 +160,15 @@ public:
                 }
     }
 
-    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+    std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const override {
         ++stats.nodes_visited;
-        if (!inside_box(box_, p)) return;
+        if (!inside_box(box_, p)) return 0;
         const Vec3 e = box_.extent();
         auto cell = [&](int k) {
             const float t = e[k] > 0 ? (p[k] - box_.lo[k]) / e[k] : 0.0f;
             return std::clamp(int(t * float(n_)), 0, n_ - 1);
         };
-        lists_.answer(std::size_t((cell(2) * n_ + cell(1)) * n_ + cell(0)), areas_, p, out, stats);
+        return lists_.answer(std::size_t((cell(2) * n_ + cell(1)) * n_ + cell(0)), areas_, p, out, stats);
     }
     [[nodiscard]] IndexStats stats() const override {
         const std::size_t cells = std::size_t(n_) * n_ * n_;
@@ -191,7 +193,7 @@ public:
         build(all, 0, max_depth);
     }
 
-    void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const override {
+    std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const override {
         std::uint32_t i = 0;
         ++stats.nodes_visited;
         while (nodes_[i].left >= 0) {
@@ -200,7 +202,7 @@ public:
             i = std::uint32_t(s <= 0 ? nodes_[i].left : nodes_[i].right);
             ++stats.nodes_visited;
         }
-        lists_.answer(nodes_[i].list, areas_, p, out, stats);
+        return lists_.answer(nodes_[i].list, areas_, p, out, stats);
     }
     [[nodiscard]] IndexStats stats() const override {
         std::size_t leaves = 0;

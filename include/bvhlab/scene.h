@@ -65,6 +65,9 @@ public:
     [[nodiscard]] std::size_t area_count() const { return areas_.size(); }
 
 private:
+    template <Mode mode, class Counter>
+    [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats& stats) const;
+
     std::vector<const InfluenceArea*> areas_;
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
     std::unique_ptr<TriangleBvh> global_;

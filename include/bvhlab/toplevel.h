@@ -36,9 +36,9 @@ struct LookupStats {
 class TopLevelIndex {
 public:
     virtual ~TopLevelIndex() = default;
-    // Appends to `out` the indices of the areas whose closed volume contains p, in
-    // increasing order.
-    virtual void lookup(const Vec3& p, std::vector<std::uint32_t>& out, LookupStats& stats) const = 0;
+    // Writes to `out` (room for every area) the indices of the areas whose closed volume
+    // contains p, in increasing order, and returns how many there are.
+    virtual std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const = 0;
     [[nodiscard]] virtual IndexStats stats() const = 0;
 };
 

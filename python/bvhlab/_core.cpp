@@ -382,7 +382,8 @@ NB_MODULE(_core, m) {
                 std::vector<std::array<std::uint32_t, 2>> cost(points.shape(0));
                 for (std::size_t i = 0; i < out.size(); ++i) {
                     LookupStats st;
-                    scene.index().lookup(p[i], out[i], st);
+                    out[i].resize(scene.area_count());
+                    out[i].resize(scene.index().lookup(p[i], out[i].data(), st));
                     cost[i] = {st.nodes_visited, st.volume_tests};
                 }
                 return std::make_tuple(out, cost);
