@@ -131,7 +131,10 @@ Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume.
     const bool before = ray.tmin < 0 && ray.tmin < t_in + margin;
-    const double in = before ? t_in + margin : double(ray.tmin), out = t_out - margin;
+    // A segment that ends inside the volume needs no margin there: rounding of t_out is far
+    // below the slack with which triangles near the volume were given to the local BVH.
+    const double in = before ? t_in + margin : double(ray.tmin);
+    const double out = double(ray.tmax) <= t_out ? double(ray.tmax) : t_out - margin;
     Hit hit;
     if (before) {  // the global BVH first, on the part before the volume
         hit = global(ray.tmin, float(std::min<double>(in, ray.tmax)));
