@@ -179,7 +179,7 @@ bool InfluenceArea::meets(const Aabb& box) const {
     return true;
 }
 
-bool InfluenceArea::meets(const Triangle& tri) const {
+bool InfluenceArea::meets(const Triangle& tri, double distance) const {
     const DVec3 v[3] = {d3(tri.v0), d3(tri.v1), d3(tri.v2)};
     auto separated = [&](const DVec3& axis) {
         if (dot(axis, axis) == 0) return false;
@@ -193,7 +193,8 @@ bool InfluenceArea::meets(const Triangle& tri) const {
             c1 = std::max(c1, dot(axis, p));
         }
         // A relative margin keeps rounding from separating what touches.
-        const double slack = 1e-12 * (std::fabs(c0) + std::fabs(c1) + std::fabs(t0) + std::fabs(t1));
+        const double slack =
+            1e-12 * (std::fabs(c0) + std::fabs(c1) + std::fabs(t0) + std::fabs(t1)) + distance * norm(axis);
         return t1 < c0 - slack || c1 + slack < t0;
     };
     for (const HalfSpace& h : planes_)

@@ -48,13 +48,16 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     global_ = std::make_unique<TriangleBvh>(mesh, params.global, threads);
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
     scale_ = bounds.empty() ? 1.0 : double(length(bounds.extent()));
+    // Each local BVH also holds the triangles within this distance of its volume, so that the
+    // rounding of where a ray leaves the volume never decides an answer.
+    const double reach = 1e-5 * scale_;
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         const InfluenceArea& a = *areas_[i];
         if (bounds.empty() || !a.meets(bounds))
             throw std::invalid_argument("area " + std::to_string(i) + " lies outside the scene's bounds");
         std::vector<std::uint32_t> faces;
         for (std::size_t f = 0; f < mesh.faces.size(); ++f)
-            if (a.meets(mesh.triangle(f))) faces.push_back(std::uint32_t(f));
+            if (a.meets(mesh.triangle(f), reach)) faces.push_back(std::uint32_t(f));
         // An area whose volume meets no triangle has no local BVH: its rays go on to the global one.
         locals_.push_back(faces.empty() ? nullptr
                                         : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, nullptr, faces));
@@ -122,19 +125,17 @@ Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
         return global(ray.tmin, ray.tmax);
     }
 
-    // Inside the volume the local BVH holds every triangle the ray can meet. The margin keeps
-    // rounding at the boundary on the global BVH's side.
+    // While the ray is in the volume, and a little beyond (half the reach the local BVH was
+    // given: far more than any rounding of t_in and t_out), the local BVH holds every
+    // triangle the ray can meet.
     double t_in, t_out;
     clip(*areas_[std::size_t(s.area)], ray, ray.tmin < 0, t_in, t_out);
-    const double len = length(ray.dir);
-    const double margin = 1e-6 * (std::fabs(t_out) + (ray.tmin < 0 ? std::fabs(t_in) : 0.0) + scale_ / len);
+    const double margin = 0.5e-5 * scale_ / length(ray.dir);
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume.
-    const bool before = ray.tmin < 0 && ray.tmin < t_in + margin;
-    // A segment that ends inside the volume needs no margin there: rounding of t_out is far
-    // below the slack with which triangles near the volume were given to the local BVH.
-    const double in = before ? t_in + margin : double(ray.tmin);
-    const double out = double(ray.tmax) <= t_out ? double(ray.tmax) : t_out - margin;
+    const bool before = ray.tmin < 0 && ray.tmin < t_in - margin;
+    const double in = before ? t_in - margin : double(ray.tmin);
+    const double out = std::min<double>(ray.tmax, t_out + margin);
     Hit hit;
     if (before) {  // the global BVH first, on the part before the volume
         hit = global(ray.tmin, float(std::min<double>(in, ray.tmax)));

@@ -69,8 +69,8 @@ public:
     // plane (0 when both are empty), with `culled` after clipping both to the window.
     [[nodiscard]] double overlap(const Aabb& a, const Aabb& b, bool culled) const;
     // Separating-axis tests: does the triangle, or the box, meet the closed volume? Touching
-    // counts.
-    [[nodiscard]] bool meets(const Triangle& tri) const;
+    // counts; with `slack`, so does passing within that distance of the volume.
+    [[nodiscard]] bool meets(const Triangle& tri, double slack = 0) const;
     [[nodiscard]] bool meets(const Aabb& box) const;
     // Where a box lies: inside the volume, outside it (proved by one of the volume's planes),
     // or neither (it straddles the boundary, or one plane cannot tell).

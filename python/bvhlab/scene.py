@@ -60,8 +60,10 @@ class Scene:
     is the paper's protocol (|cos| > 0.99, opposite directions too; any local hit final; the
     whole segment traced again globally on a miss): it can answer wrongly.
 
-    An area whose volume misses the mesh's bounds is an error; one whose volume meets no
-    triangle has no local BVH (its rays go on to the global BVH).
+    Each local BVH holds the triangles that meet its area's volume, and those within 1e-5 of
+    the scene's diagonal of it (so that rounding where a ray leaves the volume never decides an
+    answer). An area whose volume misses the mesh's bounds is an error; one whose volume meets
+    no triangle has no local BVH (its rays go on to the global BVH).
     """
 
     def __init__(self, mesh: Mesh, areas, local: dict | None = None, global_: dict | None = None,
