@@ -121,9 +121,10 @@ void InfluenceArea::finish_volume(std::array<DVec3, 8> corners, std::array<HalfS
     }
 }
 
-bool InfluenceArea::contains(const Vec3& p) const {
+bool InfluenceArea::contains(const Vec3& p, double slack) const {
     const DVec3 q = d3(p);
-    return std::all_of(planes_.begin(), planes_.end(), [&](const HalfSpace& h) { return dot(h.normal, q) <= h.offset; });
+    return std::all_of(planes_.begin(), planes_.end(),
+                       [&](const HalfSpace& h) { return dot(h.normal, q) <= h.offset + slack; });
 }
 
 double InfluenceArea::overlap(const Aabb& a, const Aabb& b, bool culled) const {

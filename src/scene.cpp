@@ -47,10 +47,16 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     cos_tolerance_ = std::cos(params.affinity_deg * std::numbers::pi / 180);
     global_ = std::make_unique<TriangleBvh>(mesh, params.global, threads);
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
-    scale_ = bounds.empty() ? 1.0 : double(length(bounds.extent()));
-    // Each local BVH also holds the triangles within this distance of its volume, so that the
-    // rounding of where a ray leaves the volume never decides an answer.
-    const double reach = 1e-5 * scale_;
+    // Rays sampled on a volume's boundary (a plane area's rectangle, a point area's near
+    // plane) have origins rounded to float: a point within `tolerance` of a volume counts as
+    // in it. Each local BVH also holds the triangles within `reach` of its volume, a hundred
+    // times more, so that neither this nor the rounding of where a ray leaves the volume ever
+    // decides an answer.
+    double magnitude = 0;
+    for (int k = 0; k < 3; ++k) magnitude = std::max({magnitude, std::fabs(double(bounds.lo[k])), std::fabs(double(bounds.hi[k]))});
+    scale_ = bounds.empty() ? 1.0 : double(length(bounds.extent())) + magnitude;
+    tolerance_ = 4e-7 * scale_;
+    const double reach = 100 * tolerance_;
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         const InfluenceArea& a = *areas_[i];
         if (bounds.empty() || !a.meets(bounds))
@@ -62,7 +68,9 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         locals_.push_back(faces.empty() ? nullptr
                                         : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, nullptr, faces));
     }
-    index_ = make_index(params.index, areas_, params.index_params);
+    IndexParams index_params = params.index_params;
+    index_params.tolerance = tolerance_;
+    index_ = make_index(params.index, areas_, index_params);
 }
 
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
@@ -130,7 +138,7 @@ Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
     // triangle the ray can meet.
     double t_in, t_out;
     clip(*areas_[std::size_t(s.area)], ray, ray.tmin < 0, t_in, t_out);
-    const double margin = 0.5e-5 * scale_ / length(ray.dir);
+    const double margin = 50 * tolerance_ / length(ray.dir);
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume.
     const bool before = ray.tmin < 0 && ray.tmin < t_in - margin;

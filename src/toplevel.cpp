@@ -13,9 +13,12 @@ struct Entry {
     bool certain;
 };
 
-Aabb union_bounds(std::span<const InfluenceArea* const> areas) {
+Aabb union_bounds(std::span<const InfluenceArea* const> areas, double tolerance) {
     Aabb b;
     for (const InfluenceArea* a : areas) b.extend(a->bounds());
+    const auto pad = float(4 * tolerance);
+    b.lo = b.lo - Vec3{pad, pad, pad};
+    b.hi = b.hi + Vec3{pad, pad, pad};
     return b;
 }
 
@@ -28,21 +31,26 @@ struct EntryLists {
         entries.insert(entries.end(), list.begin(), list.end());
         offset.push_back(std::uint32_t(entries.size()));
     }
-    std::size_t answer(std::size_t cell, std::span<const InfluenceArea* const> areas, const Vec3& p,
+    std::size_t answer(std::size_t cell, std::span<const InfluenceArea* const> areas, const Vec3& p, double tolerance,
                        std::uint32_t* out, LookupStats& stats) const {
         std::size_t n = 0;
         for (std::uint32_t i = offset[cell]; i < offset[cell + 1]; ++i) {
             const Entry& e = entries[i];
             if (!e.certain) ++stats.volume_tests;
-            if (e.certain || areas[e.area]->contains(p)) out[n++] = e.area;
+            if (e.certain || areas[e.area]->contains(p, tolerance)) out[n++] = e.area;
         }
         return n;
     }
     [[nodiscard]] std::size_t bytes() const { return entries.size() * sizeof(Entry) + offset.size() * sizeof(std::uint32_t); }
 };
 
-// The entries of a cell, from its parent's: areas that contain the parent stay certain.
-std::vector<Entry> classify(const Aabb& cell, std::span<const InfluenceArea* const> areas, const std::vector<Entry>& from) {
+// The entries of a cell, from its parent's: areas that contain the parent stay certain. The
+// cell is widened by the tolerance, so that it lists every area a point in it may be near.
+std::vector<Entry> classify(Aabb cell, std::span<const InfluenceArea* const> areas, const std::vector<Entry>& from,
+                            double tolerance) {
+    const auto pad = float(4 * tolerance);
+    cell.lo = cell.lo - Vec3{pad, pad, pad};
+    cell.hi = cell.hi + Vec3{pad, pad, pad};
     std::vector<Entry> out;
     for (const Entry& e : from) {
         if (e.certain) {
@@ -62,12 +70,13 @@ bool inside_box(const Aabb& b, const Vec3& p) {
 
 class ListIndex final : public TopLevelIndex {
 public:
-    explicit ListIndex(std::span<const InfluenceArea* const> areas) : areas_(areas.begin(), areas.end()) {}
+    ListIndex(std::span<const InfluenceArea* const> areas, double tolerance)
+        : areas_(areas.begin(), areas.end()), tolerance_(tolerance) {}
     std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const override {
         std::size_t n = 0;
         for (std::uint32_t i = 0; i < areas_.size(); ++i) {
             ++stats.volume_tests;
-            if (areas_[i]->contains(p)) out[n++] = i;
+            if (areas_[i]->contains(p, tolerance_)) out[n++] = i;
         }
         return n;
     }
@@ -75,18 +84,20 @@ public:
 
 private:
     std::vector<const InfluenceArea*> areas_;
+    double tolerance_;
 };
 
 // The paper's octree: a cell is a leaf when every area contains it or misses it, or at the
 // maximum depth; cells and volumes are classified by separating axes.
 class OctreeIndex final : public TopLevelIndex {
 public:
-    OctreeIndex(std::span<const InfluenceArea* const> areas, int max_depth) : areas_(areas.begin(), areas.end()) {
+    OctreeIndex(std::span<const InfluenceArea* const> areas, int max_depth, double tolerance)
+        : areas_(areas.begin(), areas.end()), tolerance_(tolerance) {
         std::vector<Entry> all;
         for (std::uint32_t i = 0; i < areas.size(); ++i) all.push_back({i, false});
-        const Aabb root = union_bounds(areas);
+        const Aabb root = union_bounds(areas, tolerance);
         nodes_.push_back({root, root.center(), -1, 0});
-        build(0, classify(nodes_[0].box, areas_, all), 0, max_depth);
+        build(0, classify(nodes_[0].box, areas_, all, tolerance_), 0, max_depth);
     }
 
     std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const override {
@@ -98,7 +109,7 @@ public:
             i = std::uint32_t(nodes_[i].children) + (p.x > c.x) + 2 * (p.y > c.y) + 4 * (p.z > c.z);
             ++stats.nodes_visited;
         }
-        return lists_.answer(nodes_[i].list, areas_, p, out, stats);
+        return lists_.answer(nodes_[i].list, areas_, p, tolerance_, out, stats);
     }
     [[nodiscard]] IndexStats stats() const override {
         std::size_t leaves = 0;
@@ -130,10 +141,13 @@ private:
                              {k & 1 ? box.hi.x : c.x, k & 2 ? box.hi.y : c.y, k & 4 ? box.hi.z : c.z}};
             nodes_.push_back({child, child.center(), -1, 0});
         }
-        for (int k = 0; k < 8; ++k) build(std::uint32_t(first + k), classify(nodes_[first + k].box, areas_, entries), depth + 1, max_depth);
+        for (int k = 0; k < 8; ++k)
+            build(std::uint32_t(first + k), classify(nodes_[first + k].box, areas_, entries, tolerance_), depth + 1,
+                  max_depth);
     }
 
     std::vector<const InfluenceArea*> areas_;
+    double tolerance_;
     std::vector<Node> nodes_;
     EntryLists lists_;
 };
@@ -141,8 +155,8 @@ private:
 // Uniform cells over the volumes' bounds.
 class GridIndex final : public TopLevelIndex {
 public:
-    GridIndex(std::span<const InfluenceArea* const> areas, int resolution)
-        : areas_(areas.begin(), areas.end()), box_(union_bounds(areas)), n_(resolution) {
+    GridIndex(std::span<const InfluenceArea* const> areas, int resolution, double tolerance)
+        : areas_(areas.begin(), areas.end()), tolerance_(tolerance), box_(union_bounds(areas, tolerance)), n_(resolution) {
         std::vector<Entry> all;
         for (std::uint32_t i = 0; i < areas.size(); ++i) all.push_back({i, false});
         const Vec3 e = box_.extent();
@@ -156,7 +170,7 @@ public:
                     const Vec3 pad = e * 1e-6f;
                     wide.lo = wide.lo - pad;
                     wide.hi = wide.hi + pad;
-                    lists_.add(classify(wide, areas_, all));
+                    lists_.add(classify(wide, areas_, all, tolerance_));
                 }
     }
 
@@ -168,7 +182,7 @@ public:
             const float t = e[k] > 0 ? (p[k] - box_.lo[k]) / e[k] : 0.0f;
             return std::clamp(int(t * float(n_)), 0, n_ - 1);
         };
-        return lists_.answer(std::size_t((cell(2) * n_ + cell(1)) * n_ + cell(0)), areas_, p, out, stats);
+        return lists_.answer(std::size_t((cell(2) * n_ + cell(1)) * n_ + cell(0)), areas_, p, tolerance_, out, stats);
     }
     [[nodiscard]] IndexStats stats() const override {
         const std::size_t cells = std::size_t(n_) * n_ * n_;
@@ -177,6 +191,7 @@ public:
 
 private:
     std::vector<const InfluenceArea*> areas_;
+    double tolerance_;
     Aabb box_;
     int n_;
     EntryLists lists_;
@@ -187,7 +202,8 @@ private:
 // candidates.
 class BspIndex final : public TopLevelIndex {
 public:
-    BspIndex(std::span<const InfluenceArea* const> areas, int max_depth) : areas_(areas.begin(), areas.end()) {
+    BspIndex(std::span<const InfluenceArea* const> areas, int max_depth, double tolerance)
+        : areas_(areas.begin(), areas.end()), tolerance_(tolerance) {
         std::vector<std::uint32_t> all(areas.size());
         for (std::uint32_t i = 0; i < all.size(); ++i) all[i] = i;
         build(all, 0, max_depth);
@@ -202,7 +218,7 @@ public:
             i = std::uint32_t(s <= 0 ? nodes_[i].left : nodes_[i].right);
             ++stats.nodes_visited;
         }
-        return lists_.answer(nodes_[i].list, areas_, p, out, stats);
+        return lists_.answer(nodes_[i].list, areas_, p, tolerance_, out, stats);
     }
     [[nodiscard]] IndexStats stats() const override {
         std::size_t leaves = 0;
@@ -217,16 +233,18 @@ private:
         std::uint32_t list = 0;
     };
 
-    // -1: the volume lies on the plane's inner side, +1: outer side, 0: both.
+    // -1: the volume (grown by the tolerance) lies on the plane's inner side, +1: the outer
+    // side, 0: it reaches both, as a volume with a face on the plane does.
     int side(const InfluenceArea& a, const HalfSpace& h) const {
-        bool below = false, above = false;
+        double lo = kInf, hi = -kInf;
         for (const DVec3& c : a.corners()) {
             const double s = h.normal.x * c.x + h.normal.y * c.y + h.normal.z * c.z - h.offset;
-            const double eps = 1e-9 * (std::fabs(h.offset) + 1);
-            below = below || s < -eps;
-            above = above || s > eps;
+            lo = std::min(lo, s);
+            hi = std::max(hi, s);
         }
-        return below && above ? 0 : (above ? 1 : -1);
+        const double reach = 3 * tolerance_ + 1e-9 * (std::fabs(h.offset) + 1);
+        const bool inner = lo <= reach, outer = hi >= -reach;
+        return inner && outer ? 0 : (outer ? 1 : -1);
     }
 
     std::uint32_t build(const std::vector<std::uint32_t>& candidates, int depth, int max_depth) {
@@ -268,6 +286,7 @@ private:
     }
 
     std::vector<const InfluenceArea*> areas_;
+    double tolerance_;
     std::vector<Node> nodes_;
     EntryLists lists_;
 };
@@ -291,10 +310,10 @@ std::unique_ptr<TopLevelIndex> make_index(IndexKind kind, std::span<const Influe
         throw std::invalid_argument("top-level parameter 'resolution' must be in [1, 256], got " +
                                     std::to_string(params.resolution));
     switch (kind) {
-        case IndexKind::list: return std::make_unique<ListIndex>(areas);
-        case IndexKind::octree: return std::make_unique<OctreeIndex>(areas, params.max_depth);
-        case IndexKind::grid: return std::make_unique<GridIndex>(areas, params.resolution);
-        case IndexKind::kdtree: return std::make_unique<BspIndex>(areas, params.max_depth);
+        case IndexKind::list: return std::make_unique<ListIndex>(areas, params.tolerance);
+        case IndexKind::octree: return std::make_unique<OctreeIndex>(areas, params.max_depth, params.tolerance);
+        case IndexKind::grid: return std::make_unique<GridIndex>(areas, params.resolution, params.tolerance);
+        case IndexKind::kdtree: return std::make_unique<BspIndex>(areas, params.max_depth, params.tolerance);
     }
     return nullptr;
 }

@@ -64,7 +64,8 @@ public:
     [[nodiscard]] double half_width() const { return half_w_; }
     [[nodiscard]] double half_height() const { return half_h_; }
 
-    [[nodiscard]] bool contains(const Vec3& p) const;
+    // Is p in the closed volume (or within `slack` of each of its planes)?
+    [[nodiscard]] bool contains(const Vec3& p, double slack = 0) const;
     // How much two boxes' projections overlap: |pi(a) n pi(b)| / |pi(a) u pi(b)| in the window
     // plane (0 when both are empty), with `culled` after clipping both to the window.
     [[nodiscard]] double overlap(const Aabb& a, const Aabb& b, bool culled) const;

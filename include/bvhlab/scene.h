@@ -74,7 +74,11 @@ private:
     std::unique_ptr<TopLevelIndex> index_;
     SceneParams params_;
     double cos_tolerance_;
-    double scale_;  // the scene's diagonal, for the margins at a volume's boundary
+    double scale_;      // the scene's diagonal plus its largest coordinate
+    double tolerance_;  // how near a volume a ray's origin counts as in it
+
+public:
+    [[nodiscard]] double tolerance() const { return tolerance_; }
 };
 
 }  // namespace bvhlab

@@ -21,6 +21,7 @@ enum class IndexKind { list, octree, grid, kdtree };
 struct IndexParams {
     int max_depth = 5;        // octree and kdtree
     int resolution = 16;      // grid cells per axis
+    double tolerance = 0;     // a point within this of each of a volume's planes counts as in it
 };
 
 struct IndexStats {

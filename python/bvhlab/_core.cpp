@@ -105,11 +105,11 @@ void bind_areas(nb::module_& m) {
             "polygon"_a)
         .def(
             "contains",
-            [](const InfluenceArea& a, const In<float, -1, 3>& points, Out<bool, -1> out) {
+            [](const InfluenceArea& a, const In<float, -1, 3>& points, double slack, Out<bool, -1> out) {
                 const auto* p = reinterpret_cast<const Vec3*>(points.data());
-                for (std::size_t i = 0; i < points.shape(0); ++i) out.data()[i] = a.contains(p[i]);
+                for (std::size_t i = 0; i < points.shape(0); ++i) out.data()[i] = a.contains(p[i], slack);
             },
-            "points"_a, "out"_a)
+            "points"_a, "slack"_a, "out"_a)
         .def(
             "direction_at",
             [](const InfluenceArea& a, const In<float, -1, 3>& points, Out<float, -1, 3> out) {
@@ -419,7 +419,8 @@ NB_MODULE(_core, m) {
                 return l->bvh().predicted_cost({c_box, c_tri}, [&](const Aabb& b) { return area.probability(b); });
             },
             "index"_a, "area"_a, "c_box"_a, "c_tri"_a)
-        .def_prop_ro("global_node_count", [](const Scene& s) { return s.global().bvh().node_count(); });
+        .def_prop_ro("global_node_count", [](const Scene& s) { return s.global().bvh().node_count(); })
+        .def_prop_ro("tolerance", &Scene::tolerance);
 
     m.def(
         "brute_force_intersect",

@@ -73,11 +73,12 @@ class InfluenceArea:
         w, h = self._core.half_width, self._core.half_height
         return np.array([[-w, -h], [w, -h], [w, h], [-w, h]])
 
-    def contains(self, points) -> np.ndarray:
-        """Whether each point (n, 3) lies in the closed volume."""
+    def contains(self, points, slack: float = 0.0) -> np.ndarray:
+        """Whether each point (n, 3) lies in the closed volume (or within `slack` of each of its
+        planes)."""
         p = np.ascontiguousarray(np.atleast_2d(np.asarray(points, dtype=np.float32)))
         out = np.empty(len(p), dtype=bool)
-        self._core.contains(p, out)
+        self._core.contains(p, float(slack), out)
         return out if np.ndim(points) > 1 else bool(out[0])
 
     def direction_at(self, points) -> np.ndarray:

@@ -134,6 +134,12 @@ class Scene:
             out["global_cost"] = gc * out["global_box_tests"] + gt * out["global_triangle_tests"].astype(np.float64)
         return SceneHits(**out)
 
+    @property
+    def tolerance(self) -> float:
+        """How near a volume a ray's origin counts as in it (rounding of origins sampled on a
+        volume's boundary): 4e-7 of the scene's diagonal plus its largest coordinate."""
+        return self._core.tolerance
+
     def affine_area(self, rays: np.ndarray) -> np.ndarray:
         """The area each ray is affine to (-1: none), as trace decides it."""
         rays = check_rays(rays)

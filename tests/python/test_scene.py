@@ -70,14 +70,14 @@ def test_lookup_and_affinity_agree_with_brute_force():
     mesh, areas, rng = random_scene(4)
     points = np.concatenate([rng.uniform(-2, 12, (3000, 3)), *(a.sample_rays(500, seed=5)[:, :3] +
                                                                a.sample_rays(500, seed=5)[:, 4:7] * 0.5 for a in areas)])
-    brute = np.stack([a.contains(points) for a in areas], axis=1)
     for kind in KINDS:
         scene = bvhlab.Scene(mesh, areas, top_level=kind, affinity_deg=4.0)
+        brute = np.stack([a.contains(points, scene.tolerance) for a in areas], axis=1)
         found, cost = scene.lookup(points)
         for p in range(len(points)):
             assert list(found[p]) == list(np.flatnonzero(brute[p])), (kind, p)
         rays = ray_mix(areas, rng, 4.0)
-        inside = np.stack([a.contains(rays[:, :3]) for a in areas], axis=1)
+        inside = np.stack([a.contains(rays[:, :3], scene.tolerance) for a in areas], axis=1)
         d = rays[:, 4:7] / np.linalg.norm(rays[:, 4:7], axis=1, keepdims=True)
         cos = np.stack([np.sum(d * a.direction_at(rays[:, :3]), axis=1) for a in areas], axis=1)
         ok = inside & (cos >= np.cos(np.radians(4.0)))
