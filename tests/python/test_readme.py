@@ -16,7 +16,7 @@ def block(lang: str) -> str:
 
 
 def test_python_examples_run(capsys):
-    first, pah = blocks("python")
+    first, pah, scene = blocks("python")
     assert len(first.strip().splitlines()) <= 12
     exec(compile(first, "README.md", "exec"), {})
     assert "hit, mean cost" in capsys.readouterr().out
@@ -24,6 +24,8 @@ def test_python_examples_run(capsys):
     out = capsys.readouterr().out
     estimate, measured = (float(x.rstrip(",")) for x in out.split()[2:5:2])
     assert abs(estimate - measured) < 0.01 * estimate
+    exec(compile(scene, "README.md", "exec"), {})
+    assert "verdict" in capsys.readouterr().out
 
 
 def test_cpp_example_is_the_tested_file():
