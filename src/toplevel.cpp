@@ -95,14 +95,14 @@ public:
         : areas_(areas.begin(), areas.end()), tolerance_(tolerance) {
         std::vector<Entry> all;
         for (std::uint32_t i = 0; i < areas.size(); ++i) all.push_back({i, false});
-        const Aabb root = union_bounds(areas, tolerance);
-        nodes_.push_back({root, root.center(), -1, 0});
-        build(0, classify(nodes_[0].box, areas_, all, tolerance_), 0, max_depth);
+        root_ = union_bounds(areas, tolerance);
+        nodes_.push_back({root_.center(), -1, 0});
+        build(0, root_, classify(root_, areas_, all, tolerance_), 0, max_depth);
     }
 
     std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const override {
         ++stats.nodes_visited;
-        if (!inside_box(nodes_[0].box, p)) return 0;
+        if (!inside_box(root_, p)) return 0;
         std::uint32_t i = 0;
         while (nodes_[i].children >= 0) {
             const Vec3& c = nodes_[i].center;
@@ -118,36 +118,37 @@ public:
     }
 
 private:
+    // 20 bytes: a lookup walks only centres, so that more of the tree stays in cache.
     struct Node {
-        Aabb box;
         Vec3 center;            // where the children meet
         std::int32_t children;  // first of 8, or -1 for a leaf
         std::uint32_t list;     // a leaf's entry list
     };
 
-    void build(std::uint32_t index, std::vector<Entry> entries, int depth, int max_depth) {
+    void build(std::uint32_t index, const Aabb& box, std::vector<Entry> entries, int depth, int max_depth) {
         const bool settled = std::all_of(entries.begin(), entries.end(), [](const Entry& e) { return e.certain; });
         if (settled || depth >= max_depth) {
             nodes_[index].list = std::uint32_t(lists_.offset.size() - 1);
             lists_.add(entries);
             return;
         }
-        const Aabb box = nodes_[index].box;
         const Vec3 c = nodes_[index].center;
         const auto first = std::int32_t(nodes_.size());
         nodes_[index].children = first;
+        std::array<Aabb, 8> children;
         for (int k = 0; k < 8; ++k) {
-            const Aabb child{{k & 1 ? c.x : box.lo.x, k & 2 ? c.y : box.lo.y, k & 4 ? c.z : box.lo.z},
-                             {k & 1 ? box.hi.x : c.x, k & 2 ? box.hi.y : c.y, k & 4 ? box.hi.z : c.z}};
-            nodes_.push_back({child, child.center(), -1, 0});
+            children[k] = {{k & 1 ? c.x : box.lo.x, k & 2 ? c.y : box.lo.y, k & 4 ? c.z : box.lo.z},
+                           {k & 1 ? box.hi.x : c.x, k & 2 ? box.hi.y : c.y, k & 4 ? box.hi.z : c.z}};
+            nodes_.push_back({children[k].center(), -1, 0});
         }
         for (int k = 0; k < 8; ++k)
-            build(std::uint32_t(first + k), classify(nodes_[first + k].box, areas_, entries, tolerance_), depth + 1,
+            build(std::uint32_t(first + k), children[k], classify(children[k], areas_, entries, tolerance_), depth + 1,
                   max_depth);
     }
 
     std::vector<const InfluenceArea*> areas_;
     double tolerance_;
+    Aabb root_;
     std::vector<Node> nodes_;
     EntryLists lists_;
 };
