@@ -10,7 +10,8 @@ the number of rays whose hits differ from Embree's (hit/miss, or t beyond 1e-4 r
 how many of those bvhlab answers wrongly, settled by brute force over every triangle.
 
 The third table traces each area's own rays through a specialised Scene (one local PAH BVH
-for the area, the global SAH BVH for what is left) against bvhlab's global BVH alone (both
+for the area, the global SAH BVH for what is left; with the default octree index and with the
+list index) against bvhlab's global BVH alone (both
 timed through the Python API) and Embree (timed in the C++ harness, so without Python's
 overhead), with the share resolved locally and the number of answers that differ from the
 global BVH's (must be 0).
@@ -134,14 +135,15 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
     import time
 
     table = Table(title=f"Specialised Scene on each area's own rays ({count} rays, median of {repeats})")
-    for col in ("mesh", "area", "threads", "Mrays/s scene", "Mrays/s global", "Mrays/s Embree", "scene/Embree",
-                "scene/global", "local %", "verdict", "differ"):
+    for col in ("mesh", "area", "threads", "Mrays/s scene", "Mrays/s scene (list)", "Mrays/s global",
+                "Mrays/s Embree", "scene/Embree", "scene/global", "list/global", "local %", "verdict", "differ"):
         table.add_column(col, justify="left" if col in ("mesh", "area", "verdict") else "right")
     worst = 0
     with console.status("scenes") as status:
         for label, mesh, case, area in scene_cases():
             rays = area.sample_rays(count, seed=1)
             scene = bvhlab.Scene(mesh, [area])
+            listed = bvhlab.Scene(mesh, [area], top_level="list")
             glob = bvhlab.build_bvh(mesh)
             verdict = scene.break_even(rays).verdict.iloc[0]
             for threads in (1, os.cpu_count() or 1):
@@ -156,14 +158,15 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                     return len(rays) / float(np.median(times)) / 1e6
 
                 ours = rate(lambda: scene.trace(rays, threads=threads))
+                flat = rate(lambda: listed.trace(rays, threads=threads))
                 alone = rate(lambda: glob.intersect(rays, threads=threads))
                 embree = run_case(mesh, rays, threads, repeats)
                 theirs = embree["rays"] / embree["trace_embree_s"] / 1e6
                 hits, ref = scene.trace(rays, stats=True), glob.intersect(rays)
                 differ = int(np.sum((hits.t != ref.t) | (hits.prim != ref.prim)))
                 worst = max(worst, differ)
-                table.add_row(label, case, str(threads), f"{ours:.2f}", f"{alone:.2f}", f"{theirs:.2f}",
-                              f"{ours / theirs:.2f}x", f"{ours / alone:.2f}x",
+                table.add_row(label, case, str(threads), f"{ours:.2f}", f"{flat:.2f}", f"{alone:.2f}", f"{theirs:.2f}",
+                              f"{ours / theirs:.2f}x", f"{ours / alone:.2f}x", f"{flat / alone:.2f}x",
                               f"{100 * hits.resolved_locally.mean():.1f}", verdict, str(differ))
     return table, worst
 
