@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 JOBS ?= $(shell nproc)
 APT_PACKAGES := cmake ninja-build g++ pkg-config libtbb-dev libembree-dev libgtest-dev python3-dev python3-venv
 PY_BUILD := scikit-build-core nanobind
-PY_TEST := pytest hypothesis
+PY_TEST := pytest hypothesis ruff
 
 .PHONY: demo test test-cpp test-asan test-python install system bench clean
 
@@ -51,6 +51,7 @@ test-asan: system
 	  ctest --test-dir build/asan --output-on-failure -j $(JOBS)
 
 test-python: install
+	$(PY) -m ruff check python bench tests
 	$(PY) -m pytest -q
 
 bench: install

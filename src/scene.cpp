@@ -102,28 +102,21 @@ template <Mode mode, class Counter>
 Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
     s = {};
     s.area = affine_area(ray, s.lookup);
-    auto global = [&](float t0, float t1) {
+    // One piece [t0, t1] of the segment in one BVH (none: no local BVH), counted into `into`.
+    auto piece = [&](const TriangleBvh* bvh, float t0, float t1, TraversalStats& into) {
+        if (!bvh) return Hit{};
         Ray r = ray;
         r.tmin = t0;
         r.tmax = t1;
         Counter t;
-        const Hit h = global_->intersect<mode>(r, t);
-        add(s.fallback, t);
+        const Hit h = bvh->intersect<mode>(r, t);
+        add(into, t);
         return h;
     };
+    auto global = [&](float t0, float t1) { return piece(global_.get(), t0, t1, s.fallback); };
     if (s.area < 0) return global(ray.tmin, ray.tmax);
-
     const TriangleBvh* local = locals_[std::size_t(s.area)].get();
-    auto local_hit = [&](float t0, float t1) {
-        if (!local) return Hit{};
-        Ray r = ray;
-        r.tmin = t0;
-        r.tmax = t1;
-        Counter t;
-        const Hit h = local->intersect<mode>(r, t);
-        add(s.local, t);
-        return h;
-    };
+    auto local_hit = [&](float t0, float t1) { return piece(local, t0, t1, s.local); };
     if (params_.compat_paper) {
         const Hit h = local_hit(ray.tmin, ray.tmax);
         if (h.found()) {

@@ -179,7 +179,8 @@ class PointArea(InfluenceArea):
         if distribution not in DISTRIBUTIONS:
             raise ValueError(f"unknown distribution '{distribution}' (expected one of {', '.join(DISTRIBUTIONS)})")
         self.eye, self.direction, self.up = _vec3(eye, "eye"), _vec3(direction, "direction"), _vec3(up, "up")
-        self.fov, self.near, self.far, self.distribution = (float(fov[0]), float(fov[1])), float(near), float(far), distribution
+        self.fov = (float(fov[0]), float(fov[1]))
+        self.near, self.far, self.distribution = float(near), float(far), distribution
         self._core = _core.PointArea(self.eye, self.direction, self.fov[0], self.fov[1], self.near, self.far, self.up,
                                      distribution)
 

@@ -37,12 +37,13 @@ def summarize(bvh, area=None, levels=(1, 2, 3, 4, 5)) -> dict:
         "max_level": int(df.depth.max()),
         "node_count": bvh.node_count,
         "leaf_count": bvh.leaf_count,
-        "leaf_size_histogram": {int(s): int(c) for s, c in zip(sizes, counts)},
+        "leaf_size_histogram": {int(s): int(c) for s, c in zip(sizes, counts, strict=True)},
         "sah_cost": bvh.cost(),
         "fallback_share": float((interior.strategy == "fallback").mean()) if len(interior) else 0.0,
         "mean_orientations_tried": float(interior.orientations_tried.mean()) if len(interior) else 0.0,
         "build_seconds": bvh.build_seconds,
-        **{f"build_{phase}_seconds": t for phase, t in zip(("prepare", "tree", "reorder"), bvh._core.timings)},
+        **{f"build_{phase}_seconds": t
+           for phase, t in zip(("prepare", "tree", "reorder"), bvh._core.timings, strict=True)},
         "node_seconds": float(df.seconds.sum()),
     }
     if area is not None:

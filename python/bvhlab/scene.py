@@ -126,7 +126,8 @@ class Scene:
                 out[f"fallback_{name}"] = counters[:, 6 + k].copy()
             out["lookup_nodes"], out["lookup_tests"] = counters[:, 10].copy(), counters[:, 11].copy()
             out["local_cost"] = lc * out["local_box_tests"] + lt * out["local_triangle_tests"].astype(np.float64)
-            out["fallback_cost"] = gc * out["fallback_box_tests"] + gt * out["fallback_triangle_tests"].astype(np.float64)
+            out["fallback_cost"] = (gc * out["fallback_box_tests"]
+                                    + gt * out["fallback_triangle_tests"].astype(np.float64))
             out["lookup_cost"] = gc * (out["lookup_nodes"] + out["lookup_tests"]).astype(np.float64)
             out["cost"] = out["local_cost"] + out["fallback_cost"] + out["lookup_cost"]
         if glob is not None:

@@ -15,7 +15,7 @@ def segment_meets_boxes(rays, lo, hi):
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / d
     shares = []
-    for a, b in zip(lo, hi):
+    for a, b in zip(lo, hi, strict=True):
         with np.errstate(invalid="ignore"):
             t0, t1 = (a - o) * inv, (b - o) * inv
             near = np.nanmax(np.minimum(t0, t1), axis=1)
@@ -41,7 +41,8 @@ def random_boxes(area, rng, count=24):
             c = corners[rng.integers(0, 8)] + span * rng.normal(0, 0.05, 3)
             e = span * rng.uniform(0.05, 0.4, 3)
         elif kind == 2:  # behind the rectangle / the eye side, or outside
-            c = f["origin"] - f["forward"] * np.linalg.norm(span) * rng.uniform(0.02, 0.3) + span * rng.normal(0, 0.1, 3)
+            back = f["forward"] * np.linalg.norm(span) * rng.uniform(0.02, 0.3)
+            c = f["origin"] - back + span * rng.normal(0, 0.1, 3)
             e = span * rng.uniform(0.05, 0.3, 3)
         else:  # around the eye / the rectangle's centre, reaching into the volume
             c = f["origin"] + span * rng.normal(0, 0.1, 3)
@@ -81,7 +82,7 @@ def test_probability_matches_monte_carlo(name, seed):
     measured = segment_meets_boxes(rays, lo, hi)
     sigma = np.sqrt(np.maximum(exact * (1 - exact), 1e-12) / N)
     bad = np.abs(measured - exact) > 4 * sigma + 1e-6
-    assert not bad.any(), list(zip(exact[bad], measured[bad]))
+    assert not bad.any(), list(zip(exact[bad], measured[bad], strict=True))
     assert (exact > 0).sum() >= 8 and (exact == 0).sum() >= 1  # the boxes covered both cases
 
 
@@ -96,7 +97,8 @@ def test_sampled_rays_stay_in_the_volume(name):
         assert margin.max() < 1e-4 * (1 + np.abs(planes[:, 3]).max())
     np.testing.assert_allclose(np.linalg.norm(rays[:, 4:7], axis=1), 1, atol=1e-6)
     jittered = area.sample_rays(2000, seed=3, jitter_deg=5.0)
-    angle = np.degrees(np.arccos(np.clip(np.sum(jittered[:, 4:7] * area.direction_at(jittered[:, 0:3]), axis=1), -1, 1)))
+    cos = np.sum(jittered[:, 4:7] * area.direction_at(jittered[:, 0:3]), axis=1)
+    angle = np.degrees(np.arccos(np.clip(cos, -1, 1)))
     assert angle.max() <= 5.0 + 0.2 and angle.mean() > 1.0
 
 

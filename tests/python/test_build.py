@@ -17,7 +17,8 @@ def walk(nodes):
     return out
 
 
-@pytest.mark.parametrize("params", [{}, {"max_triangles_per_leaf": 2, "always_split": True}, {"bins": 4, "max_leaf_size": 16}])
+@pytest.mark.parametrize("params", [{}, {"max_triangles_per_leaf": 2, "always_split": True},
+                                    {"bins": 4, "max_leaf_size": 16}])
 def test_invariants(bunny, params):
     bvh = bvhlab.build_bvh(bunny, **params)
     nodes, prims = bvh.nodes(), bvh.prim_ids()

@@ -4,18 +4,18 @@ import gzip
 
 import numpy as np
 import pytest
+from conftest import quad_mesh
 
 import bvhlab
 from bvhlab.rays import make_rays
-
-from conftest import quad_mesh
 
 
 def good_rays(n=4):
     return make_rays(np.tile([0.25, 0.5, 1.0], (n, 1)), (0, 0, -1))
 
 
-@pytest.mark.parametrize("bad, where", [(np.nan, "vertex 2 has a non-finite y"), (np.inf, "vertex 2 has a non-finite y"),
+@pytest.mark.parametrize("bad, where", [(np.nan, "vertex 2 has a non-finite y"),
+                                        (np.inf, "vertex 2 has a non-finite y"),
                                         (-np.inf, "vertex 2 has a non-finite y")])
 def test_non_finite_vertices(bad, where):
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], dtype=np.float32)

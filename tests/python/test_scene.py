@@ -68,8 +68,8 @@ def test_scene_answers_exactly_as_the_global_bvh(kind, seed):
 
 def test_lookup_and_affinity_agree_with_brute_force():
     mesh, areas, rng = random_scene(4)
-    points = np.concatenate([rng.uniform(-2, 12, (3000, 3)), *(a.sample_rays(500, seed=5)[:, :3] +
-                                                               a.sample_rays(500, seed=5)[:, 4:7] * 0.5 for a in areas)])
+    inner = [a.sample_rays(500, seed=5) for a in areas]
+    points = np.concatenate([rng.uniform(-2, 12, (3000, 3)), *(r[:, :3] + r[:, 4:7] * 0.5 for r in inner)])
     for kind in KINDS:
         scene = bvhlab.Scene(mesh, areas, top_level=kind, affinity_deg=4.0)
         brute = np.stack([a.contains(points, scene.tolerance) for a in areas], axis=1)
