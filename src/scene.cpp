@@ -166,10 +166,10 @@ Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
 
 template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
+template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 
 void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats,
                   std::span<TraversalStats> global_stats, int threads) const {
-    if (mode == Mode::all) throw std::invalid_argument("Scene::trace: mode must be 'closest' or 'any'");
     if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
         (!global_stats.empty() && global_stats.size() != rays.size()))
         throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
@@ -178,11 +178,20 @@ void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 SceneRayStats* s = stats.empty() ? nullptr : &stats[i];
-                hits[i] = mode == Mode::closest ? trace<Mode::closest>(rays[i], s) : trace<Mode::any>(rays[i], s);
-                if (!global_stats.empty()) {
-                    global_stats[i] = {};
-                    (void)(mode == Mode::closest ? global_->intersect<Mode::closest>(rays[i], global_stats[i])
-                                                 : global_->intersect<Mode::any>(rays[i], global_stats[i]));
+                TraversalStats* g = global_stats.empty() ? nullptr : &(global_stats[i] = {});
+                switch (mode) {
+                    case Mode::closest:
+                        hits[i] = trace<Mode::closest>(rays[i], s);
+                        if (g) (void)global_->intersect<Mode::closest>(rays[i], *g);
+                        break;
+                    case Mode::any:
+                        hits[i] = trace<Mode::any>(rays[i], s);
+                        if (g) (void)global_->intersect<Mode::any>(rays[i], *g);
+                        break;
+                    case Mode::all:
+                        hits[i] = trace<Mode::all>(rays[i], s);
+                        if (g) (void)global_->intersect<Mode::all>(rays[i], *g);
+                        break;
                 }
             }
         });

@@ -49,8 +49,10 @@ public:
     template <Mode mode>
     [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats* stats = nullptr) const;
 
-    // A batch in parallel (mode closest or any). `stats` and `global_stats` (the global BVH
-    // alone on each ray) are filled when not empty.
+    // A batch in parallel. In mode `all` the answer is still the nearest hit, and the counters
+    // are those of traversals that never stop early (the cost model's, and the paper's "real
+    // cost"). `stats` and `global_stats` (the global BVH alone on each ray) are filled when
+    // not empty.
     void trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats = {},
                std::span<TraversalStats> global_stats = {}, int threads = 0) const;
 

@@ -106,10 +106,12 @@ class Scene:
 
     def trace(self, rays: np.ndarray, mode: str = "closest", stats: bool = False, threads: int | None = None,
               compare_global: bool = False) -> SceneHits:
-        """Traces a (n, 8) float32 batch; the answers are the global BVH's, ray by ray."""
+        """Traces a (n, 8) float32 batch; the answers are the global BVH's, ray by ray. Mode
+        "all" answers the nearest hit too, with the counters of traversals that never stop
+        early (the paper's "real cost")."""
         rays = check_rays(rays)
-        if mode not in ("closest", "any"):
-            raise ValueError(f"unknown mode '{mode}' (a scene traces 'closest' or 'any')")
+        if mode not in ("closest", "any", "all"):
+            raise ValueError(f"unknown mode '{mode}' (expected 'closest', 'any' or 'all')")
         n = len(rays)
         raw = np.empty((n, 4), dtype=np.float32)
         counters = np.empty((n, 12), dtype=np.int32) if stats else None

@@ -60,6 +60,9 @@ def test_scene_answers_exactly_as_the_global_bvh(kind, seed):
     np.testing.assert_array_equal(hits.prim, reference.prim)  # ties go to the smaller index everywhere
     anyhit = scene.trace(rays, mode="any")
     np.testing.assert_array_equal(anyhit.hit, reference.hit)
+    allhits = scene.trace(rays, mode="all", stats=True)
+    np.testing.assert_array_equal(allhits.t, reference.t)
+    assert np.all(allhits.local_box_tests >= hits.local_box_tests)
     affine = hits.area >= 0
     assert affine.mean() > 0.3 and hits.resolved_locally[affine].mean() > 0.3
     assert np.all(hits.fallback_box_tests[hits.resolved_locally] == 0)
@@ -167,7 +170,7 @@ def test_bad_scenes():
         bvhlab.Scene(mesh, [], global_=dict(heuristic="pah"))
     with pytest.raises(ValueError, match="unknown compat 'strict'"):
         bvhlab.Scene(mesh, [], compat="strict")
-    with pytest.raises(ValueError, match="a scene traces 'closest' or 'any'"):
-        bvhlab.Scene(mesh, []).trace(rays, mode="all")
+    with pytest.raises(ValueError, match="unknown mode 'nearest'"):
+        bvhlab.Scene(mesh, []).trace(rays, mode="nearest")
     with pytest.raises(TypeError, match="areas\\[0\\] must be a PlaneArea"):
         bvhlab.Scene(mesh, ["plane"])
