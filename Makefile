@@ -8,7 +8,7 @@ PY := $(VENV)/bin/python
 JOBS ?= $(shell nproc)
 APT_PACKAGES := cmake ninja-build g++ pkg-config libtbb-dev libembree-dev libgtest-dev python3-dev python3-venv
 PY_BUILD := scikit-build-core nanobind
-PY_TEST := pytest hypothesis ruff
+PY_TEST := pytest hypothesis ruff "dask[distributed]"
 
 .PHONY: demo test test-cpp test-asan test-python install system bench clean
 

@@ -140,6 +140,27 @@ def demo(scene: str = typer.Option("bunny", help="bundled scene (suzanne, bunny,
     console.print(f"[bold]picture[/]         {written}", soft_wrap=True)
 
 
+@app.command()
+def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/experiments.md)"),
+        out: Path = typer.Option(..., "--out", help="directory for results.csv, report.md, plots, Parquet files"),
+        set_: list[str] = typer.Option(None, "--set", help="override a key: --set cases.rays.count=100000"),
+        dask: str = typer.Option(None, "--dask", help="run the cases on the Dask scheduler at this address"),
+        plots: bool = typer.Option(True, "--plots/--no-plots", help="write the PNG plots"),
+        threads: int = typer.Option(None, help="threads per case (default: all cores)")) -> None:
+    """Run an experiment: build, trace and measure every case, and write the results."""
+    from .experiment import Experiment
+
+    try:
+        experiment = Experiment.from_toml(file, set_ or [])
+        result = experiment.run(progress=not Quiet.enabled, threads=threads, dask=dask)
+        written = result.write(out, plots=plots)
+    except (OSError, ValueError, TypeError) as e:
+        _fail(str(e))
+    if not Quiet.enabled:
+        console.print(f"{len(result.results)} rows in {result.seconds:.1f} s", soft_wrap=True)
+    console.print(f"wrote {len(written)} files to {out} (report: {out / 'report.md'})", soft_wrap=True)
+
+
 @app.callback()
 def main(quiet: bool = typer.Option(False, "--quiet", help="no progress bars")) -> None:
     Quiet.enabled = quiet

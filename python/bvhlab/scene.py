@@ -43,6 +43,24 @@ class SceneHits:
         return len(self.t)
 
 
+def break_even_row(hits: SceneHits, area: int) -> dict:
+    """DESIGN.md section 2 for the rays of `hits` affine to `area` (traced with stats and
+    compare_global): rays, h, h_star, lookup_cost, local_cost, fallback_cost (of the rays that
+    fell back), global_cost, specialised_cost and verdict."""
+    sel = hits.area == area
+    if not sel.any():
+        return dict(rays=0, h=np.nan, h_star=np.nan, verdict="no affine rays")
+    h = float(hits.resolved_locally[sel].mean())
+    lookup, loc = float(hits.lookup_cost[sel].mean()), float(hits.local_cost[sel].mean())
+    fell = sel & ~hits.resolved_locally
+    fb = float(hits.fallback_cost[fell].mean()) if fell.any() else 0.0
+    glob = float(hits.global_cost[sel].mean())
+    special = lookup + loc + (1 - h) * fb
+    h_star = 1 - (glob - lookup - loc) / fb if fb > 0 else (-np.inf if glob > lookup + loc else np.inf)
+    return dict(rays=int(sel.sum()), h=h, h_star=h_star, lookup_cost=lookup, local_cost=loc, fallback_cost=fb,
+                global_cost=glob, specialised_cost=special, verdict="specialise" if special < glob else "global")
+
+
 class Scene:
     """A mesh with influence areas, traced exactly and faster where rays are predictable.
 
@@ -166,24 +184,7 @@ class Scene:
         import pandas as pd
 
         hits = self.trace(rays, stats=True, compare_global=True, threads=threads)
-        rows = []
-        for i in range(len(self.areas)):
-            sel = hits.area == i
-            row = dict(area=i, kind=self.areas[i].kind, rays=int(sel.sum()))
-            if not sel.any():
-                rows.append(row | dict(h=np.nan, h_star=np.nan, verdict="no affine rays"))
-                continue
-            h = float(hits.resolved_locally[sel].mean())
-            lookup, loc = float(hits.lookup_cost[sel].mean()), float(hits.local_cost[sel].mean())
-            fell = sel & ~hits.resolved_locally
-            fb = float(hits.fallback_cost[fell].mean()) if fell.any() else 0.0
-            glob = float(hits.global_cost[sel].mean())
-            special = lookup + loc + (1 - h) * fb
-            h_star = 1 - (glob - lookup - loc) / fb if fb > 0 else (-np.inf if glob > lookup + loc else np.inf)
-            rows.append(row | dict(h=h, h_star=h_star, lookup_cost=lookup, local_cost=loc, fallback_cost=fb,
-                                   global_cost=glob, specialised_cost=special,
-                                   verdict="specialise" if special < glob else "global"))
-        return pd.DataFrame(rows)
+        return pd.DataFrame([dict(area=i, kind=a.kind) | break_even_row(hits, i) for i, a in enumerate(self.areas)])
 
     @property
     def memory(self) -> dict:

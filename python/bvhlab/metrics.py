@@ -1,0 +1,96 @@
+"""One experiment case under one build, measured: the paper's columns (snake_case), the costs
+a renderer pays, the break-even figures, and the per-ray and per-node records."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .bvh import build_bvh
+from .experiment import heuristics_label, make_area
+from .scene import Scene, break_even_row
+
+
+def _counters(hits, prefix: str) -> np.ndarray:
+    """Nodes entered plus triangle tests: the paper's "intersections"."""
+    return (getattr(hits, f"{prefix}_interior_visits") + getattr(hits, f"{prefix}_leaf_visits")
+            + getattr(hits, f"{prefix}_triangle_tests")).astype(np.float64)
+
+
+def window_coordinates(area, rays: np.ndarray) -> np.ndarray:
+    """(n, 2): where each ray crosses the area's window (the rectangle, or the image plane)."""
+    f = area.frame
+    o = rays[:, 0:3].astype(np.float64) - f["origin"]
+    if area.kind == "plane":
+        return np.stack([o @ f["right"], o @ f["up"]], axis=1)
+    d = rays[:, 4:7].astype(np.float64)
+    z = d @ f["forward"]
+    return np.stack([(d @ f["right"]) / z, (d @ f["up"]) / z], axis=1)
+
+
+def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, object]:
+    """(results row, per-ray DataFrame or None, per-node DataFrame of the local BVH)."""
+    import pandas as pd
+
+    build = spec.builds[case.build]
+    area = make_area(spec.areas[case.area])
+    rays = area.sample_rays(case.rays["count"], seed=case.rays["seed"], jitter_deg=case.rays["jitter_deg"])
+    local = {k: v for k, v in build["local"].items()}
+    glob = {k: v for k, v in build["global"].items()}
+    start = time.perf_counter()
+    scene = Scene(mesh, [area], local=dict(local), global_=dict(glob), top_level=build["top_level"],
+                  top_level_params=build["top_level_params"], affinity_deg=build["affinity_deg"],
+                  compat=build["compat"], threads=threads)
+    scene_seconds = time.perf_counter() - start
+    # The same local tree again, on its own, for its per-node records.
+    heuristic, orientation = local.pop("heuristic"), local.pop("orientation")
+    own = build_bvh(mesh, heuristic=heuristic, orientation=orientation, area=area,
+                    triangles=area.select_triangles(mesh), threads=threads, **local)
+    summary = own.summary(area=area, levels=tuple(spec.levels))
+    allhits = scene.trace(rays, mode="all", stats=True, compare_global=True, threads=threads)
+    closest = scene.trace(rays, mode="closest", stats=True, compare_global=True, threads=threads)
+    be = break_even_row(closest, 0)
+    real_without = float(allhits.local_cost.mean())
+    estimated_pah = scene.local_cost(0)
+    row = {
+        "scene": case.scene, "kind": area.kind, "case": case.label, "heuristics": heuristics_label(build),
+        "build": case.build, "name": case.name, **{f"sweep_{k}": v for k, v in case.sweep.items()},
+        "triangles": mesh.triangle_count, "local_triangles": scene.local_triangle_count(0), "rays": len(rays),
+        "estimated_pah_cost": estimated_pah,
+        "estimated_sah_cost": summary["sah_cost"],
+        "real_cost_with_fallback": float((allhits.local_cost + allhits.fallback_cost).mean()),
+        "intersections_with_fallback": float((_counters(allhits, "local") + _counters(allhits, "fallback")).mean()),
+        "real_cost_without_fallback": real_without,
+        "intersections_without_fallback": float(_counters(allhits, "local").mean()),
+        "only_fallback_cost": float(allhits.fallback_cost.mean()),
+        "fallback_bvh_cost": float(allhits.global_cost.mean()),
+        "hit_percentage": 100 * float(allhits.hit.mean()),
+        "pah_estimate_error": (estimated_pah - real_without) / real_without if real_without else 0.0,
+        "sah_estimate_error": (summary["sah_cost"] - real_without) / real_without if real_without else 0.0,
+        "closest_cost_with_fallback": float((closest.local_cost + closest.fallback_cost).mean()),
+        "closest_cost_without_fallback": float(closest.local_cost.mean()),
+        "closest_global_cost": float(closest.global_cost.mean()),
+        "lookup_cost": float(closest.lookup_cost.mean()),
+        "h": be["h"], "h_star": be["h_star"], "verdict": be["verdict"],
+        **{k: v for k, v in summary.items() if k.startswith("overlapping_pct")},
+        "max_level": summary["max_level"], "node_count": summary["node_count"], "leaf_count": summary["leaf_count"],
+        "fallback_share": summary["fallback_share"], "mean_orientations_tried": summary["mean_orientations_tried"],
+        "local_build_seconds": own.build_seconds, "scene_build_seconds": scene_seconds,
+        **{k: v for k, v in summary.items() if k.startswith("build_") and k != "build_seconds"},
+        "memory_local_bytes": scene.memory["local"][0], "memory_global_bytes": scene.memory["global"],
+        "memory_index_bytes": scene.memory["index"],
+    }
+    per_ray = None
+    if spec.per_ray:
+        w = window_coordinates(area, rays)
+        per_ray = pd.DataFrame({"name": case.name, "build": case.build, "window_x": w[:, 0], "window_y": w[:, 1],
+                                "all_hits_cost": allhits.local_cost + allhits.fallback_cost,
+                                "closest_cost": closest.local_cost + closest.fallback_cost,
+                                "global_cost": closest.global_cost, "resolved_locally": closest.resolved_locally,
+                                "hit": closest.hit, "t": closest.t, "prim": closest.prim})
+    nodes = own.construction()
+    nodes.insert(0, "build", case.build)
+    nodes.insert(0, "name", case.name)
+    return row, per_ray, nodes
+

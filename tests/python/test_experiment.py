@@ -1,0 +1,184 @@
+"""Experiments: schema checks that name the file and key, measurement, sweeps, Dask, plots."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import bvhlab
+from bvhlab.experiment import Experiment, ExperimentError, expand_sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+QUICKSTART = ROOT / "experiments" / "quickstart.toml"
+
+SMALL = """
+[experiment]
+name = "small"
+seed = 3
+per_ray = true
+
+[meshes.monkey]
+path = "bundled:upstream/MonkeyModel"
+scale = 1.0
+
+[areas.front]
+kind = "plane"
+center = [0, 0, 2]
+direction = [0, 0, -1]
+size = [1.8, 1.8]
+depth = 10
+
+[areas.eye]
+kind = "point"
+eye = [2, -1.2, 4]
+direction = [-0.45, 0.3, -1]
+fov = [30, 30]
+near = 2
+far = 10
+distribution = "solid_angle"
+
+[builds.pah]
+local = { heuristic = "pah", orientation = "all" }
+top_level = "list"
+
+[builds.sah]
+local = { heuristic = "sah", orientation = "longest" }
+
+[[cases]]
+name = "front"
+scene = "monkey"
+area = "front"
+rays = { count = 40000 }
+
+[[cases]]
+name = "eye"
+scene = "monkey"
+area = "eye"
+rays = { count = 40000, seed = 7 }
+"""
+
+
+def write(tmp_path, text, name="exp.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_small_experiment_measures_what_it_predicts(tmp_path):
+    result = Experiment.from_toml(write(tmp_path, SMALL)).run(progress=False)
+    r = result.results
+    assert len(r) == 4 and set(r.heuristics) == {"pah+all", "sah+lsph"}
+    for col in ("scene", "kind", "case", "heuristics", "estimated_pah_cost", "estimated_sah_cost",
+                "real_cost_with_fallback", "intersections_with_fallback", "real_cost_without_fallback",
+                "intersections_without_fallback", "only_fallback_cost", "fallback_bvh_cost", "hit_percentage",
+                "overlapping_pct_1", "overlapping_pct_culled_1", "max_level", "closest_cost_with_fallback",
+                "lookup_cost", "h", "h_star", "verdict", "node_count", "leaf_count", "memory_local_bytes"):
+        assert col in r.columns, col
+    # The PAH estimate is the expected all-hits cost of the area's rays (4 sigma).
+    rays = result.rays
+    for (_, row), (_, g) in zip(r.iterrows(), rays.groupby(["name", "build"], sort=False), strict=True):
+        sigma = g.all_hits_cost.std() / np.sqrt(len(g))
+        assert abs(row.estimated_pah_cost - row.real_cost_without_fallback) < 4 * sigma + 1e-9
+    # Answers equal the global BVH's.
+    mesh = bvhlab.load_mesh(bvhlab.scene_path("upstream/MonkeyModel"))
+    spec, case = Experiment.from_toml(write(tmp_path, SMALL)).cases[0]
+    area = bvhlab.experiment.make_area(spec.areas[case.area])
+    sampled = area.sample_rays(case.rays["count"], seed=case.rays["seed"])
+    want = bvhlab.build_bvh(mesh).intersect(sampled)
+    got = rays[(rays.name == case.name) & (rays.build == case.build)]
+    np.testing.assert_array_equal(got.t.to_numpy(), want.t)
+    np.testing.assert_array_equal(got.prim.to_numpy(), want.prim)
+    # Deterministic for a given seed.
+    again = Experiment.from_toml(write(tmp_path, SMALL)).run(progress=False).results
+    np.testing.assert_array_equal(again.real_cost_with_fallback, r.real_cost_with_fallback)
+
+
+def test_every_file_is_written_and_no_plot_is_blank(tmp_path):
+    result = Experiment.from_toml(QUICKSTART, {"cases.rays.count": 3000}).run(progress=False)
+    written = result.write(tmp_path / "out")
+    names = {p.name for p in written}
+    assert {"results.csv", "construction.parquet", "rays.parquet", "report.md", "predicted_vs_measured.png",
+            "cost_per_configuration.png", "overlap_per_level.png", "h_vs_h_star.png"} <= names
+    assert sum(n.startswith("heatmap_") for n in names) == len(result.results)
+    for p in written:
+        assert p.exists() and p.stat().st_size > 0
+        if p.suffix == ".png":
+            pixels = np.asarray(Image.open(p).convert("L"))
+            assert pixels.std() > 5, p.name  # not a blank image
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "Mean cost per heuristic pair" in report and "![" in report
+
+
+def test_overrides_and_sweeps(tmp_path):
+    exp = Experiment.from_toml(QUICKSTART, ["cases.rays.count=1234", "builds.pah_spfh.local.bins=16"])
+    assert {c.rays["count"] for _, c in exp.cases} == {1234}
+    assert exp.specs[0].builds["pah_spfh"]["local"]["bins"] == 16
+    text = SMALL + '\n[sweep]\n"builds.pah.local.bins" = [8, 16, 40]\n"cases.rays.jitter_deg" = [0.0, 2.0]\n'
+    exp = Experiment.from_toml(write(tmp_path, text))
+    assert len(exp.specs) == 6 and len(exp.cases) == 6 * 4
+    points = {(s.builds["pah"]["local"]["bins"], s.cases[0].rays["jitter_deg"]) for s in exp.specs}
+    assert points == {(b, j) for b in (8, 16, 40) for j in (0.0, 2.0)}
+    docs = expand_sweep({"a": {"b": 1}, "sweep": {"a.b": [1, 2]}}, "x")
+    assert [d["a"]["b"] for d, _ in docs] == [1, 2]
+    result = Experiment.from_toml(write(tmp_path, text), {"cases.rays.count": 500}).run(progress=False)
+    assert {"sweep_builds.pah.local.bins", "sweep_cases.rays.jitter_deg"} <= set(result.results.columns)
+
+
+@pytest.mark.parametrize("edit, where", [
+    (("[builds.sah]", "[builds.sah]\nlocal_ = 3"), r"exp\.toml: builds\.sah\.local_: unknown key"),
+    (('path = "bundled:upstream/MonkeyModel"', 'path = "missing.obj"'),
+     r"exp\.toml: meshes\.monkey\.path: no such file"),
+    (("count = 40000 }", "count = -4 }"), r"exp\.toml: cases\[0\]\.rays\.count: must be >= 1, got -4"),
+    (("depth = 10", "depth = nan"), r"exp\.toml: areas\.front\.depth: must be finite"),
+    (("scale = 1.0", 'scale = "big"'), r"exp\.toml: meshes\.monkey\.scale: expected a number"),
+    (("far = 10", "far = 1"), r"exp\.toml: areas\.eye: near \(2\) must be less than far \(1\)"),
+    (('distribution = "solid_angle"', 'distribution = "cosine"'), r"areas\.eye\.distribution: unknown value 'cosine'"),
+    (('orientation = "all"', 'orientation = "diagonal"'), r"builds\.pah\.local\.orientation: unknown value"),
+    (('top_level = "list"', 'top_level = "bsp"'), r"builds\.pah\.top_level: unknown value 'bsp'"),
+    (('area = "front"', 'area = "back"'), r"cases\[0\]\.area: unknown value 'back'"),
+    (("[experiment]", "[experimnt]\n[experiment]"), r"exp\.toml: experimnt: unknown key"),
+    (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", bins = 1 }'),
+     r"builds\.pah\.local: build parameter 'bins' must be in \[2, 256\]"),
+])
+def test_schema_errors_name_the_file_and_key(tmp_path, edit, where):
+    old, new = edit
+    assert old in SMALL
+    with pytest.raises(ExperimentError, match=where):
+        Experiment.from_toml(write(tmp_path, SMALL.replace(old, new, 1)))
+
+
+def test_bad_files_and_overrides(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such experiment file"):
+        Experiment.from_toml(tmp_path / "none.toml")
+    with pytest.raises(ExperimentError, match="not valid TOML"):
+        Experiment.from_toml(write(tmp_path, "[experiment\nname = 1"))
+    with pytest.raises(ExperimentError, match="expected KEY=VALUE"):
+        Experiment.from_toml(QUICKSTART, ["cases.rays.count"])
+    with pytest.raises(ExperimentError, match="sweep.cases.rays.count: expected a non-empty list"):
+        Experiment.from_toml(write(tmp_path, SMALL + "\n[sweep]\n\"cases.rays.count\" = 5\n"))
+
+
+def test_dask_run_equals_local_run(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    exp = Experiment.from_toml(QUICKSTART, {"cases.rays.count": 2000, "experiment.per_ray": False})
+    local = exp.run(progress=False).results
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    with cluster, distributed.Client(cluster) as client:
+        remote = exp.run(progress=False, dask=client).results
+    timing = [c for c in local.columns if "seconds" in c]
+    assert local.drop(columns=timing).equals(remote.drop(columns=timing))
+
+
+def test_cli_run(tmp_path):
+    from typer.testing import CliRunner
+
+    from bvhlab.cli import app
+
+    result = CliRunner().invoke(app, ["--quiet", "run", str(QUICKSTART), "--out", str(tmp_path / "o"),
+                                      "--set", "cases.rays.count=1000", "--no-plots"])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "o" / "results.csv").exists()
+    bad = CliRunner().invoke(app, ["run", str(QUICKSTART), "--out", str(tmp_path / "o"), "--set",
+                                   "cases.rays.count=0"])
+    assert bad.exit_code == 1 and "cases[0].rays.count" in bad.output
