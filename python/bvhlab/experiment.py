@@ -96,7 +96,8 @@ def _parse_value(text: str):
 
 
 def apply_override(doc: dict, path: str, value) -> None:
-    """Sets the dotted `path` in `doc`; through an array of tables it sets every element."""
+    """Sets the dotted `path` in `doc`; through an array of tables it sets every element, and
+    a `*` part stands for every key of its table (`builds.*.compat`)."""
     parts = path.split(".")
 
     def walk(node, i):
@@ -106,6 +107,12 @@ def apply_override(doc: dict, path: str, value) -> None:
             return
         if not isinstance(node, dict):
             raise ExperimentError(f"override {path}: '{'.'.join(parts[:i])}' is not a table")
+        if parts[i] == "*":
+            for child in node.values():
+                if i == len(parts) - 1:
+                    raise ExperimentError(f"override {path}: '*' cannot be the last part")
+                walk(child, i + 1)
+            return
         if i == len(parts) - 1:
             node[parts[i]] = copy.deepcopy(value)
             return
@@ -166,6 +173,13 @@ class Case:
 
 def _check_mesh(check, key, spec, base: Path):
     check.table(key, spec)
+    if "parts" in spec:  # a mesh joined from transformed parts
+        check.keys(key, spec, {"parts"})
+        parts = spec["parts"]
+        if not isinstance(parts, list) or not parts:
+            check.fail(f"{key}.parts", f"expected a non-empty list of tables, got {parts!r}")
+        return {"parts": [_check_generator(check, f"{key}.parts[{i}]", p) if isinstance(p, dict) and "kind" in p
+                          else _check_mesh(check, f"{key}.parts[{i}]", p, base) for i, p in enumerate(parts)]}
     check.keys(key, spec, {"path", "scale", "rotation", "translation"})
     path = check.string(f"{key}.path", check.required(key, spec, "path"))
     if path.startswith("bundled:"):
@@ -187,15 +201,18 @@ def _check_mesh(check, key, spec, base: Path):
 
 def _check_generator(check, key, spec):
     check.table(key, spec)
-    check.keys(key, spec, {"kind", "count", "region", "edge", "seed"})
-    check.string(f"{key}.kind", check.required(key, spec, "kind"), ["random_triangles"])
+    kind = check.string(f"{key}.kind", check.required(key, spec, "kind"), ["random_triangles", "room"])
+    check.keys(key, spec, {"kind", "count", "region", "edge", "seed"} if kind == "random_triangles"
+               else {"kind", "region"})
     region = spec.get("region", [[0, 0, 0], [10, 10, 10]])
     if not isinstance(region, list) or len(region) != 2:
         check.fail(f"{key}.region", f"expected [[x0, y0, z0], [x1, y1, z1]], got {region!r}")
     lo, hi = (check.vector(f"{key}.region[{i}]", r) for i, r in enumerate(region))
     if any(a >= b for a, b in zip(lo, hi, strict=True)):
         check.fail(f"{key}.region", f"the low corner must be below the high one, got {region!r}")
-    return {"count": check.integer(f"{key}.count", check.required(key, spec, "count"), lo=1),
+    if kind == "room":
+        return {"kind": kind, "region": [lo, hi]}
+    return {"kind": kind, "count": check.integer(f"{key}.count", check.required(key, spec, "count"), lo=1),
             "region": [lo, hi], "edge": check.number(f"{key}.edge", spec.get("edge", 1.0), positive=True),
             "seed": check.integer(f"{key}.seed", spec.get("seed", 1))}
 
@@ -351,10 +368,30 @@ def rotation_matrix(degrees) -> np.ndarray:
 
 
 def make_mesh(spec: dict, name: str) -> Mesh:
+    if "parts" in spec:
+        parts = [generate(p, name) if "kind" in p else make_mesh(p, name) for p in spec["parts"]]
+        offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
+        return Mesh(np.concatenate([p.vertices for p in parts]),
+                    np.concatenate([p.faces.astype(np.int64) + o for p, o in zip(parts, offsets, strict=True)]),
+                    name=name)
     mesh = load_mesh(spec["path"])
     v = mesh.vertices.astype(np.float64) * np.asarray(spec["scale"])
     v = v @ rotation_matrix(spec["rotation"]).T + np.asarray(spec["translation"])
     return Mesh(v, mesh.faces, name=name)
+
+
+def room(spec: dict, name: str) -> Mesh:
+    """The floor and four walls of the box `region` (no ceiling), two triangles each."""
+    (x0, y0, z0), (x1, y1, z1) = spec["region"]
+    v = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y0, z1], [x0, y0, z1],
+                  [x0, y1, z0], [x1, y1, z0], [x1, y1, z1], [x0, y1, z1]])
+    quads = [(0, 1, 2, 3), (0, 4, 5, 1), (1, 5, 6, 2), (2, 6, 7, 3), (3, 7, 4, 0)]
+    faces = [t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))]
+    return Mesh(v, np.array(faces), name=name)
+
+
+def generate(spec: dict, name: str) -> Mesh:
+    return room(spec, name) if spec["kind"] == "room" else random_triangles(spec, name)
 
 
 def random_triangles(spec: dict, name: str) -> Mesh:
@@ -477,7 +514,7 @@ class Experiment:
 def _scene_mesh(spec: ExperimentSpec, name: str) -> Mesh:
     if name in spec.meshes:
         return make_mesh(spec.meshes[name], name)
-    return random_triangles(spec.generators[name], name)
+    return generate(spec.generators[name], name)
 
 
 def _run_one(spec: ExperimentSpec, case: Case, meshes: dict | None, threads):
