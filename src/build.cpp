@@ -110,10 +110,15 @@ struct SahProbability {
     double operator()(const Box4& b) const { return b.half_area() * inv_root_area; }
 };
 
-// P(box) of PAH: the area's exact hit probability.
+// P(box) of PAH: the area's exact hit probability, blended with SAH's when regularised.
 struct AreaProbability {
     const InfluenceArea* area;
-    double operator()(const Box4& b) const { return area->probability(aabb(b)); }
+    double sah_weight;
+    SahProbability sah;
+    double operator()(const Box4& b) const {
+        const double p = area->probability(aabb(b));
+        return sah_weight > 0 ? (1 - sah_weight) * p + sah_weight * sah(b) : p;
+    }
 };
 
 class Clock {
@@ -527,6 +532,7 @@ void BuildParams::validate() const {
     non_negative("acceptable_children_father_hit_probability_ratio", acceptable_children_father_hit_probability_ratio);
     non_negative("excellent_children_father_hit_probability_ratio", excellent_children_father_hit_probability_ratio);
     non_negative("c_box", costs.c_box);
+    if (!(sah_weight >= 0 && sah_weight <= 1)) fail("sah_weight", "must be in [0, 1], got " + std::to_string(sah_weight));
     if (!(costs.c_tri > 0) || std::isinf(costs.c_tri)) fail("c_tri", "must be finite and > 0");
 }
 
@@ -559,10 +565,11 @@ Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const Influenc
                 return a;
             });
         const bool record = observer != nullptr;
+        const SahProbability sah{1.0 / std::max(double(box.half_area()), 1e-300)};
         if (params.heuristic == Heuristic::pah) {
-            bvh = Builder<AreaProbability>(boxes, params, area, {area}, record).run(box, centroids, observer);
+            const AreaProbability pah{area, params.sah_weight, sah};
+            bvh = Builder<AreaProbability>(boxes, params, area, pah, record).run(box, centroids, observer);
         } else {
-            const SahProbability sah{1.0 / std::max(double(box.half_area()), 1e-300)};
             bvh = Builder<SahProbability>(boxes, params, area, sah, record).run(box, centroids, observer);
         }
     });

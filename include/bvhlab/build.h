@@ -51,6 +51,9 @@ struct BuildParams {
     float split_plane_quality_threshold = 0.4f;
     float acceptable_children_father_hit_probability_ratio = 1.3f;
     float excellent_children_father_hit_probability_ratio = 0.9f;
+    // PAH only: the build's probability is (1 - w) P_area + w SA / SA_root, a regularisation
+    // towards SAH (0: pure PAH). Predicted costs stay pure PAH.
+    float sah_weight = 0;
     CostConstants costs;
     std::size_t parallel_threshold = 4096;  // nodes at least this large bin and recurse in parallel
 

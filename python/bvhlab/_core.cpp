@@ -211,6 +211,7 @@ NB_MODULE(_core, m) {
                 &BuildParams::acceptable_children_father_hit_probability_ratio)
         .def_rw("excellent_children_father_hit_probability_ratio",
                 &BuildParams::excellent_children_father_hit_probability_ratio)
+        .def_rw("sah_weight", &BuildParams::sah_weight)
         .def_rw("parallel_threshold", &BuildParams::parallel_threshold)
         .def_prop_rw(
             "c_box", [](const BuildParams& p) { return p.costs.c_box; },

@@ -18,7 +18,7 @@ BUILD_PARAMETERS = (
     "bins", "max_triangles_per_leaf", "max_leaf_size", "always_split", "max_leaf_cost", "max_leaf_area",
     "max_leaf_hit_probability", "max_levels", "max_non_fallback_levels", "split_plane_quality_threshold",
     "acceptable_children_father_hit_probability_ratio", "excellent_children_father_hit_probability_ratio",
-    "c_box", "c_tri", "parallel_threshold",
+    "sah_weight", "c_box", "c_tri", "parallel_threshold",
 )
 # The paper's values, for builds that reproduce it (bvhlab's defaults differ only in `bins`).
 PAPER_PARAMETERS = dict(
@@ -234,7 +234,8 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     `max_leaf_area`, `max_leaf_hit_probability` 0 (off), `max_levels` 100,
     `max_non_fallback_levels` 100, `split_plane_quality_threshold` 0.4,
     `acceptable_children_father_hit_probability_ratio` 1.3,
-    `excellent_children_father_hit_probability_ratio` 0.9, `c_box` 1.0, `c_tri` 1.2,
+    `excellent_children_father_hit_probability_ratio` 0.9, `sah_weight` 0 (PAH only: build with
+    (1 - w) P_area + w SA/SA_root, a regularisation towards SAH), `c_box` 1.0, `c_tri` 1.2,
     `parallel_threshold` 4096. `threads=None` uses all cores; the tree is the same for every
     thread count.
 

@@ -177,3 +177,15 @@ def test_bad_build_settings(suzanne):
         bvhlab.build_bvh(suzanne, split_plane_quality_threshold=-1.0)
     with pytest.raises(ValueError, match=r"'max_levels' must be in \[1, 120\]"):
         bvhlab.build_bvh(suzanne, max_levels=500)
+
+
+def test_sah_weight_blends_towards_sah(suzanne):
+    area = bvhlab.PlaneArea((-2.5, 1.2, 8), (0, 0, -1), size=(4, 3), depth=10)
+    pure = bvhlab.build_bvh(suzanne, heuristic="pah", area=area)
+    full = bvhlab.build_bvh(suzanne, heuristic="pah", area=area, sah_weight=1.0)
+    sah = bvhlab.build_bvh(suzanne, heuristic="sah", orientation="all")
+    assert full.nodes().tobytes() == sah.nodes().tobytes()  # w = 1 is SAH
+    half = bvhlab.build_bvh(suzanne, heuristic="pah", area=area, sah_weight=0.5)
+    assert half.nodes().tobytes() not in (pure.nodes().tobytes(), sah.nodes().tobytes())
+    with pytest.raises(ValueError, match="'sah_weight' must be in"):
+        bvhlab.build_bvh(suzanne, heuristic="pah", area=area, sah_weight=2.0)
