@@ -244,6 +244,40 @@ def _check_area(check, key, spec):
     return {"kind": kind, **args}
 
 
+def _check_rays(check, key, spec, seed):
+    """A case's ray caster: the area's own rays, a camera, or random rays in the scene's bounds."""
+    kind = check.string(f"{key}.kind", spec.get("kind", "area"), ["area", "camera", "random"])
+    if kind == "area":
+        check.keys(key, spec, {"kind", "count", "seed", "jitter_deg"})
+        return {"kind": kind, "count": check.integer(f"{key}.count", spec.get("count", 100_000), lo=1),
+                "seed": check.integer(f"{key}.seed", spec.get("seed", seed)),
+                "jitter_deg": check.number(f"{key}.jitter_deg", spec.get("jitter_deg", 0.0), lo=0, hi=90)}
+    if kind == "random":
+        check.keys(key, spec, {"kind", "count", "seed"})
+        return {"kind": kind, "count": check.integer(f"{key}.count", spec.get("count", 100_000), lo=1),
+                "seed": check.integer(f"{key}.seed", spec.get("seed", seed))}
+    check.keys(key, spec, {"kind", "eye", "target", "fov", "resolution", "up"})
+    resolution = spec.get("resolution", [320, 240])
+    if not isinstance(resolution, list) or len(resolution) != 2:
+        check.fail(f"{key}.resolution", f"expected [width, height], got {resolution!r}")
+    return {"kind": kind, "eye": check.vector(f"{key}.eye", check.required(key, spec, "eye")),
+            "target": check.vector(f"{key}.target", check.required(key, spec, "target")),
+            "fov": check.number(f"{key}.fov", spec.get("fov", 45.0), lo=1e-3, hi=179.9),
+            "resolution": [check.integer(f"{key}.resolution[{i}]", v, lo=1) for i, v in enumerate(resolution)],
+            "up": check.vector(f"{key}.up", spec.get("up", [0, 1, 0]))}
+
+
+def make_rays(spec: dict, area, mesh: Mesh) -> np.ndarray:
+    """The rays of a case's caster."""
+    from . import rays as casters
+
+    if spec["kind"] == "area":
+        return area.sample_rays(spec["count"], seed=spec["seed"], jitter_deg=spec["jitter_deg"])
+    if spec["kind"] == "random":
+        return casters.random_in_bounds(mesh.bounds, spec["count"], seed=spec["seed"])
+    return casters.perspective(spec["eye"], spec["target"], spec["fov"], tuple(spec["resolution"]), up=spec["up"])
+
+
 def _check_bvh_params(check, key, spec, default_heuristic):
     check.table(key, spec)
     check.keys(key, spec, {"heuristic", "orientation", *BUILD_PARAMETERS})
@@ -337,10 +371,7 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
                                        f"{', '.join(sorted(meshes) + sorted(generators))})")
         area = check.string(f"{key}.area", check.required(key, c, "area"), sorted(areas))
         rays = check.table(f"{key}.rays", c.get("rays", {}))
-        check.keys(f"{key}.rays", rays, {"count", "seed", "jitter_deg"})
-        rays = {"count": check.integer(f"{key}.rays.count", rays.get("count", 100_000), lo=1),
-                "seed": check.integer(f"{key}.rays.seed", rays.get("seed", seed)),
-                "jitter_deg": check.number(f"{key}.rays.jitter_deg", rays.get("jitter_deg", 0.0), lo=0, hi=90)}
+        rays = _check_rays(check, f"{key}.rays", rays, seed)
         build_names = c.get("builds", sorted(builds))
         if not isinstance(build_names, list) or not build_names:
             check.fail(f"{key}.builds", f"expected a non-empty list of build names, got {build_names!r}")

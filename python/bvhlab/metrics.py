@@ -8,7 +8,7 @@ import time
 import numpy as np
 
 from .bvh import build_bvh
-from .experiment import heuristics_label, make_area
+from .experiment import heuristics_label, make_area, make_rays
 from .scene import Scene, break_even_row
 
 
@@ -35,7 +35,7 @@ def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, objec
 
     build = spec.builds[case.build]
     area = make_area(spec.areas[case.area])
-    rays = area.sample_rays(case.rays["count"], seed=case.rays["seed"], jitter_deg=case.rays["jitter_deg"])
+    rays = make_rays(case.rays, area, mesh)
     local = {k: v for k, v in build["local"].items()}
     glob = {k: v for k, v in build["global"].items()}
     start = time.perf_counter()

@@ -148,6 +148,22 @@ def test_schema_errors_name_the_file_and_key(tmp_path, edit, where):
         Experiment.from_toml(write(tmp_path, SMALL.replace(old, new, 1)))
 
 
+def test_camera_and_random_ray_casters(tmp_path):
+    camera = 'rays = { kind = "camera", eye = [0, 0, 5], target = [0, 0, 0], fov = 30, resolution = [40, 30] }'
+    text = SMALL.replace("rays = { count = 40000, seed = 7 }", camera)
+    text = text.replace("rays = { count = 40000 }", 'rays = { kind = "random", count = 3000, seed = 2 }')
+    r = Experiment.from_toml(write(tmp_path, text)).run(progress=False)
+    rays = r.rays
+    assert set(rays.groupby("name").size()) == {2 * 1200, 2 * 3000}
+    mesh = bvhlab.load_mesh(bvhlab.scene_path("upstream/MonkeyModel"))
+    cam = bvhlab.rays.perspective([0, 0, 5], [0, 0, 0], 30, (40, 30))
+    got = rays[(rays.name == "eye") & (rays.build == "pah")]
+    np.testing.assert_array_equal(got.t.to_numpy(), bvhlab.build_bvh(mesh).intersect(cam).t)
+    with pytest.raises(ExperimentError, match=r"cases\[1\]\.rays\.kind: unknown value 'lidar'"):
+        Experiment.from_toml(write(tmp_path, SMALL.replace("rays = { count = 40000, seed = 7 }",
+                                                           'rays = { kind = "lidar" }')))
+
+
 def test_bad_files_and_overrides(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such experiment file"):
         Experiment.from_toml(tmp_path / "none.toml")
