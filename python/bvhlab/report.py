@@ -48,6 +48,15 @@ def _figure():
     return plt
 
 
+def _save(fig, path: Path, dpi: int = 110) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
 
@@ -65,10 +74,7 @@ def plot_predicted_vs_measured(results, path: Path) -> Path:
         ax.set_ylabel(title)
         ax.set_title(f"{title} against measurement")
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_cost_per_configuration(results, path: Path) -> Path:
@@ -89,10 +95,7 @@ def plot_cost_per_configuration(results, path: Path) -> Path:
         ax.set_ylabel("all-hits cost per ray")
         ax.set_title(scene)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_overlap(results, path: Path) -> Path | None:
@@ -111,10 +114,7 @@ def plot_overlap(results, path: Path) -> Path | None:
         ax.set_ylabel("sibling overlap %")
         ax.set_title("culled to the window" if culled else "projected")
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_break_even(results, path: Path) -> Path:
@@ -128,10 +128,7 @@ def plot_break_even(results, path: Path) -> Path:
     ax.set_ylabel("h (measured share resolved locally)")
     ax.set_title("specialise above the diagonal")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_heat_maps(rays, out: Path) -> list[Path]:
@@ -146,11 +143,7 @@ def plot_heat_maps(rays, out: Path) -> list[Path]:
         ax.set_title(f"{name} / {build}")
         ax.set_xlabel("window x")
         ax.set_ylabel("window y")
-        path = out / f"heatmap_{_safe(name)}_{_safe(build)}.png"
-        fig.tight_layout()
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        written.append(path)
+        written.append(_save(fig, out / f"heatmap_{_safe(name)}_{_safe(build)}.png", dpi=100))
     return written
 
 
