@@ -66,7 +66,8 @@ def write(tmp_path, text, name="exp.toml"):
 
 
 def test_small_experiment_measures_what_it_predicts(tmp_path):
-    result = Experiment.from_toml(write(tmp_path, SMALL)).run(progress=False)
+    assert bvhlab.Experiment is Experiment
+    result = bvhlab.Experiment.from_toml(write(tmp_path, SMALL)).run(progress=False)
     r = result.results
     assert len(r) == 4 and set(r.heuristics) == {"pah+all", "sah+lsph"}
     for col in ("scene", "kind", "case", "heuristics", "estimated_pah_cost", "estimated_sah_cost",
