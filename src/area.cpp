@@ -410,38 +410,39 @@ double PointArea::measure(const Polygon& poly) const {
 
 // A box inside the frustum is seen whole: the faces that look at the eye tile its silhouette.
 double PointArea::silhouette(const Aabb& box) const {
-    // Corners in local coordinates by linearity: the low corner plus the box's edge vectors.
+    // The faces the eye sees, and the corners they need.
+    const DVec3 eye = frame_.origin;
+    std::array<std::array<int, 4>, 3> faces;
+    int face_count = 0;
+    unsigned needed = 0;
+    for (int axis = 0; axis < 3; ++axis) {
+        const double e = eye[axis], lo = box.lo[axis], hi = box.hi[axis];
+        if (lo == hi ? e == lo : (e >= lo && e <= hi)) continue;  // edge-on, or between the planes
+        faces[face_count] = face(axis, e > hi ? 1 : 0);
+        for (const int i : faces[face_count]) needed |= 1u << i;
+        ++face_count;
+    }
+    // Those corners in local coordinates, by linearity: the low corner plus edge vectors.
     const DVec3 o = frame_.local(d3(box.lo));
     const DVec3 e = d3(box.hi) - d3(box.lo);
     const DVec3 ex{frame_.right.x * e.x, frame_.up.x * e.x, frame_.forward.x * e.x};
     const DVec3 ey{frame_.right.y * e.y, frame_.up.y * e.y, frame_.forward.y * e.y};
     const DVec3 ez{frame_.right.z * e.z, frame_.up.z * e.z, frame_.forward.z * e.z};
     std::array<DVec3, 8> c;
-    for (int i = 0; i < 8; ++i)
+    std::array<Point2, 8> proj;  // on the image plane
+    for (int i = 0; i < 8; ++i) {
+        if (!(needed >> i & 1u)) continue;
         c[i] = o + (i & 1 ? ex : DVec3{}) + (i & 2 ? ey : DVec3{}) + (i & 4 ? ez : DVec3{});
-    const DVec3 eye = frame_.origin;
-    std::array<Point2, 8> proj;  // the corners on the image plane
-    if (distribution_ == PointDistribution::image)
-        for (int i = 0; i < 8; ++i) {
-            const double inv_z = 1 / c[i].z;
-            proj[i] = {c[i].x * inv_z, c[i].y * inv_z};
-        }
+        const double inv_z = 1 / c[i].z;
+        proj[i] = {c[i].x * inv_z, c[i].y * inv_z};
+    }
     double total = 0;
-    for (int axis = 0; axis < 3; ++axis) {
-        const double e = eye[axis], lo = box.lo[axis], hi = box.hi[axis];
-        if (lo == hi) {  // a flat box: one face, seen from either side
-            if (e == lo) continue;
-        } else if (e >= lo && e <= hi) {
-            continue;
-        }
-        const auto q = face(axis, e > hi ? 1 : 0);
+    for (int f = 0; f < face_count; ++f) {
+        const auto& q = faces[f];
         if (distribution_ == PointDistribution::image) {
-            double twice = 0;
-            for (int k = 0; k < 4; ++k) {
-                const Point2 &a = proj[q[k]], &b = proj[q[(k + 1) % 4]];
-                twice += a.x * b.y - a.y * b.x;
-            }
-            total += 0.5 * std::fabs(twice);
+            // A quadrilateral's area is half the cross product of its diagonals.
+            const Point2 &a = proj[q[0]], &b = proj[q[1]], &cc = proj[q[2]], &d = proj[q[3]];
+            total += 0.5 * std::fabs((cc.x - a.x) * (d.y - b.y) - (cc.y - a.y) * (d.x - b.x));
         } else {
             total += triangle_solid_angle(c[q[0]], c[q[1]], c[q[2]]) + triangle_solid_angle(c[q[0]], c[q[2]], c[q[3]]);
         }
