@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -38,9 +39,12 @@ public:
     template <Mode mode, class Stats = NoStats>
     [[nodiscard]] Hit intersect(const Ray& ray, Stats& stats, std::uint32_t* hit_count = nullptr) const {
         Hit hit;
-        const TriangleRay tri_ray(ray);
+        // Set up for triangles at the first leaf: most rays of a wide camera never reach one.
+        std::optional<TriangleRay> shear;
         std::uint32_t hits = 0;
         traverse<mode>(bvh_, ray, stats, [&](const Node& leaf, float& tmax) {
+            if (!shear) shear.emplace(ray);
+            const TriangleRay& tri_ray = *shear;
             for (std::uint32_t i = leaf.first, end = leaf.first + leaf.count; i < end; ++i) {
                 stats.triangle();
                 float t, u, v;
