@@ -38,9 +38,12 @@ void clip(const InfluenceArea& area, const Ray& ray, bool entry, double& t_in, d
 
 }  // namespace
 
-Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, const SceneParams& params, int threads)
+Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, const SceneParams& params, int threads,
+             std::span<BuildObserver* const> local_observers)
     : areas_(areas.begin(), areas.end()), params_(params) {
     mesh.validate();
+    if (!local_observers.empty() && local_observers.size() != areas.size())
+        throw std::invalid_argument("Scene: give one local observer per area, or none");
     if (!(params.affinity_deg >= 0 && params.affinity_deg <= 180))
         throw std::invalid_argument("scene parameter 'affinity_deg' must be in [0, 180], got " +
                                     std::to_string(params.affinity_deg));
@@ -65,8 +68,9 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         for (std::size_t f = 0; f < mesh.faces.size(); ++f)
             if (a.meets(mesh.triangle(f), reach)) faces.push_back(std::uint32_t(f));
         // An area whose volume meets no triangle has no local BVH: its rays go on to the global one.
+        BuildObserver* observer = local_observers.empty() ? nullptr : local_observers[i];
         locals_.push_back(faces.empty() ? nullptr
-                                        : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, nullptr, faces));
+                                        : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer, faces));
     }
     IndexParams index_params = params.index_params;
     index_params.tolerance = tolerance_;

@@ -43,8 +43,10 @@ class Scene {
 public:
     // `areas` must outlive the scene. Throws std::invalid_argument for an area whose volume
     // misses the mesh's bounds. An area whose volume meets no triangle gets no local BVH.
+    // `local_observers`, when given, has one entry (or nullptr) per area and watches the build
+    // of that area's local BVH.
     Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, const SceneParams& params = {},
-          int threads = 0);
+          int threads = 0, std::span<BuildObserver* const> local_observers = {});
 
     template <Mode mode>
     [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats* stats = nullptr) const;

@@ -328,7 +328,7 @@ NB_MODULE(_core, m) {
             [](Scene* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
                const std::vector<const InfluenceArea*>& areas, const BuildParams& local, const BuildParams& global,
                const std::string& index, int max_depth, int resolution, double affinity_deg, bool compat_paper,
-               int threads) {
+               int threads, const std::vector<Construction*>& records) {
                 SceneParams p;
                 p.local = local;
                 p.global = global;
@@ -338,11 +338,15 @@ NB_MODULE(_core, m) {
                 p.affinity_deg = affinity_deg;
                 p.compat_paper = compat_paper;
                 const Mesh mesh = as_mesh(vertices, faces);
+                const std::vector<BuildObserver*> observers(records.begin(), records.end());
                 nb::gil_scoped_release release;
-                new (self) Scene(mesh, areas, p, threads);
+                new (self) Scene(mesh, areas, p, threads, observers);
             },
             "vertices"_a, "faces"_a, "areas"_a, "local"_a, "global_"_a, "index"_a, "max_depth"_a, "resolution"_a,
-            "affinity_deg"_a, "compat_paper"_a, "threads"_a)
+            "affinity_deg"_a, "compat_paper"_a, "threads"_a, "records"_a)
+        .def(
+            "local", [](const Scene& s, std::size_t i) { return s.local(i); }, "area"_a,
+            nb::rv_policy::reference_internal)
         .def(
             "trace",
             [](const Scene& scene, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
@@ -406,20 +410,6 @@ NB_MODULE(_core, m) {
                          return std::array<std::size_t, 3>{st.nodes, st.leaves, st.bytes};
                      })
         .def_prop_ro("global_memory_bytes", [](const Scene& s) { return s.global().memory_bytes(); })
-        .def("local_memory_bytes",
-             [](const Scene& s, std::size_t i) { return s.local(i) ? s.local(i)->memory_bytes() : std::size_t(0); })
-        .def("local_triangle_count",
-             [](const Scene& s, std::size_t i) { return s.local(i) ? s.local(i)->triangle_count() : std::size_t(0); })
-        .def("local_node_count",
-             [](const Scene& s, std::size_t i) { return s.local(i) ? s.local(i)->bvh().node_count() : std::size_t(0); })
-        .def(
-            "local_pah_cost",
-            [](const Scene& s, std::size_t i, const InfluenceArea& area, float c_box, float c_tri) {
-                const TriangleBvh* l = s.local(i);
-                if (!l) return 0.0;
-                return l->bvh().predicted_cost({c_box, c_tri}, [&](const Aabb& b) { return area.probability(b); });
-            },
-            "index"_a, "area"_a, "c_box"_a, "c_tri"_a)
         .def_prop_ro("global_node_count", [](const Scene& s) { return s.global().bvh().node_count(); })
         .def_prop_ro("tolerance", &Scene::tolerance);
 

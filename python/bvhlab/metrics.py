@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 
-from .bvh import build_bvh
 from .experiment import heuristics_label, make_area, make_rays
 from .scene import Scene, break_even_row
 
@@ -36,27 +35,24 @@ def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, objec
     build = spec.builds[case.build]
     area = make_area(spec.areas[case.area])
     rays = make_rays(case.rays, area, mesh)
-    local = {k: v for k, v in build["local"].items()}
-    glob = {k: v for k, v in build["global"].items()}
     start = time.perf_counter()
-    scene = Scene(mesh, [area], local=dict(local), global_=dict(glob), top_level=build["top_level"],
+    scene = Scene(mesh, [area], local=dict(build["local"]), global_=dict(build["global"]), top_level=build["top_level"],
                   top_level_params=build["top_level_params"], affinity_deg=build["affinity_deg"],
                   compat=build["compat"], threads=threads)
     scene_seconds = time.perf_counter() - start
-    # The same local tree again, on its own, for its per-node records.
-    heuristic, orientation = local.pop("heuristic"), local.pop("orientation")
-    own = build_bvh(mesh, heuristic=heuristic, orientation=orientation, area=area,
-                    triangles=area.select_triangles(mesh), threads=threads, **local)
+    own = scene.local_bvh(0)
+    if own is None:
+        raise ValueError(f"case {case.name!r}: area {case.area!r} meets no triangle of {case.scene!r}")
     summary = own.summary(area=area, levels=tuple(spec.levels))
     allhits = scene.trace(rays, mode="all", stats=True, compare_global=True, threads=threads)
     closest = scene.trace(rays, mode="closest", stats=True, compare_global=True, threads=threads)
     be = break_even_row(closest, 0)
     real_without = float(allhits.local_cost.mean())
-    estimated_pah = scene.local_cost(0)
+    estimated_pah = own.cost(area=area)
     row = {
         "scene": case.scene, "kind": area.kind, "case": case.label, "heuristics": heuristics_label(build),
         "build": case.build, "name": case.name, **{f"sweep_{k}": v for k, v in case.sweep.items()},
-        "triangles": mesh.triangle_count, "local_triangles": scene.local_triangle_count(0), "rays": len(rays),
+        "triangles": mesh.triangle_count, "local_triangles": own.triangle_count, "rays": len(rays),
         "estimated_pah_cost": estimated_pah,
         "estimated_sah_cost": summary["sah_cost"],
         "real_cost_with_fallback": float((allhits.local_cost + allhits.fallback_cost).mean()),

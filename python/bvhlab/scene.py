@@ -7,7 +7,7 @@ import numpy as np
 
 from . import _core
 from .area import InfluenceArea
-from .bvh import _threads, make_build_params
+from .bvh import Bvh, _threads, make_build_params
 from .mesh import Mesh, MeshError
 from .rays import check_rays
 
@@ -104,8 +104,8 @@ class Scene:
             raise ValueError(f"unknown compat '{compat}' (expected None or 'paper')")
         local = dict(local or {})
         global_ = dict(global_ or {})
-        self._local_params, *_ = make_build_params(local.pop("heuristic", "pah"), local.pop("orientation", None),
-                                                   **local)
+        self._local_params, local_heuristic, local_orientation = make_build_params(
+            local.pop("heuristic", "pah"), local.pop("orientation", None), **local)
         self._global_params, *_ = make_build_params(global_.pop("heuristic", "sah"),
                                                     global_.pop("orientation", None), **global_)
         if self._global_params.heuristic == _core.Heuristic.pah or \
@@ -113,10 +113,12 @@ class Scene:
             raise ValueError("the global BVH serves every ray: it cannot use PAH or SPFH (no single area)")
         self.mesh, self.top_level, self.top_level_params = mesh, top_level, tl
         self.affinity_deg, self.compat = float(affinity_deg), compat
+        self._records = [_core.Construction() for _ in self.areas]
+        self._local_names = (local_heuristic, local_orientation)
         try:
             self._core = _core.Scene(mesh.vertices, mesh.faces, [a._core for a in self.areas], self._local_params,
                                      self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
-                                     self.affinity_deg, compat == "paper", _threads(threads))
+                                     self.affinity_deg, compat == "paper", _threads(threads), self._records)
         except ValueError as e:
             if "parameter" in str(e) or "area " in str(e):
                 raise
@@ -186,10 +188,20 @@ class Scene:
         hits = self.trace(rays, stats=True, compare_global=True, threads=threads)
         return pd.DataFrame([dict(area=i, kind=a.kind) | break_even_row(hits, i) for i, a in enumerate(self.areas)])
 
+    def local_bvh(self, area: int) -> Bvh | None:
+        """The local BVH of an area (with its per-node records, see Bvh.construction), or None
+        when the area's volume meets no triangle."""
+        core = self._core.local(area)
+        if core is None:
+            return None
+        heuristic, orientation = self._local_names
+        return Bvh(core, self._local_params, self.mesh, sum(core.timings), heuristic, orientation, self.areas[area],
+                   self._records[area])
+
     @property
     def memory(self) -> dict:
         """Bytes of the local BVHs (a list, per area), the global BVH, the index, and in total."""
-        local = [self._core.local_memory_bytes(i) for i in range(len(self.areas))]
+        local = [b.memory_bytes if (b := self.local_bvh(i)) else 0 for i in range(len(self.areas))]
         index = self._core.index_stats[2]
         return {"local": local, "global": self._core.global_memory_bytes, "index": index,
                 "total": sum(local) + self._core.global_memory_bytes + index}
@@ -198,11 +210,3 @@ class Scene:
     def index_stats(self) -> dict:
         nodes, leaves, size = self._core.index_stats
         return {"kind": self.top_level, "nodes": nodes, "leaves": leaves, "bytes": size}
-
-    def local_triangle_count(self, area: int) -> int:
-        return self._core.local_triangle_count(area)
-
-    def local_cost(self, area: int) -> float:
-        """The PAH estimate of an area's local BVH under that area."""
-        return self._core.local_pah_cost(area, self.areas[area]._core, self._local_params.c_box,
-                                         self._local_params.c_tri)

@@ -145,6 +145,10 @@ def test_break_even_and_memory():
     assert row.verdict == ("specialise" if row.specialised_cost < row.global_cost else "global")
     mem = scene.memory
     assert mem["total"] == sum(mem["local"]) + mem["global"] + mem["index"] and mem["local"][0] > 0
+    local = scene.local_bvh(0)  # the scene's own local tree, with its records
+    assert len(local.construction()) == local.node_count and mem["local"][0] == local.memory_bytes
+    own = bvhlab.build_bvh(mesh, heuristic="pah", area=area, triangles=area.select_triangles(mesh))
+    assert local.cost(area=area) == pytest.approx(own.cost(area=area), rel=0.02)
 
 
 def test_bad_scenes():
@@ -156,7 +160,7 @@ def test_bad_scenes():
     empty = bvhlab.PlaneArea((float(lo[0]) + 0.01, float(lo[1]) + 0.01, float(lo[2]) + 0.01), (1, 0, 0),
                              size=(0.01, 0.01), depth=0.01)  # inside the bounds, meets no triangle
     scene = bvhlab.Scene(mesh, [empty])
-    assert scene.local_triangle_count(0) == 0
+    assert scene.local_bvh(0) is None
     rays = empty.sample_rays(100, seed=1)
     rays[:, 7] = np.inf
     np.testing.assert_array_equal(scene.trace(rays).t, bvhlab.build_bvh(mesh).intersect(rays).t)
