@@ -45,11 +45,6 @@ struct Aabb {
         const Vec3 e = extent();
         return e.x * e.y + e.y * e.z + e.z * e.x;
     }
-    [[nodiscard]] float surface_area() const { return 2.0f * half_area(); }
-    [[nodiscard]] int largest_axis() const {
-        const Vec3 e = extent();
-        return e.x >= e.y && e.x >= e.z ? 0 : (e.y >= e.z ? 1 : 2);
-    }
     [[nodiscard]] bool contains(const Aabb& b) const {
         return lo.x <= b.lo.x && lo.y <= b.lo.y && lo.z <= b.lo.z &&
                hi.x >= b.hi.x && hi.y >= b.hi.y && hi.z >= b.hi.z;

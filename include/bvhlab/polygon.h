@@ -38,7 +38,6 @@ public:
         points_[size_++] = p;
     }
     void resize(std::size_t n) { size_ = std::min(n, size_); }
-    void clear() { size_ = 0; }
     [[nodiscard]] std::size_t size() const { return size_; }
     [[nodiscard]] bool empty() const { return size_ == 0; }
     [[nodiscard]] Point2& operator[](std::size_t i) { return points_[i]; }

@@ -410,7 +410,6 @@ NB_MODULE(_core, m) {
                          return std::array<std::size_t, 3>{st.nodes, st.leaves, st.bytes};
                      })
         .def_prop_ro("global_memory_bytes", [](const Scene& s) { return s.global().memory_bytes(); })
-        .def_prop_ro("global_node_count", [](const Scene& s) { return s.global().bvh().node_count(); })
         .def_prop_ro("tolerance", &Scene::tolerance);
 
     m.def(

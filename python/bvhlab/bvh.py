@@ -33,6 +33,11 @@ NODE_DTYPE = np.dtype(
 )
 
 
+def answers(raw: np.ndarray) -> dict[str, np.ndarray]:
+    """t, prim, u, v from the core's (n, 4) float32 hit records (prim stored as int32 bits)."""
+    return dict(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
+
+
 def _threads(threads: int | None) -> int:
     if threads is None:
         return 0
@@ -183,10 +188,7 @@ class Bvh:
         counters = np.empty((n, 4), dtype=np.uint32) if stats else None
         counts = np.empty(n, dtype=np.uint32) if mode == "all" else None
         self._core.intersect(rays, mode, raw, counters, counts, _threads(threads))
-        hits = Hits(
-            t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy(),
-            hit_count=counts,
-        )
+        hits = Hits(**answers(raw), hit_count=counts)
         if counters is not None:
             hits.box_tests, hits.triangle_tests, hits.interior_visits, hits.leaf_visits = (
                 counters[:, k].copy() for k in range(4)
@@ -275,7 +277,7 @@ def brute_force_intersect(mesh: Mesh, rays: np.ndarray, mode: str = "closest") -
     raw = np.empty((rays.shape[0], 4), dtype=np.float32)
     counts = np.empty(rays.shape[0], dtype=np.uint32)
     _core.brute_force_intersect(mesh.vertices, mesh.faces, rays, mode, raw, counts)
-    hits = Hits(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
+    hits = Hits(**answers(raw))
     return hits, counts
 
 

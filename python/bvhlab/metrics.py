@@ -49,6 +49,7 @@ def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, objec
     be = break_even_row(closest, 0)
     real_without = float(allhits.local_cost.mean())
     estimated_pah = own.cost(area=area)
+    memory = scene.memory
     row = {
         "scene": case.scene, "kind": area.kind, "case": case.label, "heuristics": heuristics_label(build),
         "build": case.build, "name": case.name, **{f"sweep_{k}": v for k, v in case.sweep.items()},
@@ -74,8 +75,8 @@ def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, objec
         "fallback_share": summary["fallback_share"], "mean_orientations_tried": summary["mean_orientations_tried"],
         "local_build_seconds": own.build_seconds, "scene_build_seconds": scene_seconds,
         **{k: v for k, v in summary.items() if k.startswith("build_") and k != "build_seconds"},
-        "memory_local_bytes": scene.memory["local"][0], "memory_global_bytes": scene.memory["global"],
-        "memory_index_bytes": scene.memory["index"],
+        "memory_local_bytes": memory["local"][0], "memory_global_bytes": memory["global"],
+        "memory_index_bytes": memory["index"],
     }
     per_ray = None
     if spec.per_ray:

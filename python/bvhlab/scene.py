@@ -7,7 +7,7 @@ import numpy as np
 
 from . import _core
 from .area import InfluenceArea
-from .bvh import Bvh, _threads, make_build_params
+from .bvh import Bvh, _threads, answers, make_build_params
 from .mesh import Mesh, MeshError
 from .rays import check_rays
 
@@ -137,7 +137,7 @@ class Scene:
         counters = np.empty((n, 12), dtype=np.int32) if stats else None
         glob = np.empty((n, 4), dtype=np.uint32) if compare_global else None
         self._core.trace(rays, mode, raw, counters, glob, _threads(threads))
-        out = dict(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
+        out = answers(raw)
         lc, lt = self._local_params.c_box, self._local_params.c_tri
         gc, gt = self._global_params.c_box, self._global_params.c_tri
         if counters is not None:
