@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <stdexcept>
 
 namespace bvhlab {
@@ -42,6 +43,11 @@ struct EntryLists {
         return n;
     }
     [[nodiscard]] std::size_t bytes() const { return entries.size() * sizeof(Entry) + offset.size() * sizeof(std::uint32_t); }
+    [[nodiscard]] IndexCell cell(std::size_t list, const Aabb& box) const {
+        IndexCell c{box, offset[list + 1] - offset[list], 0};
+        for (std::uint32_t i = offset[list]; i < offset[list + 1]; ++i) c.certain += entries[i].certain;
+        return c;
+    }
 };
 
 // The entries of a cell, from its parent's: areas that contain the parent stay certain. The
@@ -81,6 +87,9 @@ public:
         return n;
     }
     [[nodiscard]] IndexStats stats() const override { return {1, 1, areas_.size() * sizeof(void*)}; }
+    [[nodiscard]] std::vector<IndexCell> cells() const override {
+        return {{union_bounds(areas_, tolerance_), std::uint32_t(areas_.size()), 0}};
+    }
 
 private:
     std::vector<const InfluenceArea*> areas_;
@@ -116,6 +125,11 @@ public:
         for (const Node& n : nodes_) leaves += n.children < 0;
         return {nodes_.size(), leaves, nodes_.size() * sizeof(Node) + lists_.bytes()};
     }
+    [[nodiscard]] std::vector<IndexCell> cells() const override {
+        std::vector<IndexCell> out;
+        collect(0, root_, out);
+        return out;
+    }
 
 private:
     // 20 bytes: a lookup walks only centres, so that more of the tree stays in cache.
@@ -124,6 +138,20 @@ private:
         std::int32_t children;  // first of 8, or -1 for a leaf
         std::uint32_t list;     // a leaf's entry list
     };
+
+    static Aabb octant(const Aabb& box, const Vec3& c, int k) {
+        return {{k & 1 ? c.x : box.lo.x, k & 2 ? c.y : box.lo.y, k & 4 ? c.z : box.lo.z},
+                {k & 1 ? box.hi.x : c.x, k & 2 ? box.hi.y : c.y, k & 4 ? box.hi.z : c.z}};
+    }
+
+    void collect(std::uint32_t index, const Aabb& box, std::vector<IndexCell>& out) const {
+        const Node& n = nodes_[index];
+        if (n.children < 0) {
+            out.push_back(lists_.cell(n.list, box));
+            return;
+        }
+        for (int k = 0; k < 8; ++k) collect(std::uint32_t(n.children + k), octant(box, n.center, k), out);
+    }
 
     void build(std::uint32_t index, const Aabb& box, std::vector<Entry> entries, int depth, int max_depth) {
         const bool settled = std::all_of(entries.begin(), entries.end(), [](const Entry& e) { return e.certain; });
@@ -137,8 +165,7 @@ private:
         nodes_[index].children = first;
         std::array<Aabb, 8> children;
         for (int k = 0; k < 8; ++k) {
-            children[k] = {{k & 1 ? c.x : box.lo.x, k & 2 ? c.y : box.lo.y, k & 4 ? c.z : box.lo.z},
-                           {k & 1 ? box.hi.x : c.x, k & 2 ? box.hi.y : c.y, k & 4 ? box.hi.z : c.z}};
+            children[k] = octant(box, c, k);
             nodes_.push_back({children[k].center(), -1, 0});
         }
         for (int k = 0; k < 8; ++k)
@@ -160,15 +187,12 @@ public:
         : areas_(areas.begin(), areas.end()), tolerance_(tolerance), box_(union_bounds(areas, tolerance)), n_(resolution) {
         std::vector<Entry> all;
         for (std::uint32_t i = 0; i < areas.size(); ++i) all.push_back({i, false});
-        const Vec3 e = box_.extent();
         for (int z = 0; z < n_; ++z)
             for (int y = 0; y < n_; ++y)
                 for (int x = 0; x < n_; ++x) {
-                    const Aabb cell{box_.lo + Vec3{e.x * x / n_, e.y * y / n_, e.z * z / n_},
-                                    box_.lo + Vec3{e.x * (x + 1) / n_, e.y * (y + 1) / n_, e.z * (z + 1) / n_}};
                     // Cells are widened by a hair so that a point on a shared face is listed by both.
-                    Aabb wide = cell;
-                    const Vec3 pad = e * 1e-6f;
+                    Aabb wide = cell_box(x, y, z);
+                    const Vec3 pad = box_.extent() * 1e-6f;
                     wide.lo = wide.lo - pad;
                     wide.hi = wide.hi + pad;
                     lists_.add(classify(wide, areas_, all, tolerance_));
@@ -189,8 +213,22 @@ public:
         const std::size_t cells = std::size_t(n_) * n_ * n_;
         return {cells, cells, lists_.bytes()};
     }
+    [[nodiscard]] std::vector<IndexCell> cells() const override {
+        std::vector<IndexCell> out;
+        for (int z = 0; z < n_; ++z)
+            for (int y = 0; y < n_; ++y)
+                for (int x = 0; x < n_; ++x)
+                    out.push_back(lists_.cell(std::size_t((z * n_ + y) * n_ + x), cell_box(x, y, z)));
+        return out;
+    }
 
 private:
+    [[nodiscard]] Aabb cell_box(int x, int y, int z) const {
+        const Vec3 e = box_.extent();
+        return {box_.lo + Vec3{e.x * x / n_, e.y * y / n_, e.z * z / n_},
+                box_.lo + Vec3{e.x * (x + 1) / n_, e.y * (y + 1) / n_, e.z * (z + 1) / n_}};
+    }
+
     std::vector<const InfluenceArea*> areas_;
     double tolerance_;
     Aabb box_;
@@ -226,6 +264,18 @@ public:
         for (const Node& n : nodes_) leaves += n.left < 0;
         return {nodes_.size(), leaves, nodes_.size() * sizeof(Node) + lists_.bytes()};
     }
+    [[nodiscard]] std::vector<IndexCell> cells() const override {
+        const Aabb root = union_bounds(areas_, tolerance_);
+        std::vector<HalfSpace> region;
+        for (int k = 0; k < 3; ++k) {
+            const double e[3] = {double(k == 0), double(k == 1), double(k == 2)};
+            region.push_back({{e[0], e[1], e[2]}, root.hi[k]});
+            region.push_back({{-e[0], -e[1], -e[2]}, -double(root.lo[k])});
+        }
+        std::vector<IndexCell> out;
+        collect(0, region, out);
+        return out;
+    }
 
 private:
     struct Node {
@@ -233,6 +283,49 @@ private:
         std::int32_t left = -1, right = -1;
         std::uint32_t list = 0;
     };
+
+    // The bounding box of the convex region {p : n . p <= d for each half-space}: its vertices
+    // are where three of the planes meet (a region has at most a few dozen planes).
+    static Aabb region_bounds(const std::vector<HalfSpace>& region) {
+        using V = std::array<double, 3>;
+        auto vec = [](const DVec3& d) { return V{d.x, d.y, d.z}; };
+        auto cross = [](const V& a, const V& b) {
+            return V{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+        };
+        auto dot = [](const V& a, const V& b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; };
+        Aabb box;
+        const std::size_t n = region.size();
+        for (std::size_t a = 0; a < n; ++a)
+            for (std::size_t b = a + 1; b < n; ++b)
+                for (std::size_t c = b + 1; c < n; ++c) {
+                    const V na = vec(region[a].normal), nb = vec(region[b].normal), nc = vec(region[c].normal);
+                    const V bc = cross(nb, nc), ca = cross(nc, na), ab = cross(na, nb);
+                    const double det = dot(na, bc);
+                    if (std::fabs(det) < 1e-12) continue;
+                    V p;
+                    for (int k = 0; k < 3; ++k)
+                        p[k] = (bc[k] * region[a].offset + ca[k] * region[b].offset + ab[k] * region[c].offset) / det;
+                    const double eps = 1e-9 * (std::fabs(p[0]) + std::fabs(p[1]) + std::fabs(p[2]) + 1);
+                    if (std::all_of(region.begin(), region.end(),
+                                    [&](const HalfSpace& h) { return dot(vec(h.normal), p) <= h.offset + eps; }))
+                        box.extend(Vec3{float(p[0]), float(p[1]), float(p[2])});
+                }
+        return box;
+    }
+
+    void collect(std::uint32_t index, std::vector<HalfSpace>& region, std::vector<IndexCell>& out) const {
+        const Node& node = nodes_[index];
+        if (node.left < 0) {
+            out.push_back(lists_.cell(node.list, region_bounds(region)));
+            return;
+        }
+        region.push_back(node.plane);
+        collect(std::uint32_t(node.left), region, out);
+        const DVec3& m = node.plane.normal;
+        region.back() = {{-m.x, -m.y, -m.z}, -node.plane.offset};
+        collect(std::uint32_t(node.right), region, out);
+        region.pop_back();
+    }
 
     // -1: the volume (grown by the tolerance) lies on the plane's inner side, +1: the outer
     // side, 0: it reaches both, as a volume with a face on the plane does.

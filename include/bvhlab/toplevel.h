@@ -28,6 +28,14 @@ struct IndexStats {
     std::size_t nodes = 0, leaves = 0, bytes = 0;
 };
 
+// A leaf cell of an index: a box (for the kdtree, the bounding box of its convex region),
+// how many areas it lists, and how many of those contain the whole cell (no test needed).
+struct IndexCell {
+    Aabb box;
+    std::uint32_t listed = 0;
+    std::uint32_t certain = 0;
+};
+
 // What one lookup cost.
 struct LookupStats {
     std::uint32_t nodes_visited = 0;  // index nodes or cells touched
@@ -41,6 +49,8 @@ public:
     // contains p, in increasing order, and returns how many there are.
     virtual std::size_t lookup(const Vec3& p, std::uint32_t* out, LookupStats& stats) const = 0;
     [[nodiscard]] virtual IndexStats stats() const = 0;
+    // The leaf cells, for viewing and study (a list index is one cell: the volumes' bounds).
+    [[nodiscard]] virtual std::vector<IndexCell> cells() const = 0;
 };
 
 // Builds an index over `areas` (which must outlive it).

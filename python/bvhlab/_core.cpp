@@ -348,6 +348,18 @@ NB_MODULE(_core, m) {
             "local", [](const Scene& s, std::size_t i) { return s.local(i); }, "area"_a,
             nb::rv_policy::reference_internal)
         .def(
+            "global_bvh", [](const Scene& s) { return &s.global(); }, nb::rv_policy::reference_internal)
+        .def("index_cells",
+             [](const Scene& s) {
+                 const std::vector<IndexCell> cells = s.index().cells();
+                 std::vector<std::array<float, 8>> out;
+                 out.reserve(cells.size());
+                 for (const IndexCell& c : cells)
+                     out.push_back({c.box.lo.x, c.box.lo.y, c.box.lo.z, c.box.hi.x, c.box.hi.y, c.box.hi.z,
+                                    float(c.listed), float(c.certain)});
+                 return out;
+             })
+        .def(
             "trace",
             [](const Scene& scene, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
                std::optional<Out<std::int32_t, -1, 12>> stats, std::optional<Out<std::uint32_t, -1, 4>> global_stats,

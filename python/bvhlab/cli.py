@@ -146,6 +146,7 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
         set_: list[str] = typer.Option(None, "--set", help="override a key: --set cases.rays.count=100000"),
         dask: str = typer.Option(None, "--dask", help="run the cases on the Dask scheduler at this address"),
         plots: bool = typer.Option(True, "--plots/--no-plots", help="write the PNG plots"),
+        viewer: bool = typer.Option(True, "--viewer/--no-viewer", help="write the web viewer's data (bvhlab view)"),
         threads: int = typer.Option(None, help="threads per case (default: all cores)")) -> None:
     """Run an experiment: build, trace and measure every case, and write the results."""
     from .experiment import Experiment
@@ -153,7 +154,7 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
     try:
         experiment = Experiment.from_toml(file, set_ or [])
         result = experiment.run(progress=not Quiet.enabled, threads=threads, dask=dask)
-        written = result.write(out, plots=plots)
+        written = result.write(out, plots=plots, viewer=viewer)
     except (OSError, ValueError, TypeError) as e:
         _fail(str(e))
     if not Quiet.enabled:

@@ -17,6 +17,7 @@ import numpy as np
 from .area import DISTRIBUTIONS, PlaneArea, PointArea
 from .bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, make_build_params
 from .mesh import Mesh, load_mesh, scene_path
+from .viewdata import VIEW_DEPTH
 
 SECTIONS = ("experiment", "meshes", "generators", "areas", "builds", "cases", "sweep")
 ORIENTATION_NAMES = {"facing": "spfh", "longest": "lsph", "all": "all"}
@@ -327,6 +328,7 @@ class ExperimentSpec:
     seed: int
     per_ray: bool
     levels: list[int]
+    view_depth: int
     meshes: dict
     generators: dict
     areas: dict
@@ -338,7 +340,8 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
     check = _Checker(source)
     check.keys("", doc, set(SECTIONS))
     exp = check.table("experiment", doc.get("experiment", {}))
-    check.keys("experiment", exp, {"name", "seed", "per_ray", "levels"})
+    check.keys("experiment", exp, {"name", "seed", "per_ray", "levels", "view_depth"})
+    view_depth = check.integer("experiment.view_depth", exp.get("view_depth", VIEW_DEPTH), lo=0, hi=64)
     seed = check.integer("experiment.seed", exp.get("seed", 0))
     per_ray = exp.get("per_ray", False)
     if not isinstance(per_ray, bool):
@@ -380,7 +383,7 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
             cases.append(Case(name=name, label=check.string(f"{key}.label", c.get("label", name)), scene=scene,
                               area=area, build=b, rays=rays, sweep=dict(sweep_point or {})))
     return ExperimentSpec(name=check.string("experiment.name", exp.get("name", Path(source).stem)), seed=seed,
-                          per_ray=per_ray, levels=levels, meshes=meshes, generators=generators, areas=areas,
+                          per_ray=per_ray, levels=levels, view_depth=view_depth, meshes=meshes, generators=generators, areas=areas,
                           builds=builds, cases=cases)
 
 
@@ -453,18 +456,23 @@ def heuristics_label(build: dict) -> str:
 @dataclass
 class ExperimentResult:
     """`results` (one row per case and build), `rays` (per-ray records, when asked for) and
-    `construction` (per-node records of each local BVH), as pandas DataFrames."""
+    `construction` (per-node records of each local BVH), as pandas DataFrames; `views` (what
+    the web viewer shows of each row) and `meshes` (each scene's mesh, by name)."""
 
     name: str
     results: object
     rays: object
     construction: object
     seconds: float = 0.0
+    views: list = field(default_factory=list)
+    meshes: dict = field(default_factory=dict)
 
-    def write(self, out: str | Path, plots: bool = True) -> list[Path]:
-        """Writes results.csv, construction.parquet, rays.parquet (if any), report.md and the
-        plots into `out`; returns the paths written."""
+    def write(self, out: str | Path, plots: bool = True, viewer: bool = True) -> list[Path]:
+        """Writes results.csv, construction.parquet, rays.parquet (if any), report.md, the plots
+        and (with `viewer`) the web viewer's data in viewer/ into `out`; returns the paths
+        written."""
         from .report import write_report
+        from .viewdata import write_viewer_data
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
@@ -474,6 +482,8 @@ class ExperimentResult:
         if self.rays is not None:
             written.append(out / "rays.parquet")
             self.rays.to_parquet(written[-1], index=False)
+        if viewer:
+            written += write_viewer_data(self.name, self.views, self.meshes, out)
         return written + write_report(self, out, plots=plots)
 
 
@@ -516,7 +526,7 @@ class Experiment:
 
         start = time.perf_counter()
         jobs = self.cases
-        outcomes = []
+        outcomes, meshes = [], None
         with Progress(disable=not progress, transient=True) as bar:
             task = bar.add_task(f"{Path(self.source).name}: {len(jobs)} cases", total=len(jobs))
             if dask is None:
@@ -535,11 +545,20 @@ class Experiment:
                     done[futures[future]] = future.result()
                     bar.advance(task)
                 outcomes = done
-        rows, rays, nodes = zip(*outcomes, strict=True)
+        rows, rays, nodes, views = zip(*outcomes, strict=True)
         rays = [r for r in rays if r is not None]
+        scene_names, scene_meshes = {}, {}
+        for (spec, case), view in zip(jobs, views, strict=True):
+            key = _mesh_key(spec, case.scene)
+            if key not in scene_names:  # one name per distinct mesh (sweeps may vary a scene)
+                taken = sum(k[0] == case.scene for k in scene_names)
+                scene_names[key] = case.scene if taken == 0 else f"{case.scene}~{taken}"
+                scene_meshes[scene_names[key]] = (meshes or {}).get(key) or _scene_mesh(spec, case.scene)
+            view["scene"] = scene_names[key]
         return ExperimentResult(self.specs[0].name, pd.DataFrame(list(rows)),
                                 pd.concat(rays, ignore_index=True) if rays else None,
-                                pd.concat(nodes, ignore_index=True), time.perf_counter() - start)
+                                pd.concat(nodes, ignore_index=True), time.perf_counter() - start,
+                                list(views), scene_meshes)
 
 
 def _scene_mesh(spec: ExperimentSpec, name: str) -> Mesh:
@@ -548,10 +567,14 @@ def _scene_mesh(spec: ExperimentSpec, name: str) -> Mesh:
     return generate(spec.generators[name], name)
 
 
+def _mesh_key(spec: ExperimentSpec, scene: str) -> tuple[str, str]:
+    return scene, repr(spec.meshes.get(scene) or spec.generators.get(scene))
+
+
 def _run_one(spec: ExperimentSpec, case: Case, meshes: dict | None, threads):
     from .metrics import run_case
 
-    key = (case.scene, repr(spec.meshes.get(case.scene) or spec.generators.get(case.scene)))
+    key = _mesh_key(spec, case.scene)
     if meshes is None:
         mesh = _scene_mesh(spec, case.scene)
     else:

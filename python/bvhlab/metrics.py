@@ -9,6 +9,7 @@ import numpy as np
 
 from .experiment import heuristics_label, make_area, make_rays
 from .scene import Scene, break_even_row
+from .viewdata import case_view
 
 
 def _counters(hits, prefix: str) -> np.ndarray:
@@ -28,8 +29,9 @@ def window_coordinates(area, rays: np.ndarray) -> np.ndarray:
     return np.stack([(d @ f["right"]) / z, (d @ f["up"]) / z], axis=1)
 
 
-def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, object]:
-    """(results row, per-ray DataFrame or None, per-node DataFrame of the local BVH)."""
+def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, object, dict]:
+    """(results row, per-ray DataFrame or None, per-node DataFrame of the local BVH, what the
+    viewer shows of the case: see bvhlab.viewdata)."""
     import pandas as pd
 
     build = spec.builds[case.build]
@@ -78,9 +80,11 @@ def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, objec
         "memory_local_bytes": memory["local"][0], "memory_global_bytes": memory["global"],
         "memory_index_bytes": memory["index"],
     }
+    w = window_coordinates(area, rays)
+    view = case_view(case, build, area, spec.areas[case.area], scene, own, closest, allhits, rays, w,
+                     view_depth=spec.view_depth)
     per_ray = None
     if spec.per_ray:
-        w = window_coordinates(area, rays)
         per_ray = pd.DataFrame({"name": case.name, "build": case.build, "window_x": w[:, 0], "window_y": w[:, 1],
                                 "all_hits_cost": allhits.local_cost + allhits.fallback_cost,
                                 "closest_cost": closest.local_cost + closest.fallback_cost,
@@ -89,5 +93,5 @@ def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, objec
     nodes = own.construction()
     nodes.insert(0, "build", case.build)
     nodes.insert(0, "name", case.name)
-    return row, per_ray, nodes
+    return row, per_ray, nodes, view
 

@@ -199,6 +199,23 @@ class Scene:
                    self._records[area])
 
     @property
+    def global_bvh(self) -> Bvh:
+        """The global BVH (SAH unless `global_` says otherwise), over every triangle."""
+        heuristic = "pah" if self._global_params.heuristic == _core.Heuristic.pah else "sah"
+        return Bvh(self._core.global_bvh(), self._global_params, self.mesh, 0.0, heuristic)
+
+    def index_cells(self):
+        """The top-level index's leaf cells as a DataFrame: lo_x .. hi_z (a box; for the kdtree
+        the bounding box of the leaf's convex region), `listed` (areas the cell lists) and
+        `certain` (of those, the ones that contain the whole cell: no volume test). A list index
+        is one cell, the volumes' bounds."""
+        import pandas as pd
+
+        raw = np.asarray(self._core.index_cells(), dtype=np.float64).reshape(-1, 8)
+        df = pd.DataFrame(raw, columns=["lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "listed", "certain"])
+        return df.astype({"listed": np.int64, "certain": np.int64})
+
+    @property
     def memory(self) -> dict:
         """Bytes of the local BVHs (a list, per area), the global BVH, the index, and in total."""
         local = [b.memory_bytes if (b := self.local_bvh(i)) else 0 for i in range(len(self.areas))]

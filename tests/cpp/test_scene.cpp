@@ -3,6 +3,7 @@
 #include <random>
 
 #include "bvhlab/scene.h"
+#include "bvhlab/toplevel.h"
 #include "random_scene.h"
 
 using namespace bvhlab;
@@ -40,5 +41,54 @@ TEST(Scene, AnswersExactlyAsTheGlobalBvhForEveryIndexKind) {
             local += stats[i].resolved_locally;
         }
         EXPECT_GT(local, 1000);
+    }
+}
+
+TEST(TopLevelIndex, CellsCoverTheVolumesAndListWhatLookupsFind) {
+    const PlaneArea plane({5, 5, -1}, {0.1f, 0.2f, 1}, 5, 4, 12);
+    const PointArea point({4, 6, 2}, {0.3f, -0.2f, 1}, 70, 50, 0.5f, 9);
+    const PlaneArea side({-2, 5, 5}, {1, 0, 0}, 6, 6, 14);
+    const InfluenceArea* areas[] = {&plane, &point, &side};
+    Aabb bounds;
+    for (const InfluenceArea* a : areas) bounds.extend(a->bounds());
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> u(0, 1);
+    for (const IndexKind kind : {IndexKind::list, IndexKind::octree, IndexKind::grid, IndexKind::kdtree}) {
+        IndexParams params;
+        params.max_depth = 4;
+        params.resolution = 6;
+        const auto index = make_index(kind, areas, params);
+        const std::vector<IndexCell> cells = index->cells();
+        ASSERT_FALSE(cells.empty());
+        EXPECT_EQ(cells.size(), index->stats().leaves);
+        double volume = 0;
+        for (const IndexCell& c : cells) {
+            EXPECT_LE(c.certain, c.listed);
+            EXPECT_LE(c.listed, 3u);
+            const Vec3 e = c.box.extent();
+            volume += double(e.x) * e.y * e.z;
+        }
+        const Vec3 e = bounds.extent();
+        if (kind != IndexKind::kdtree) {
+            EXPECT_NEAR(volume, double(e.x) * e.y * e.z, 1e-3 * volume);
+        }
+        for (int i = 0; i < 4000; ++i) {
+            const Vec3 p = bounds.lo + Vec3{u(rng) * e.x, u(rng) * e.y, u(rng) * e.z};
+            std::uint32_t found[3];
+            LookupStats st;
+            const std::size_t n = index->lookup(p, found, st);
+            std::uint32_t most = 0;
+            bool covered = false;
+            for (const IndexCell& c : cells) {
+                const float pad = 1e-4f * length(e);
+                if (p.x < c.box.lo.x - pad || p.y < c.box.lo.y - pad || p.z < c.box.lo.z - pad ||
+                    p.x > c.box.hi.x + pad || p.y > c.box.hi.y + pad || p.z > c.box.hi.z + pad)
+                    continue;
+                covered = true;
+                most = std::max(most, c.listed);
+            }
+            ASSERT_TRUE(covered) << "kind " << int(kind) << " point " << i;
+            ASSERT_LE(n, most) << "kind " << int(kind) << " point " << i;
+        }
     }
 }
