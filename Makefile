@@ -1,7 +1,8 @@
 # Two commands do all the set-up on a fresh Debian machine:
 #   make demo   installs what is missing, then builds, traces and pictures the bundled bunny
 #   make test   installs what is missing, then runs the C++ tests, the C++ tests again under
-#               AddressSanitizer + UndefinedBehaviorSanitizer, and the Python tests
+#               AddressSanitizer + UndefinedBehaviorSanitizer, the Python tests, and the web
+#               viewer's browser test (headless Chromium)
 SHELL := /bin/bash
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -9,27 +10,46 @@ JOBS ?= $(shell nproc)
 APT_PACKAGES := cmake ninja-build g++ pkg-config libtbb-dev libembree-dev libgtest-dev python3-dev python3-venv
 PY_BUILD := scikit-build-core nanobind
 PY_TEST := pytest hypothesis ruff "dask[distributed]"
+VIEWER_SOURCES := $(wildcard viewer/src/*) viewer/index.html viewer/vite.config.js viewer/package-lock.json
 
-.PHONY: demo test test-cpp test-asan test-python install system bench clean
+.PHONY: demo test test-cpp test-asan test-python test-viewer install system system-node system-browser viewer \
+	bench clean
 
 demo: install
 	$(VENV)/bin/bvhlab demo
 
-test: test-cpp test-asan test-python
+test: test-cpp test-asan test-python test-viewer
 
-system:
-	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+# apt-install the Debian packages named in $(1) that are missing.
+define apt_install
+	@missing=""; for p in $(1); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages:$$missing"; \
 	  SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
 	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
 	fi
+endef
+
+system:
+	$(call apt_install,$(APT_PACKAGES))
+
+system-node:
+	$(call apt_install,$(if $(shell command -v npm),,nodejs npm))
+
+system-browser:
+	$(call apt_install,chromium)
+
+# The viewer's page: three.js and Vite from npm (package-lock.json), built into viewer/dist.
+viewer: viewer/dist/index.html
+
+viewer/dist/index.html: $(VIEWER_SOURCES) | system-node
+	cd viewer && npm ci --no-audit --no-fund --loglevel=error && npm run build --silent
 
 $(PY): | system
 	python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
-install: system $(PY)
+install: system viewer $(PY)
 	$(PY) -m pip install -q $(PY_BUILD) $(PY_TEST)
 	$(PY) -m pip install -q --no-build-isolation .
 
@@ -54,8 +74,14 @@ test-python: install
 	$(PY) -m ruff check python bench tests
 	$(PY) -m pytest -q
 
+# The viewer in headless Chromium on the quickstart run (screenshots in build/viewer-test).
+test-viewer: install system-browser
+	$(VENV)/bin/bvhlab --quiet run experiments/quickstart.toml --out build/viewer-run --no-plots
+	BVHLAB_RUN=build/viewer-run BVHLAB=$(VENV)/bin/bvhlab BVHLAB_ARTEFACTS=build/viewer-test \
+	  node --test viewer/tests/
+
 bench: install
 	$(PY) bench/vs_embree.py
 
 clean:
-	rm -rf build out
+	rm -rf build out viewer/dist

@@ -162,6 +162,34 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
     console.print(f"wrote {len(written)} files to {out} (report: {out / 'report.md'})", soft_wrap=True)
 
 
+@app.command()
+def view(run_dir: Path = typer.Argument(..., help="a run directory written by `bvhlab run`"),
+         case: str = typer.Option(None, "--case", help="case to open first: NAME or NAME/BUILD"),
+         port: int = typer.Option(8000, "--port", min=0, max=65535, help="port (0: any free one)"),
+         browser: bool = typer.Option(True, "--browser/--no-browser", help="open the page in a web browser")) -> None:
+    """Serve the web viewer for RUN_DIR on localhost: mesh, volumes, index cells, BVH levels, rays."""
+    import webbrowser
+
+    from .viewer import ViewerError, case_query, load_manifest, make_server
+
+    try:
+        query = case_query(load_manifest(run_dir), case)
+        server = make_server(run_dir, port)
+    except ViewerError as e:
+        _fail(str(e))
+    url = f"http://127.0.0.1:{server.server_address[1]}/{query}"
+    console.print(f"serving {run_dir} at {url} (Ctrl-C stops)", soft_wrap=True)
+    console.file.flush()
+    if browser:
+        webbrowser.open(url)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
+
+
 @app.callback()
 def main(quiet: bool = typer.Option(False, "--quiet", help="no progress bars")) -> None:
     Quiet.enabled = quiet

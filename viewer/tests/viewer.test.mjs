@@ -1,0 +1,127 @@
+// The viewer in headless Chromium (Debian's, driven by playwright-core): it opens on a run
+// directory served by `bvhlab view`, draws the scene, follows the depth slider and the layer
+// toggles, and leaves a screenshot in $BVHLAB_ARTEFACTS.
+//   BVHLAB_RUN=out/quickstart BVHLAB=.venv/bin/bvhlab node --test viewer/tests/
+import { spawn } from "node:child_process";
+import { mkdtempSync, mkdirSync, rmSync } from "node:fs";
+import { tmpdir } from "node:os";
+import path from "node:path";
+import { after, before, test } from "node:test";
+import assert from "node:assert/strict";
+import { chromium } from "playwright-core";
+
+const RUN = process.env.BVHLAB_RUN ?? "out/quickstart";
+const BVHLAB = process.env.BVHLAB ?? ".venv/bin/bvhlab";
+const ARTEFACTS = process.env.BVHLAB_ARTEFACTS ?? "build/viewer-test";
+const CHROMIUM = process.env.CHROMIUM ?? "/usr/bin/chromium";
+const CASE = "suzanne-plane-parallel/pah_spfh";
+
+let server, context, page, profile;
+
+function startServer() {
+  return new Promise((resolve, reject) => {
+    const child = spawn(BVHLAB, ["--quiet", "view", RUN, "--no-browser", "--port", "0", "--case", CASE], { stdio: ["ignore", "pipe", "pipe"] });
+    let out = "";
+    const timer = setTimeout(() => reject(new Error(`bvhlab view printed no address in 30 s: ${out}`)), 30000);
+    const read = (chunk) => {
+      out += chunk;
+      const m = out.match(/http:\/\/127\.0\.0\.1:\d+\/\S*/);
+      if (m) { clearTimeout(timer); resolve({ child, url: m[0] }); }
+    };
+    child.stdout.on("data", read);
+    child.stderr.on("data", read);
+    child.on("exit", (code) => { clearTimeout(timer); reject(new Error(`bvhlab view exited with ${code}: ${out}`)); });
+  });
+}
+
+before(async () => {
+  server = await startServer();
+  profile = mkdtempSync(path.join(tmpdir(), "bvhlab-chromium-"));
+  context = await chromium.launchPersistentContext(profile, {
+    executablePath: CHROMIUM,
+    headless: true,
+    viewport: { width: 1200, height: 800 },
+    args: ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           "--no-first-run", "--disable-quic", "--disable-default-apps", "--use-angle=swiftshader",
+           "--enable-unsafe-swiftshader"],
+  });
+  page = context.pages()[0] ?? await context.newPage();
+  const errors = [];
+  page.on("pageerror", (e) => errors.push(e.message));
+  page.on("console", (m) => { if (m.type() === "error") errors.push(m.text()); });
+  await page.goto(server.url);
+  await page.waitForFunction(() => window.bvhlab !== undefined);
+  await page.evaluate(() => window.bvhlab.ready);
+  assert.deepEqual(errors, [], `page errors: ${errors.join("; ")}`);
+});
+
+after(async () => {
+  await context?.close();
+  server?.child.kill();
+  if (profile) rmSync(profile, { recursive: true, force: true });
+});
+
+const state = () => page.evaluate(() => window.bvhlab.state());
+const pixels = () => page.evaluate(() => window.bvhlab.drawnPixels());
+
+async function setLayer(name, on) {
+  const box = page.locator(`#layer-${name}`);
+  if ((await box.isChecked()) !== on) await box.click();
+}
+
+test("opens the case asked for and draws the scene", async () => {
+  const s = await state();
+  assert.equal(s.case, CASE);
+  assert.ok(s.rays > 0, "rays drawn");
+  const drawn = await pixels();
+  assert.ok(drawn > 2000, `only ${drawn} non-background pixels`);
+  mkdirSync(ARTEFACTS, { recursive: true });
+  await page.screenshot({ path: path.join(ARTEFACTS, "viewer.png") });
+});
+
+test("the depth slider changes the number of boxes drawn", async () => {
+  const slider = page.locator("#depth");
+  const counts = [];
+  for (const depth of [0, 1, 3, 6]) {
+    await slider.fill(String(depth));
+    const s = await state();
+    assert.equal(s.depth, depth);
+    counts.push(s.boxes);
+  }
+  assert.equal(counts[0], 1, "one box at the root level");
+  assert.equal(counts[1], 2);
+  assert.ok(counts[2] > counts[1] && counts[3] > counts[2], `box counts ${counts}`);
+});
+
+test("toggling a layer hides it", async () => {
+  for (const name of ["volume", "heat", "cells", "boxes", "picked", "raysLocal", "raysFallback"]) await setLayer(name, false);
+  await setLayer("mesh", true);
+  const meshOnly = await pixels();
+  assert.ok(meshOnly > 1000, `the mesh alone draws ${meshOnly} pixels`);
+  await setLayer("mesh", false);
+  assert.equal(await pixels(), 0, "nothing drawn with every layer off");
+  assert.equal((await state()).layers.mesh, false);
+  await setLayer("boxes", true);
+  assert.ok((await state()).boxes > 0);
+  const boxesOnly = await pixels();
+  assert.ok(boxesOnly > 0, "boxes drawn");
+  await setLayer("boxes", false);
+  assert.equal((await state()).boxes, 0);
+  assert.equal(await pixels(), 0, "boxes hidden");
+  for (const name of ["mesh", "volume", "heat", "boxes", "picked", "raysLocal", "raysFallback"]) await setLayer(name, true);
+});
+
+test("switches case and BVH, and picks a node with its children", async () => {
+  await page.selectOption("#case", "suzanne-point-oblique/sah_lsph");
+  await page.waitForFunction(() => window.bvhlab.state().case === "suzanne-point-oblique/sah_lsph");
+  await page.selectOption("#bvh", "1");
+  await page.waitForFunction(() => window.bvhlab.state().bvh === "global");
+  await page.locator("#depth").fill("0");
+  await page.locator("#to-left").click();
+  const s = await state();
+  assert.equal(s.depth, 1);
+  assert.equal(s.picked, 1);
+  const info = await page.locator("#picked-info").innerText();
+  assert.match(info, /triangles/);
+  await page.screenshot({ path: path.join(ARTEFACTS, "viewer-global.png") });
+});
