@@ -383,8 +383,8 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
             cases.append(Case(name=name, label=check.string(f"{key}.label", c.get("label", name)), scene=scene,
                               area=area, build=b, rays=rays, sweep=dict(sweep_point or {})))
     return ExperimentSpec(name=check.string("experiment.name", exp.get("name", Path(source).stem)), seed=seed,
-                          per_ray=per_ray, levels=levels, view_depth=view_depth, meshes=meshes, generators=generators, areas=areas,
-                          builds=builds, cases=cases)
+                          per_ray=per_ray, levels=levels, view_depth=view_depth, meshes=meshes,
+                          generators=generators, areas=areas, builds=builds, cases=cases)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -78,8 +78,10 @@ function frame(c) {
   const a = c.area.spec;
   const towards = new THREE.Vector3(...(a.direction ?? [0, 0, -1])).normalize();
   const side = new THREE.Vector3(...(a.up ?? [0, 1, 0])).cross(towards).normalize();
-  const offset = towards.clone().multiplyScalar(-1).add(side.multiplyScalar(0.6)).add(new THREE.Vector3(...(a.up ?? [0, 1, 0])).multiplyScalar(0.4)).normalize();
-  camera.position.copy(centre).addScaledVector(offset, 2.4 * radius);
+  const up = new THREE.Vector3(...(a.up ?? [0, 1, 0])).normalize();
+  // A three-quarter view from the side of the rays, a little behind the window and above.
+  const offset = side.multiplyScalar(0.85).addScaledVector(towards, -0.45).addScaledVector(up, 0.45).normalize();
+  camera.position.copy(centre).addScaledVector(offset, 3 * radius);
   camera.near = radius / 200;
   camera.far = radius * 20;
   camera.updateProjectionMatrix();
