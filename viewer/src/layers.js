@@ -40,17 +40,17 @@ export function meshLayer(gltf) {
 }
 
 // The volume's 12 edges (corner bits: 1 right, 2 up, 4 far) and the window's outline.
-export function volumeLayer(area) {
+export function volumeLayer(area, colour = 0xff8c00) {
   const group = new THREE.Group();
   const positions = [];
   for (let i = 0; i < 8; i++)
     for (const bit of [1, 2, 4]) if (!(i & bit)) positions.push(...area.corners[i], ...area.corners[i | bit]);
   const edges = new THREE.BufferGeometry();
   edges.setAttribute("position", new THREE.Float32BufferAttribute(positions, 3));
-  group.add(new THREE.LineSegments(edges, new THREE.LineBasicMaterial({ color: 0xff8c00 })));
+  group.add(new THREE.LineSegments(edges, new THREE.LineBasicMaterial({ color: colour })));
   const outline = new THREE.BufferGeometry();
   outline.setAttribute("position", new THREE.Float32BufferAttribute(area.window.flat(), 3));
-  group.add(new THREE.LineLoop(outline, new THREE.LineBasicMaterial({ color: 0xffe066 })));
+  group.add(new THREE.LineLoop(outline, new THREE.LineBasicMaterial({ color: colour === 0xff8c00 ? 0xffe066 : colour })));
   return group;
 }
 

@@ -10,7 +10,7 @@ import { boxesLayer, cellsLayer, heatLayer, meshLayer, pickedLayer, raysLayer, v
 
 const BACKGROUND = 0x16181d;
 const LAYERS = [
-  ["mesh", "mesh", true], ["volume", "influence volume and window", true], ["heat", "heat map on the window", true],
+  ["mesh", "mesh", true], ["volume", "influence volume and window", true], ["others", "other areas on this scene", false], ["heat", "heat map on the window", true],
   ["cells", "top-level cells", false], ["boxes", "BVH boxes at the depth", true], ["picked", "picked node and children", true],
   ["raysLocal", "rays resolved locally", true], ["raysFallback", "rays that fell back (dashed)", true],
 ];
@@ -180,6 +180,14 @@ async function showCase(id) {
   }
   state.radius = frame(c);
   setObject("volume", volumeLayer(c.area));
+  const others = new THREE.Group();
+  const seen = new Set([c.area.name]);
+  for (const o of state.manifest.cases) {
+    if (o.scene !== c.scene || seen.has(o.area.name)) continue;
+    seen.add(o.area.name);
+    others.add(volumeLayer(o.area, 0x8a7a66));
+  }
+  setObject("others", others);
   setObject("cells", cellsLayer(cells));
   $("bvh").innerHTML = c.bvhs.map((b, i) => `<option value="${i}">${b.name}: ${b.heuristic} ${b.orientation}, ${b.nodes} nodes</option>`).join("");
   $("bvh").value = String(Math.min(state.bvh, c.bvhs.length - 1));

@@ -94,7 +94,7 @@ test("the depth slider changes the number of boxes drawn", async () => {
 });
 
 test("toggling a layer hides it", async () => {
-  for (const name of ["volume", "heat", "cells", "boxes", "picked", "raysLocal", "raysFallback"]) await setLayer(name, false);
+  for (const name of ["volume", "others", "heat", "cells", "boxes", "picked", "raysLocal", "raysFallback"]) await setLayer(name, false);
   await setLayer("mesh", true);
   const meshOnly = await pixels();
   assert.ok(meshOnly > 1000, `the mesh alone draws ${meshOnly} pixels`);
