@@ -151,6 +151,13 @@ function legend() {
     volume <b style="color:#ff8c00">edges</b>, <b style="color:#ffe066">window</b></span></div>`;
 }
 
+function showDepth() {
+  const bvh = state.case.bvhs[state.bvh];
+  const written = bvh.levels.length - 2;
+  const more = written < bvh.depth ? ` (levels 0-${written} of 0-${bvh.depth} written)` : "";
+  $("depth-value").textContent = `${state.depth}: ${bvh.levels[state.depth + 1] - bvh.levels[state.depth]} nodes${more}`;
+}
+
 async function showBvh(index) {
   state.bvh = index;
   const bvh = state.case.bvhs[index];
@@ -159,7 +166,7 @@ async function showBvh(index) {
   depth.max = String(bvh.levels.length - 2);
   state.depth = Math.min(state.depth, bvh.levels.length - 2);
   depth.value = String(state.depth);
-  $("depth-value").textContent = String(state.depth);
+  showDepth();
   state.picked = 0;
   drawBoxes();
 }
@@ -236,15 +243,11 @@ function move(where) {
   if (target < 0) return;
   state.picked = target;
   const d = t.get(target, "depth");
-  if (d !== state.depth) {
-    state.depth = d;
-    $("depth").value = String(d);
-    $("depth-value").textContent = String(d);
-    const keep = target;
-    drawBoxes();
-    state.picked = keep;
-  }
-  drawPicked();
+  if (d === state.depth) return drawPicked();
+  state.depth = d;
+  $("depth").value = String(d);
+  showDepth();
+  drawBoxes();  // draws the picked node too: it lies on the new level
 }
 
 // The number of canvas pixels that differ from the background, after a fresh render.
@@ -278,7 +281,7 @@ function controlsSetup() {
   $("bvh").addEventListener("change", (e) => showBvh(Number(e.target.value)));
   $("depth").addEventListener("input", (e) => {
     state.depth = Number(e.target.value);
-    $("depth-value").textContent = e.target.value;
+    showDepth();
     drawBoxes();
   });
   $("box-colour").addEventListener("change", drawBoxes);
