@@ -153,7 +153,7 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
 
     try:
         experiment = Experiment.from_toml(file, set_ or [])
-        result = experiment.run(progress=not Quiet.enabled, threads=threads, dask=dask)
+        result = experiment.run(progress=not Quiet.enabled, threads=threads, dask=dask, viewer=viewer)
         written = result.write(out, plots=plots, viewer=viewer)
     except (OSError, ValueError, TypeError) as e:
         _fail(str(e))

@@ -482,7 +482,7 @@ class ExperimentResult:
         if self.rays is not None:
             written.append(out / "rays.parquet")
             self.rays.to_parquet(written[-1], index=False)
-        if viewer:
+        if viewer and self.views:
             written += write_viewer_data(self.name, self.views, self.meshes, out)
         return written + write_report(self, out, plots=plots)
 
@@ -518,9 +518,11 @@ class Experiment:
     def cases(self) -> list[tuple[ExperimentSpec, Case]]:
         return [(spec, case) for spec in self.specs for case in spec.cases]
 
-    def run(self, progress: bool = True, threads: int | None = None, dask: str | None = None) -> ExperimentResult:
+    def run(self, progress: bool = True, threads: int | None = None, dask: str | None = None,
+            viewer: bool = True) -> ExperimentResult:
         """Runs every case, in order; with `dask` (a scheduler address, or a distributed.Client)
-        the cases run on that cluster and the results are the same."""
+        the cases run on that cluster and the results are the same. `viewer=False` skips what
+        only the web viewer needs (`views` stays empty)."""
         import pandas as pd
         from rich.progress import Progress
 
@@ -532,13 +534,13 @@ class Experiment:
             if dask is None:
                 meshes = {}
                 for spec, case in jobs:
-                    outcomes.append(_run_one(spec, case, meshes, threads))
+                    outcomes.append(_run_one(spec, case, meshes, threads, viewer))
                     bar.advance(task)
             else:
                 from distributed import Client, as_completed
 
                 client = dask if isinstance(dask, Client) else Client(dask)
-                futures = {client.submit(_run_one, spec, case, None, threads, pure=False): i
+                futures = {client.submit(_run_one, spec, case, None, threads, viewer, pure=False): i
                            for i, (spec, case) in enumerate(jobs)}
                 done = [None] * len(jobs)
                 for future in as_completed(futures):
@@ -549,6 +551,8 @@ class Experiment:
         rays = [r for r in rays if r is not None]
         scene_names, scene_meshes = {}, {}
         for (spec, case), view in zip(jobs, views, strict=True):
+            if view is None:
+                continue
             key = _mesh_key(spec, case.scene)
             if key not in scene_names:  # one name per distinct mesh (sweeps may vary a scene)
                 taken = sum(k[0] == case.scene for k in scene_names)
@@ -558,7 +562,7 @@ class Experiment:
         return ExperimentResult(self.specs[0].name, pd.DataFrame(list(rows)),
                                 pd.concat(rays, ignore_index=True) if rays else None,
                                 pd.concat(nodes, ignore_index=True), time.perf_counter() - start,
-                                list(views), scene_meshes)
+                                [v for v in views if v is not None], scene_meshes)
 
 
 def _scene_mesh(spec: ExperimentSpec, name: str) -> Mesh:
@@ -571,7 +575,7 @@ def _mesh_key(spec: ExperimentSpec, scene: str) -> tuple[str, str]:
     return scene, repr(spec.meshes.get(scene) or spec.generators.get(scene))
 
 
-def _run_one(spec: ExperimentSpec, case: Case, meshes: dict | None, threads):
+def _run_one(spec: ExperimentSpec, case: Case, meshes: dict | None, threads, viewer: bool = True):
     from .metrics import run_case
 
     key = _mesh_key(spec, case.scene)
@@ -579,4 +583,4 @@ def _run_one(spec: ExperimentSpec, case: Case, meshes: dict | None, threads):
         mesh = _scene_mesh(spec, case.scene)
     else:
         mesh = meshes.get(key) or meshes.setdefault(key, _scene_mesh(spec, case.scene))
-    return run_case(spec, case, mesh, threads)
+    return run_case(spec, case, mesh, threads, viewer)

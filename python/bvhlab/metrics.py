@@ -29,9 +29,9 @@ def window_coordinates(area, rays: np.ndarray) -> np.ndarray:
     return np.stack([(d @ f["right"]) / z, (d @ f["up"]) / z], axis=1)
 
 
-def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, object, dict]:
+def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict, object | None, object, dict | None]:
     """(results row, per-ray DataFrame or None, per-node DataFrame of the local BVH, what the
-    viewer shows of the case: see bvhlab.viewdata)."""
+    viewer shows of the case (see bvhlab.viewdata; None without `viewer`))."""
     import pandas as pd
 
     build = spec.builds[case.build]
@@ -82,7 +82,7 @@ def run_case(spec, case, mesh, threads=None) -> tuple[dict, object | None, objec
     }
     w = window_coordinates(area, rays)
     view = case_view(case, build, area, spec.areas[case.area], scene, own, closest, allhits, rays, w,
-                     view_depth=spec.view_depth)
+                     view_depth=spec.view_depth) if viewer else None
     per_ray = None
     if spec.per_ray:
         per_ray = pd.DataFrame({"name": case.name, "build": case.build, "window_x": w[:, 0], "window_y": w[:, 1],

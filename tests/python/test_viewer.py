@@ -219,3 +219,11 @@ def test_a_busy_port_is_a_clear_error(run_dir):
             make_server(run_dir, port=first.server_address[1])
     finally:
         first.server_close()
+
+
+def test_no_viewer_writes_no_viewer_data(tmp_path):
+    exp = Experiment.from_toml(QUICKSTART, {"cases.rays.count": 500})
+    result = exp.run(progress=False, viewer=False)
+    assert result.views == [] and len(result.results) == 12
+    written = result.write(tmp_path, plots=False)
+    assert not (tmp_path / "viewer").exists() and all(p.relative_to(tmp_path).parts[0] != "viewer" for p in written)
