@@ -81,7 +81,7 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
         "memory_index_bytes": memory["index"],
     }
     w = window_coordinates(area, rays)
-    view = case_view(case, build, area, spec.areas[case.area], scene, own, closest, allhits, rays, w,
+    view = case_view(case, area, spec.areas[case.area], scene, own, closest, allhits, rays, w,
                      view_depth=spec.view_depth) if viewer else None
     per_ray = None
     if spec.per_ray:

@@ -106,8 +106,8 @@ class Scene:
         global_ = dict(global_ or {})
         self._local_params, local_heuristic, local_orientation = make_build_params(
             local.pop("heuristic", "pah"), local.pop("orientation", None), **local)
-        self._global_params, *_ = make_build_params(global_.pop("heuristic", "sah"),
-                                                    global_.pop("orientation", None), **global_)
+        self._global_params, *self._global_names = make_build_params(global_.pop("heuristic", "sah"),
+                                                                  global_.pop("orientation", None), **global_)
         if self._global_params.heuristic == _core.Heuristic.pah or \
                 self._global_params.orientation == _core.Orientation.facing:
             raise ValueError("the global BVH serves every ray: it cannot use PAH or SPFH (no single area)")
@@ -201,8 +201,8 @@ class Scene:
     @property
     def global_bvh(self) -> Bvh:
         """The global BVH (SAH unless `global_` says otherwise), over every triangle."""
-        heuristic = "pah" if self._global_params.heuristic == _core.Heuristic.pah else "sah"
-        return Bvh(self._core.global_bvh(), self._global_params, self.mesh, 0.0, heuristic)
+        core = self._core.global_bvh()
+        return Bvh(core, self._global_params, self.mesh, sum(core.timings), *self._global_names)
 
     def index_cells(self):
         """The top-level index's leaf cells as a DataFrame: lo_x .. hi_z (a box; for the kdtree

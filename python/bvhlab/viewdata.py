@@ -153,7 +153,7 @@ def cell_table(scene) -> tuple[np.ndarray, int]:
     return table[:MAX_CELLS], len(cells)
 
 
-def case_view(case, build: dict, area, area_spec: dict, scene, own, closest, allhits, rays, window,
+def case_view(case, area, area_spec: dict, scene, own, closest, allhits, rays, window,
               view_depth: int = VIEW_DEPTH) -> dict:
     """Everything the viewer shows of one case under one build, as arrays and plain values."""
     def tree(bvh, name):

@@ -57,7 +57,7 @@ class _Handler(SimpleHTTPRequestHandler):
     """The page at /, the run's viewer data under /data/."""
 
     def __init__(self, *args, page: Path, data: Path, **kwargs):
-        self.page, self.data = page, data
+        self.data = data
         super().__init__(*args, directory=str(page), **kwargs)
 
     def translate_path(self, path: str) -> str:

@@ -51,7 +51,7 @@ function setObject(name, object) {
   const old = state.objects[name];
   if (old) {
     scene.remove(old);
-    old.traverse((o) => { o.geometry?.dispose(); if (o.material && !o.material.isShared) o.material.dispose?.(); });
+    old.traverse((o) => { o.geometry?.dispose(); o.material?.dispose?.(); });
   }
   state.objects[name] = object;
   if (object) {
