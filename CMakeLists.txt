@@ -21,12 +21,14 @@ add_library(bvhlab STATIC
   src/area.cpp
   src/build.cpp
   src/bvh.cpp
+  src/collapse.cpp
   src/mesh.cpp
   src/polygon.cpp
   src/reference.cpp
   src/scene.cpp
   src/toplevel.cpp
-  src/triangle_bvh.cpp)
+  src/triangle_bvh.cpp
+  src/wide_bvh.cpp)
 add_library(bvhlab::bvhlab ALIAS bvhlab)
 target_include_directories(bvhlab PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
@@ -35,6 +37,10 @@ target_link_libraries(bvhlab PUBLIC TBB::tbb)
 target_compile_features(bvhlab PUBLIC cxx_std_20)
 set_target_properties(bvhlab PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_options(bvhlab PRIVATE -Wall -Wextra $<$<BOOL:${BVHLAB_WERROR}>:-Werror>)
+# The watertight triangle test relies on float products rounded on their own (intersect.h):
+# no contraction into fused multiply-adds, in the library and wherever its headers are used.
+# Wide lanes are passed in registers only within inlined code, so the vector ABI note is noise.
+target_compile_options(bvhlab PUBLIC -ffp-contract=off -Wno-psabi)
 if(BVHLAB_NODE_TIMINGS)
   target_compile_definitions(bvhlab PRIVATE BVHLAB_NODE_TIMINGS)
 endif()

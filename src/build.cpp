@@ -534,6 +534,8 @@ void BuildParams::validate() const {
     non_negative("c_box", costs.c_box);
     if (!(sah_weight >= 0 && sah_weight <= 1)) fail("sah_weight", "must be in [0, 1], got " + std::to_string(sah_weight));
     if (!(costs.c_tri > 0) || std::isinf(costs.c_tri)) fail("c_tri", "must be finite and > 0");
+    if (width != 2 && width != 4 && width != 8) fail("width", "must be 2, 4 or 8, got " + std::to_string(width));
+    collapse.validate();
 }
 
 Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const InfluenceArea* area, int threads,

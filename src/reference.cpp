@@ -39,4 +39,39 @@ TraversalStats brute_force_all_hits_stats(const Bvh& bvh, const Ray& ray) {
     return stats;
 }
 
+template <int N>
+TraversalStats brute_force_all_hits_stats(const WideBvh<N>& bvh, const Ray& ray) {
+    TraversalStats stats;
+    if (bvh.empty()) return stats;
+    const BoxRay box_ray(ray);
+    auto meets = [&](const Aabb& b) {
+        const float box[8] = {b.lo.x, b.lo.y, b.lo.z, 0, b.hi.x, b.hi.y, b.hi.z, 0};
+        return box_ray.enter(box, ray.tmin, ray.tmax) != kInf;
+    };
+    stats.box(1);
+    bvh.for_each_node([&](std::uint32_t i, const Aabb& box, int) {
+        if (!meets(box)) return;
+        const WideNode<N>& n = bvh.nodes[i];
+        stats.interior();
+        stats.box(std::uint32_t(n.children()));
+        for (int c = 0; c < n.children(); ++c) {
+            if (n.count[c] == 0 || !meets(n.child_bounds(c))) continue;
+            stats.leaf();
+            stats.triangle_tests += n.count[c];
+        }
+    });
+    return stats;
+}
+
+template TraversalStats brute_force_all_hits_stats(const WideBvh<4>&, const Ray&);
+template TraversalStats brute_force_all_hits_stats(const WideBvh<8>&, const Ray&);
+
+TraversalStats brute_force_all_hits_stats(const TriangleBvh& bvh, const Ray& ray) {
+    switch (bvh.width()) {
+        case 4: return brute_force_all_hits_stats(bvh.wide4(), ray);
+        case 8: return brute_force_all_hits_stats(bvh.wide8(), ray);
+        default: return brute_force_all_hits_stats(bvh.bvh(), ray);
+    }
+}
+
 }  // namespace bvhlab

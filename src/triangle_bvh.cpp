@@ -60,6 +60,44 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
         });
     });
     timings_.reorder = seconds_since(start);
+    start = Clock::now();
+    width_ = params.width;
+    if (width_ > 2 && !bvh_.empty()) {
+        // The probability that built the tree (build.cpp): SA / SA_root, or the area's P,
+        // regularised towards SAH by sah_weight.
+        const double root_area = std::max(double(bvh_.nodes[0].bounds().half_area()), 1e-300);
+        const double w = params.heuristic == Heuristic::pah ? params.sah_weight : 1.0;
+        const std::function<double(const Aabb&)> probability = [&](const Aabb& b) {
+            const double sah = double(b.half_area()) / root_area;
+            return w >= 1.0 ? sah : (1 - w) * area->probability(b) + w * sah;
+        };
+        if (width_ == 4) wide4_ = collapse<4>(bvh_, probability, params.costs, params.collapse, threads);
+        else wide8_ = collapse<8>(bvh_, probability, params.costs, params.collapse, threads);
+    }
+    timings_.collapse = seconds_since(start);
+}
+
+std::size_t TriangleBvh::traced_node_count() const {
+    return width_ == 4 ? wide4_.node_count() : width_ == 8 ? wide8_.node_count() : bvh_.node_count();
+}
+
+std::size_t TriangleBvh::traced_leaf_count() const {
+    return width_ == 4 ? wide4_.leaf_count() : width_ == 8 ? wide8_.leaf_count() : bvh_.leaf_count();
+}
+
+double TriangleBvh::predicted_cost(const CostConstants& costs,
+                                   const std::function<double(const Aabb&)>& probability) const {
+    switch (width_) {
+        case 4: return wide4_.predicted_cost(costs, probability);
+        case 8: return wide8_.predicted_cost(costs, probability);
+        default: return bvh_.predicted_cost(costs, probability);
+    }
+}
+
+double TriangleBvh::sah_cost(const CostConstants& costs) const {
+    if (bvh_.empty()) return 0.0;
+    const double root_area = std::max(double(bvh_.nodes[0].bounds().half_area()), 1e-300);
+    return predicted_cost(costs, [&](const Aabb& b) { return double(b.half_area()) / root_area; });
 }
 
 namespace {

@@ -14,6 +14,7 @@
 #include "bvhlab/area.h"
 #include "bvhlab/bvh.h"
 #include "bvhlab/geometry.h"
+#include "bvhlab/wide_bvh.h"
 
 namespace bvhlab {
 
@@ -56,6 +57,16 @@ struct BuildParams {
     float sah_weight = 0;
     CostConstants costs;
     std::size_t parallel_threshold = 4096;  // nodes at least this large bin and recurse in parallel
+    // Children per node of the tree that is traced: 2 (the built tree itself), or 4 or 8 (the
+    // built tree collapsed into a wide one, see wide_bvh.h). The default is the fastest here.
+    int width = kDefaultWidth;
+    CollapseParams collapse;  // for width 4 and 8
+
+#if defined(__AVX__)
+    static constexpr int kDefaultWidth = 8;
+#else
+    static constexpr int kDefaultWidth = 4;
+#endif
 
     // Throws std::invalid_argument naming the offending field and value.
     void validate() const;
@@ -83,7 +94,7 @@ public:
     virtual void on_finish(const Bvh&) {}
 };
 
-// Builds the tree over `boxes`; primitives go left or right by the centre of their box. PAH
+// Builds the binary tree over `boxes` (`width` is TriangleBvh's business); primitives go left or right by the centre of their box. PAH
 // and SPFH need the influence area. The result is the same for every thread count;
 // `threads` <= 0 means all cores.
 [[nodiscard]] Bvh build(std::span<const Aabb> boxes, const BuildParams& params = {},

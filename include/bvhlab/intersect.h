@@ -94,18 +94,18 @@ struct TriangleRay {
     // On a hit inside [tmin, tmax] fills t, u, v and returns true.
     //
     // Watertightness needs every vertex sheared the same way in every triangle and each edge
-    // function to change sign exactly when its edge is crossed. Both are computed in double
-    // from float inputs, where a float product is exact: then no rounding and no compiler
-    // contraction into fused multiply-adds can make two triangles disagree on a shared edge.
-    [[nodiscard]] bool intersect(const Triangle& tri, float tmin, float tmax, float& t, float& u,
-                                 float& v) const {
+    // function to change sign exactly when its edge is crossed. The shear is per vertex, and
+    // an edge function is a function of its edge alone, antisymmetric in its two vertices (see
+    // `edge`), so two triangles that share an edge agree on which side of it a ray passes.
+    [[nodiscard, gnu::always_inline]] bool intersect(const Triangle& tri, float tmin, float tmax, float& t,
+                                                     float& u, float& v) const {
         const Vec3 a = tri.v0 - org, b = tri.v1 - org, c = tri.v2 - org;
-        const float ax = shear(a, kx, sx), ay = shear(a, ky, sy);
-        const float bx = shear(b, kx, sx), by = shear(b, ky, sy);
-        const float cx = shear(c, kx, sx), cy = shear(c, ky, sy);
-        const double eu = double(cx) * by - double(cy) * bx;
-        const double ev = double(ax) * cy - double(ay) * cx;
-        const double ew = double(bx) * ay - double(by) * ax;
+        const float ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
+        const float bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
+        const float cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
+        const double eu = edge(cx, cy, bx, by);
+        const double ev = edge(ax, ay, cx, cy);
+        const double ew = edge(bx, by, ax, ay);
         if ((eu < 0 || ev < 0 || ew < 0) && (eu > 0 || ev > 0 || ew > 0)) return false;
         const double det = eu + ev + ew;
         if (det == 0) return false;
@@ -119,8 +119,17 @@ struct TriangleRay {
         return true;
     }
 
-private:
-    [[nodiscard]] float shear(const Vec3& p, int k, float s) const { return float(p[k] - double(s) * p[kz]); }
+    // The edge function p x q of two sheared vertices: in float, a difference of two rounded
+    // products, which is exactly -edge(q, p) (the library is built with -ffp-contract=off, so
+    // no fused multiply-add breaks that symmetry). Where it rounds to zero or overflows, the
+    // sign is ambiguous: there it is computed in double, where a product of floats is exact
+    // (the approach of pbrt-v4). Either way the value depends on the edge alone.
+    [[nodiscard]] static double edge(float px, float py, float qx, float qy) {
+        const float e = px * qy - py * qx;
+        if (e != 0.0f && std::isfinite(e)) [[likely]]
+            return e;
+        return double(px) * qy - double(py) * qx;
+    }
 };
 
 }  // namespace bvhlab

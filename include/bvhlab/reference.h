@@ -7,6 +7,8 @@
 #include "bvhlab/mesh.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/traverse.h"
+#include "bvhlab/triangle_bvh.h"
+#include "bvhlab/wide_bvh.h"
 
 namespace bvhlab {
 
@@ -17,5 +19,9 @@ namespace bvhlab {
 // The counters an all-hits traversal must produce, found without walking the tree: every
 // node's box is tested on its own (a child's box lies inside its parent's).
 [[nodiscard]] TraversalStats brute_force_all_hits_stats(const Bvh& bvh, const Ray& ray);
+template <int N>
+[[nodiscard]] TraversalStats brute_force_all_hits_stats(const WideBvh<N>& bvh, const Ray& ray);
+// Of the tree the queries trace.
+[[nodiscard]] TraversalStats brute_force_all_hits_stats(const TriangleBvh& bvh, const Ray& ray);
 
 }  // namespace bvhlab

@@ -20,8 +20,9 @@ enum class Mode {
 // Deeper than any tree `build` makes (BuildParams::max_levels is at most this less 8).
 inline constexpr int kTraversalStackSize = 128;
 
-// Walks the nodes whose boxes the segment [ray.tmin, tmax] meets. `leaf(node, tmax)` handles
-// a leaf; it may lower tmax (closest mode) and returns true to stop the traversal (any mode).
+// Walks the nodes whose boxes the segment [ray.tmin, tmax] meets. `leaf(first, count, tmax)`
+// handles a leaf (primitive slots [first, first + count)); it may lower tmax (closest mode)
+// and returns true to stop the traversal (any mode).
 // An interior node that is entered costs the box tests of its two children.
 template <Mode mode, class Stats, class Leaf>
 void traverse(const Bvh& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) {
@@ -43,7 +44,7 @@ void traverse(const Bvh& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) {
         const Node& node = nodes[index];
         if (node.is_leaf()) {
             stats.leaf();
-            if (leaf(node, tmax)) return;
+            if (leaf(node.first, node.count, tmax)) return;
         } else {
             stats.interior();
             stats.box(2);

@@ -11,6 +11,8 @@
 #include "bvhlab/mesh.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/traverse.h"
+#include "bvhlab/wide_bvh.h"
+#include "bvhlab/wide_traverse.h"
 
 namespace bvhlab {
 
@@ -19,33 +21,64 @@ struct BuildTimings {
     double prepare = 0;  // validation, triangle boxes, degenerate triangles set aside
     double tree = 0;     // the builder: binning, splitting, partitioning, layout
     double reorder = 0;  // triangles copied into leaf order
+    double collapse = 0; // the wide tree made from the binary one (width 4 and 8)
 };
 
 class TriangleBvh {
 public:
     // Validates the mesh (see Mesh::validate) and builds over its non-degenerate triangles, or
     // over those of `subset` (face indices) when it is not empty. PAH and SPFH need `area`.
+    // With params.width 4 or 8 the binary tree is collapsed into a wide one under the
+    // probability that built it, and the queries trace the wide tree.
     explicit TriangleBvh(const Mesh& mesh, const BuildParams& params = {}, int threads = 0,
                          const InfluenceArea* area = nullptr, BuildObserver* observer = nullptr,
                          std::span<const std::uint32_t> subset = {});
 
+    // The binary tree, as built (whatever the width).
     [[nodiscard]] const Bvh& bvh() const { return bvh_; }
+    [[nodiscard]] int width() const { return width_; }
+    [[nodiscard]] const WideBvh<4>& wide4() const { return wide4_; }
+    [[nodiscard]] const WideBvh<8>& wide8() const { return wide8_; }
     [[nodiscard]] const BuildTimings& timings() const { return timings_; }
     [[nodiscard]] std::size_t triangle_count() const { return tris_.size(); }
-    [[nodiscard]] std::size_t memory_bytes() const { return bvh_.memory_bytes() + tris_.size() * sizeof(Triangle); }
+    [[nodiscard]] std::size_t memory_bytes() const {
+        return bvh_.memory_bytes() + wide4_.memory_bytes() + wide8_.memory_bytes() + tris_.size() * sizeof(Triangle);
+    }
+    // Nodes and leaves of the tree that is traced (the wide one for width 4 and 8).
+    [[nodiscard]] std::size_t traced_node_count() const;
+    [[nodiscard]] std::size_t traced_leaf_count() const;
+    // The cost model (Bvh::predicted_cost, WideBvh::predicted_cost) of the tree that is traced.
+    [[nodiscard]] double predicted_cost(const CostConstants& costs,
+                                        const std::function<double(const Aabb&)>& probability) const;
+    [[nodiscard]] double sah_cost(const CostConstants& costs = {}) const;
 
     // One ray. Ties in t go to the smaller triangle index, so the answer does not depend on the
     // tree. In `all` mode the hit is the nearest one and *hit_count counts every hit.
     template <Mode mode, class Stats = NoStats>
     [[nodiscard]] Hit intersect(const Ray& ray, Stats& stats, std::uint32_t* hit_count = nullptr) const {
+        switch (width_) {
+            case 4: return intersect<mode>(wide4_, ray, stats, hit_count);
+            case 8: return intersect<mode>(wide8_, ray, stats, hit_count);
+            default: return intersect<mode>(bvh_, ray, stats, hit_count);
+        }
+    }
+
+    // A batch, in parallel (threads <= 0: all cores). Rays are validated first. `stats` and
+    // `hit_counts` are filled when not empty; each must then be as long as `rays`.
+    void intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<TraversalStats> stats = {},
+                   std::span<std::uint32_t> hit_counts = {}, int threads = 0) const;
+
+private:
+    template <Mode mode, class Tree, class Stats>
+    [[nodiscard]] Hit intersect(const Tree& tree, const Ray& ray, Stats& stats, std::uint32_t* hit_count) const {
         Hit hit;
         // Set up for triangles at the first leaf: most rays of a wide camera never reach one.
         std::optional<TriangleRay> shear;
         std::uint32_t hits = 0;
-        traverse<mode>(bvh_, ray, stats, [&](const Node& leaf, float& tmax) {
+        traverse<mode>(tree, ray, stats, [&](std::uint32_t first, std::uint32_t count, float& tmax) {
             if (!shear) shear.emplace(ray);
             const TriangleRay& tri_ray = *shear;
-            for (std::uint32_t i = leaf.first, end = leaf.first + leaf.count; i < end; ++i) {
+            for (std::uint32_t i = first, end = first + count; i < end; ++i) {
                 stats.triangle();
                 float t, u, v;
                 if (!tri_ray.intersect(tris_[i], ray.tmin, tmax, t, u, v)) continue;
@@ -66,13 +99,10 @@ public:
         return hit;
     }
 
-    // A batch, in parallel (threads <= 0: all cores). Rays are validated first. `stats` and
-    // `hit_counts` are filled when not empty; each must then be as long as `rays`.
-    void intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<TraversalStats> stats = {},
-                   std::span<std::uint32_t> hit_counts = {}, int threads = 0) const;
-
-private:
     Bvh bvh_;
+    int width_ = 2;
+    WideBvh<4> wide4_;  // for width 4
+    WideBvh<8> wide8_;  // for width 8
     std::vector<Triangle> tris_;  // tris_[i] is face bvh_.prim_ids[i]
     BuildTimings timings_;
 };

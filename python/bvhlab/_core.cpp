@@ -213,6 +213,14 @@ NB_MODULE(_core, m) {
                 &BuildParams::excellent_children_father_hit_probability_ratio)
         .def_rw("sah_weight", &BuildParams::sah_weight)
         .def_rw("parallel_threshold", &BuildParams::parallel_threshold)
+        .def_rw("width", &BuildParams::width)
+        .def_prop_rw(
+            "collapse_node_cost", [](const BuildParams& p) { return p.collapse.node_cost; },
+            [](BuildParams& p, double v) { p.collapse.node_cost = v; })
+        .def_prop_rw(
+            "collapse_leaf_size", [](const BuildParams& p) { return p.collapse.max_leaf_size; },
+            [](BuildParams& p, int v) { p.collapse.max_leaf_size = v; })
+        .def_prop_ro_static("default_width", [](nb::handle) { return BuildParams::kDefaultWidth; })
         .def_prop_rw(
             "c_box", [](const BuildParams& p) { return p.costs.c_box; },
             [](BuildParams& p, float v) { p.costs.c_box = v; })
@@ -255,25 +263,31 @@ NB_MODULE(_core, m) {
             "vertices"_a, "faces"_a, "params"_a, "threads"_a, "area"_a.none(), "record"_a.none(), "subset"_a.none())
         .def(
             "pah_cost",
-            [](const TriangleBvh& b, const InfluenceArea& area, float c_box, float c_tri) {
-                return b.bvh().predicted_cost({c_box, c_tri}, [&](const Aabb& box) { return area.probability(box); });
+            [](const TriangleBvh& b, const InfluenceArea& area, float c_box, float c_tri, bool binary) {
+                const auto p = [&](const Aabb& box) { return area.probability(box); };
+                return binary ? b.bvh().predicted_cost({c_box, c_tri}, p) : b.predicted_cost({c_box, c_tri}, p);
             },
-            "area"_a, "c_box"_a, "c_tri"_a)
+            "area"_a, "c_box"_a, "c_tri"_a, "binary"_a)
         .def_prop_ro("node_count", [](const TriangleBvh& b) { return b.bvh().node_count(); })
         .def_prop_ro("leaf_count", [](const TriangleBvh& b) { return b.bvh().leaf_count(); })
         .def_prop_ro("depth", [](const TriangleBvh& b) { return b.bvh().depth(); })
         .def_prop_ro("triangle_count", &TriangleBvh::triangle_count)
+        .def_prop_ro("width", &TriangleBvh::width)
+        .def_prop_ro("traced_node_count", &TriangleBvh::traced_node_count)
+        .def_prop_ro("traced_leaf_count", &TriangleBvh::traced_leaf_count)
         .def_prop_ro("timings",
                      [](const TriangleBvh& b) {
                          const BuildTimings& t = b.timings();
-                         return std::array<double, 3>{t.prepare, t.tree, t.reorder};
+                         return std::array<double, 4>{t.prepare, t.tree, t.reorder, t.collapse};
                      })
         .def_prop_ro("memory_bytes", &TriangleBvh::memory_bytes)
         .def_prop_ro("node_storage", [](const TriangleBvh& b) { return b.bvh().nodes.size(); })
         .def(
             "sah_cost",
-            [](const TriangleBvh& b, float c_box, float c_tri) { return b.bvh().sah_cost({c_box, c_tri}); },
-            "c_box"_a, "c_tri"_a)
+            [](const TriangleBvh& b, float c_box, float c_tri, bool binary) {
+                return binary ? b.bvh().sah_cost({c_box, c_tri}) : b.sah_cost({c_box, c_tri});
+            },
+            "c_box"_a, "c_tri"_a, "binary"_a)
         .def(
             "copy_nodes",
             [](const TriangleBvh& b, Out<float, -1, 8> out) {
@@ -318,7 +332,7 @@ NB_MODULE(_core, m) {
                 validate_rays(r);
                 auto* out = reinterpret_cast<TraversalStats*>(stats.data());
                 nb::gil_scoped_release release;
-                for (std::size_t i = 0; i < r.size(); ++i) out[i] = brute_force_all_hits_stats(b.bvh(), r[i]);
+                for (std::size_t i = 0; i < r.size(); ++i) out[i] = brute_force_all_hits_stats(b, r[i]);
             },
             "rays"_a, "stats"_a);
 

@@ -18,8 +18,11 @@ BUILD_PARAMETERS = (
     "bins", "max_triangles_per_leaf", "max_leaf_size", "always_split", "max_leaf_cost", "max_leaf_area",
     "max_leaf_hit_probability", "max_levels", "max_non_fallback_levels", "split_plane_quality_threshold",
     "acceptable_children_father_hit_probability_ratio", "excellent_children_father_hit_probability_ratio",
-    "sah_weight", "c_box", "c_tri", "parallel_threshold",
+    "sah_weight", "c_box", "c_tri", "parallel_threshold", "width", "collapse_node_cost", "collapse_leaf_size",
 )
+WIDTHS = (2, 4, 8)
+# The width build_bvh and Scene use when none is given: the fastest on this build's CPU.
+DEFAULT_WIDTH = _core.BuildParams.default_width
 # The paper's values, for builds that reproduce it (bvhlab's defaults differ only in `bins`).
 PAPER_PARAMETERS = dict(
     max_triangles_per_leaf=2, max_levels=100, bins=40, max_non_fallback_levels=100,
@@ -97,16 +100,34 @@ class Bvh:
         self.heuristic, self.orientation, self.area = heuristic, orientation, area
 
     @property
+    def width(self) -> int:
+        """Children per node of the tree that `intersect` traces: 2, 4 or 8."""
+        return self._core.width
+
+    @property
     def node_count(self) -> int:
+        """Nodes of the binary tree the builder made (what `nodes()` and `construction()` list)."""
         return self._core.node_count
 
     @property
     def leaf_count(self) -> int:
+        """Leaves of the binary tree the builder made."""
         return self._core.leaf_count
 
     @property
     def depth(self) -> int:
+        """Levels of the binary tree below its root."""
         return self._core.depth
+
+    @property
+    def traced_node_count(self) -> int:
+        """Nodes of the tree `intersect` traces (the wide one for width 4 and 8)."""
+        return self._core.traced_node_count
+
+    @property
+    def traced_leaf_count(self) -> int:
+        """Leaves of the tree `intersect` traces."""
+        return self._core.traced_leaf_count
 
     @property
     def triangle_count(self) -> int:
@@ -125,15 +146,20 @@ class Bvh:
     def c_tri(self) -> float:
         return self._params.c_tri
 
-    def cost(self, area=None) -> float:
+    def cost(self, area=None, tree: str = "traced") -> float:
         """Predicted cost of a ray that never stops early, the root's box test counted:
-        C_box P(root) + sum of 2 C_box P(n) over interior nodes + sum of C_tri |leaf| P(leaf).
-        With P = SA(n) / SA(root) (no area) it is the SAH estimate; with an influence area, P is
-        the area's exact hit probability and the estimate is PAH's: the expected all-hits cost of
-        the area's own rays."""
+        C_box P(root) + sum of k C_box P(n) over interior nodes of k children + sum of
+        C_tri |leaf| P(leaf). With P = SA(n) / SA(root) (no area) it is the SAH estimate; with an
+        influence area, P is the area's exact hit probability and the estimate is PAH's: the
+        expected all-hits cost of the area's own rays. `tree`: "traced" (the tree `intersect`
+        traces, whose measured all-hits cost this predicts) or "binary" (the tree the builder
+        made; the same for width 2)."""
+        if tree not in ("traced", "binary"):
+            raise ValueError(f"unknown tree '{tree}' (expected 'traced' or 'binary')")
+        binary = tree == "binary"
         if area is None:
-            return self._core.sah_cost(self._params.c_box, self._params.c_tri)
-        return self._core.pah_cost(area._core, self._params.c_box, self._params.c_tri)
+            return self._core.sah_cost(self._params.c_box, self._params.c_tri, binary)
+        return self._core.pah_cost(area._core, self._params.c_box, self._params.c_tri, binary)
 
     def construction(self):
         """Per-node records of the build, depth-first, as a pandas DataFrame: index (into
@@ -213,6 +239,8 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
     for key, value in params.items():
         if key not in BUILD_PARAMETERS:
             raise TypeError(f"unknown build parameter '{key}' (known: {', '.join(BUILD_PARAMETERS)})")
+        if key == "width" and (isinstance(value, bool) or value not in WIDTHS):
+            raise ValueError(f"build parameter 'width' must be one of {', '.join(map(str, WIDTHS))}, got {value!r}")
         try:
             setattr(core_params, key, value)
         except TypeError as e:
@@ -240,6 +268,12 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     (1 - w) P_area + w SA/SA_root, a regularisation towards SAH), `c_box` 1.0, `c_tri` 1.2,
     `parallel_threshold` 4096. `threads=None` uses all cores; the tree is the same for every
     thread count.
+
+    `width` (2, 4 or 8; default `DEFAULT_WIDTH`, the fastest on this CPU): children per node of
+    the tree that is traced. For 4 and 8 the binary tree is collapsed into a wide one under the
+    probability that built it (SA, or the area's P), weighing `collapse_node_cost` (a wide node's
+    visit in units of C_box; 4) against C_tri per triangle, with leaves of at most
+    `collapse_leaf_size` (8) triangles. Answers are the same for every width.
 
     >>> bvh = build_bvh(load_mesh(scene_path("bunny")))  # doctest: +SKIP
     >>> local = build_bvh(mesh, heuristic="pah", orientation="facing", area=area,

@@ -24,10 +24,12 @@ def sibling_overlap(bvh, area, depth: int, culled: bool) -> float:
 
 
 def summarize(bvh, area=None, levels=(1, 2, 3, 4, 5)) -> dict:
-    """max_level, node_count, leaf_count, leaf_size_histogram ({size: leaves}), sah_cost,
-    pah_cost (with an area), fallback_share (of the interior nodes), mean_orientations_tried,
-    overlapping_pct_<level> and overlapping_pct_culled_<level> (with an area), build_seconds,
-    the phases build_prepare_seconds, build_tree_seconds and build_reorder_seconds, and, with
+    """Of the binary tree the builder made: max_level, node_count, leaf_count,
+    leaf_size_histogram ({size: leaves}), sah_cost, pah_cost (with an area), fallback_share (of
+    the interior nodes), mean_orientations_tried, overlapping_pct_<level> and
+    overlapping_pct_culled_<level> (with an area); build_seconds, the phases
+    build_prepare_seconds, build_tree_seconds, build_reorder_seconds and
+    build_collapse_seconds (the wide tree made from it, for width 4 and 8), and, with
     per-node timings compiled in (CMake option BVHLAB_NODE_TIMINGS), node_seconds (their sum)."""
     area = area if area is not None else bvh.area
     df = bvh.construction()
@@ -38,16 +40,16 @@ def summarize(bvh, area=None, levels=(1, 2, 3, 4, 5)) -> dict:
         "node_count": bvh.node_count,
         "leaf_count": bvh.leaf_count,
         "leaf_size_histogram": {int(s): int(c) for s, c in zip(sizes, counts, strict=True)},
-        "sah_cost": bvh.cost(),
+        "sah_cost": bvh.cost(tree="binary"),
         "fallback_share": float((interior.strategy == "fallback").mean()) if len(interior) else 0.0,
         "mean_orientations_tried": float(interior.orientations_tried.mean()) if len(interior) else 0.0,
         "build_seconds": bvh.build_seconds,
         **{f"build_{phase}_seconds": t
-           for phase, t in zip(("prepare", "tree", "reorder"), bvh._core.timings, strict=True)},
+           for phase, t in zip(("prepare", "tree", "reorder", "collapse"), bvh._core.timings, strict=True)},
         "node_seconds": float(df.seconds.sum()),
     }
     if area is not None:
-        out["pah_cost"] = bvh.cost(area=area)
+        out["pah_cost"] = bvh.cost(area=area, tree="binary")
         for level in levels:
             out[f"overlapping_pct_{level}"] = sibling_overlap(bvh, area, level, culled=False)
             out[f"overlapping_pct_culled_{level}"] = sibling_overlap(bvh, area, level, culled=True)

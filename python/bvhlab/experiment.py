@@ -283,16 +283,18 @@ def _check_bvh_params(check, key, spec, default_heuristic):
     check.table(key, spec)
     check.keys(key, spec, {"heuristic", "orientation", *BUILD_PARAMETERS})
     out = dict(spec)
+    # Experiments study the cost model of the binary tree (the paper's) unless told otherwise.
+    out["width"] = check.integer(f"{key}.width", spec.get("width", 2), lo=2, hi=8)
     out["heuristic"] = check.string(f"{key}.heuristic", spec.get("heuristic", default_heuristic), list(HEURISTICS))
     out["orientation"] = check.string(f"{key}.orientation", spec.get("orientation", "all"), list(ORIENTATIONS))
     for name, value in spec.items():
-        if name in ("heuristic", "orientation"):
+        if name in ("heuristic", "orientation", "width"):
             continue
         if name == "always_split":
             if not isinstance(value, bool):
                 check.fail(f"{key}.{name}", f"expected true or false, got {value!r}")
         elif name in ("bins", "max_triangles_per_leaf", "max_leaf_size", "max_levels", "max_non_fallback_levels",
-                      "parallel_threshold"):
+                      "parallel_threshold", "collapse_leaf_size"):
             check.integer(f"{key}.{name}", value, lo=0)
         else:
             check.number(f"{key}.{name}", value, lo=0)

@@ -76,7 +76,9 @@ class Scene:
     area when its origin is in the volume and its direction is within `affinity_deg` of the
     area's direction there; the first affine area (in list order) is used. `compat="paper"`
     is the paper's protocol (|cos| > 0.99, opposite directions too; any local hit final; the
-    whole segment traced again globally on a miss): it can answer wrongly.
+    whole segment traced again globally on a miss): it can answer wrongly. `width` (2, 4 or 8)
+    is the local and global trees' (see build_bvh; default the fastest on this CPU), unless
+    `local` or `global_` give their own.
 
     Each local BVH holds the triangles that meet its area's volume, and those within 1e-5 of
     the scene's diagonal of it (so that rounding where a ray leaves the volume never decides an
@@ -86,7 +88,7 @@ class Scene:
 
     def __init__(self, mesh: Mesh, areas, local: dict | None = None, global_: dict | None = None,
                  top_level: str = "octree", top_level_params: dict | None = None, affinity_deg: float = 5.0,
-                 compat: str | None = None, threads: int | None = None):
+                 compat: str | None = None, threads: int | None = None, width: int | None = None):
         if not isinstance(mesh, Mesh):
             raise TypeError(f"mesh must be a bvhlab.Mesh, got {type(mesh).__name__}")
         self.areas = list(areas)
@@ -104,6 +106,9 @@ class Scene:
             raise ValueError(f"unknown compat '{compat}' (expected None or 'paper')")
         local = dict(local or {})
         global_ = dict(global_ or {})
+        if width is not None:  # for both trees, unless their own parameters say otherwise
+            local.setdefault("width", width)
+            global_.setdefault("width", width)
         self._local_params, local_heuristic, local_orientation = make_build_params(
             local.pop("heuristic", "pah"), local.pop("orientation", None), **local)
         self._global_params, *self._global_names = make_build_params(global_.pop("heuristic", "sah"),

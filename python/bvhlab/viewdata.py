@@ -48,7 +48,7 @@ def node_table(bvh, area, max_depth: int = VIEW_DEPTH) -> tuple[np.ndarray, list
     a leaf, -2 where the children lie below max_depth); `p` is the area's exact hit probability
     and `cost` the expected all-hits cost below the node for the area's rays that reach it;
     `p_sa` and `cost_sa` are the same under SAH's SA(node) / SA(root).
-    So P(root) (C_box + cost(root)) is bvh.cost(area)."""
+    So P(root) (C_box + cost(root)) is bvh.cost(area, tree="binary")."""
     nodes = bvh.nodes()
     n = len(nodes)
     if n == 0:
@@ -160,7 +160,7 @@ def case_view(case, area, area_spec: dict, scene, own, closest, allhits, rays, w
         table, levels = node_table(bvh, area, view_depth)
         return {"table": table, "levels": levels, "name": name, "heuristic": bvh.heuristic,
                 "orientation": bvh.orientation, "nodes": bvh.node_count, "depth": bvh.depth,
-                "triangles": bvh.triangle_count, "pah_cost": bvh.cost(area=area), "sah_cost": bvh.cost()}
+                "triangles": bvh.triangle_count, "pah_cost": bvh.cost(area=area, tree="binary"), "sah_cost": bvh.cost(tree="binary")}
 
     cells, cell_count = cell_table(scene)
     closest_cost = closest.local_cost + closest.fallback_cost

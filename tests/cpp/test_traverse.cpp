@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include <tuple>
+
 #include "bvhlab/reference.h"
 #include "bvhlab/triangle_bvh.h"
 #include "random_scene.h"
@@ -17,16 +19,21 @@ void expect_same(const Hit& got, const Hit& want, std::size_t ray) {
 
 }  // namespace
 
-class TraverseRandom : public ::testing::TestWithParam<int> {};
+// (seed, width)
+class TraverseRandom : public ::testing::TestWithParam<std::tuple<int, int>> {};
 
 TEST_P(TraverseRandom, EveryModeAgreesWithBruteForce) {
-    const auto seed = std::uint32_t(GetParam());
+    const auto seed = std::uint32_t(std::get<0>(GetParam()));
     const auto soup = test::random_soup(seed, 50 + 300 * int(seed), seed % 2 ? 1.0f : 3.0f);
     const auto rays = test::random_rays(seed + 100, 2000);
     BuildParams params;
     params.max_triangles_per_leaf = 1;
     params.max_leaf_size = 1 + int(seed % 8);
+    params.width = std::get<1>(GetParam());
+    params.collapse.max_leaf_size = 1 + int(seed % 5);
+    params.collapse.node_cost = 0.5 * seed;
     const TriangleBvh bvh(soup.mesh(), params, 1);
+    ASSERT_EQ(bvh.width(), params.width);
     std::vector<Hit> closest(rays.size()), any(rays.size()), all(rays.size());
     std::vector<std::uint32_t> counts(rays.size());
     std::vector<TraversalStats> stats(rays.size());
@@ -41,7 +48,7 @@ TEST_P(TraverseRandom, EveryModeAgreesWithBruteForce) {
         expect_same(all[i], want, i);
         EXPECT_EQ(counts[i], want_count) << "ray " << i;
         EXPECT_EQ(any[i].found(), want.found()) << "ray " << i;
-        const TraversalStats ref = brute_force_all_hits_stats(bvh.bvh(), rays[i]);
+        const TraversalStats ref = brute_force_all_hits_stats(bvh, rays[i]);
         EXPECT_EQ(stats[i].box_tests, ref.box_tests) << "ray " << i;
         EXPECT_EQ(stats[i].triangle_tests, ref.triangle_tests) << "ray " << i;
         EXPECT_EQ(stats[i].interior_visits, ref.interior_visits) << "ray " << i;
@@ -49,7 +56,7 @@ TEST_P(TraverseRandom, EveryModeAgreesWithBruteForce) {
     }
 }
 
-INSTANTIATE_TEST_SUITE_P(Seeds, TraverseRandom, ::testing::Range(1, 9));
+INSTANTIATE_TEST_SUITE_P(Seeds, TraverseRandom, ::testing::Combine(::testing::Range(1, 9), ::testing::Values(2, 4, 8)));
 
 TEST(Traverse, ClosestCostsNoMoreThanAllHits) {
     const auto soup = test::random_soup(11, 4000);

@@ -142,7 +142,7 @@ def test_construction_records_and_summary(suzanne):
     assert s["node_count"] == bvh.node_count and s["leaf_count"] == bvh.leaf_count
     assert s["max_level"] == bvh.depth
     assert sum(k * v for k, v in s["leaf_size_histogram"].items()) == bvh.triangle_count
-    assert s["pah_cost"] == pytest.approx(bvh.cost(area=area))
+    assert s["pah_cost"] == pytest.approx(bvh.cost(area=area, tree="binary"))
     assert 0 <= s["fallback_share"] <= 1 and s["mean_orientations_tried"] >= 1
     phases = s["build_prepare_seconds"] + s["build_tree_seconds"] + s["build_reorder_seconds"]
     assert 0 < phases <= s["build_seconds"]

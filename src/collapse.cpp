@@ -1,0 +1,196 @@
+// The cost-driven collapse of a binary tree into a wide one (docs/wide.md), after Ylitie,
+// Karras and Laine, "Efficient Incoherent Ray Traversal on GPUs Through Compressed Wide BVHs"
+// (HPG 2017): bottom up, for each binary node n and each budget j <= N, the cheapest way to
+// hand n's subtree to a wide parent as at most j children.
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "bvhlab/wide_bvh.h"
+#include "parallel.h"
+
+namespace bvhlab {
+namespace {
+
+template <int N>
+class Collapser {
+public:
+    Collapser(const Bvh& bvh, const CostConstants& costs, const CollapseParams& params)
+        : bvh_(bvh), costs_(costs), params_(params) {
+        const std::size_t n = bvh.nodes.size();
+        p_.resize(n);
+        begin_.resize(n);
+        count_.resize(n);
+        cost_.resize(n * N);
+        choice_.resize(n * N);
+        leaf_.resize(n);
+    }
+
+    WideBvh<N> run(const std::function<double(const Aabb&)>& probability) {
+        const auto& nodes = bvh_.nodes;
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nodes.size(), 1024), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) p_[i] = i == 1 ? 0.0 : probability(nodes[i].bounds());
+        });
+        // Children follow their parents in the layout, so a reverse sweep is bottom up.
+        for (std::size_t i = nodes.size(); i-- > 0;)
+            if (i != 1) solve(std::uint32_t(i));
+        WideBvh<N> out;
+        const Node& root = nodes[0];
+        out.root = root;
+        if (root.is_leaf()) {
+            WideNode<N>& w = out.nodes.emplace_back(empty_node());
+            set_slot(w, 0, 0);
+        } else {
+            emit(out, 0);
+        }
+        return out;
+    }
+
+private:
+    // cost_[n * N + j - 1]: C(n, j), the cheapest hand-over of n's subtree as at most j
+    // children. choice_ at the same place: for j = 1, unused; for j >= 2, 0 when C(n, j) is
+    // C(n, 1) (one child), else k: k children from the left subtree and j - k from the right.
+    float& cost(std::uint32_t n, int j) { return cost_[std::size_t(n) * N + std::size_t(j - 1)]; }
+    std::uint8_t& choice(std::uint32_t n, int j) { return choice_[std::size_t(n) * N + std::size_t(j - 1)]; }
+
+    void solve(std::uint32_t n) {
+        const Node& node = bvh_.nodes[n];
+        const double c_tri = costs_.c_tri, p = p_[n];
+        if (node.is_leaf()) {  // a leaf of the binary tree stays one
+            begin_[n] = node.first;
+            count_[n] = node.count;
+            leaf_[n] = 1;
+            for (int j = 1; j <= N; ++j) {
+                cost(n, j) = float(c_tri * node.count * p);
+                choice(n, j) = 0;
+            }
+            return;
+        }
+        const std::uint32_t l = node.first, r = node.first + 1;
+        begin_[n] = begin_[l];
+        count_[n] = count_[l] + count_[r];
+        // D(n, j): the two subtrees share j children.
+        float split[N + 1];
+        std::uint8_t split_k[N + 1];
+        for (int j = 2; j <= N; ++j) {
+            split[j] = std::numeric_limits<float>::infinity();
+            for (int k = 1; k < j; ++k) {
+                const float c = cost(l, k) + cost(r, j - k);
+                if (c < split[j]) {
+                    split[j] = c;
+                    split_k[j] = std::uint8_t(k);
+                }
+            }
+        }
+        const double as_node = params_.node_cost * costs_.c_box * p + split[N];
+        const double as_leaf = count_[n] <= std::uint32_t(params_.max_leaf_size) ? c_tri * count_[n] * p
+                                                                                  : std::numeric_limits<double>::infinity();
+        leaf_[n] = as_leaf <= as_node;
+        const auto one = float(std::min(as_leaf, as_node));
+        cost(n, 1) = one;
+        choice(n, 1) = split_k[N];  // for j = 1: how the node's own children are shared
+        for (int j = 2; j <= N; ++j) {
+            const bool single = one <= split[j];
+            cost(n, j) = single ? one : split[j];
+            choice(n, j) = single ? 0 : split_k[j];
+        }
+    }
+
+    static WideNode<N> empty_node() {
+        WideNode<N> w;
+        for (int i = 0; i < N; ++i) {
+            for (int k = 0; k < 3; ++k) {
+                w.bounds[2 * k][i] = kInf;
+                w.bounds[2 * k + 1][i] = -kInf;
+            }
+            w.first[i] = kEmptySlot;
+            w.count[i] = 0;
+        }
+        return w;
+    }
+
+    void set_slot(WideNode<N>& w, int i, std::uint32_t n) const {
+        const Node& b = bvh_.nodes[n];
+        for (int k = 0; k < 3; ++k) {
+            w.bounds[2 * k][i] = b.lo[k];
+            w.bounds[2 * k + 1][i] = b.hi[k];
+        }
+        w.first[i] = begin_[n];
+        w.count[i] = count_[n];
+    }
+
+    // The binary nodes that become the children of a wide node: n's subtree as at most j.
+    void gather(std::uint32_t n, int j, std::uint32_t* pieces, int& k) {
+        const std::uint8_t c = choice(n, j);
+        if (j == 1 || c == 0) {
+            pieces[k++] = n;
+            return;
+        }
+        const std::uint32_t l = bvh_.nodes[n].first;
+        gather(l, c, pieces, k);
+        gather(l + 1, j - c, pieces, k);
+    }
+
+    // Writes the wide node for binary node n (interior) and, depth first, those below it.
+    std::uint32_t emit(WideBvh<N>& out, std::uint32_t n) {
+        const auto index = std::uint32_t(out.nodes.size());
+        out.nodes.push_back(empty_node());
+        std::uint32_t pieces[N];
+        int k = 0;
+        const std::uint32_t l = bvh_.nodes[n].first;
+        const int left = choice(n, 1);
+        gather(l, left, pieces, k);
+        gather(l + 1, N - left, pieces, k);
+        for (int i = 0; i < k; ++i) {
+            const std::uint32_t child = leaf_[pieces[i]] ? kEmptySlot : emit(out, pieces[i]);
+            WideNode<N>& w = out.nodes[index];  // emit may have moved the array
+            set_slot(w, i, pieces[i]);
+            if (child != kEmptySlot) {
+                w.first[i] = child;
+                w.count[i] = 0;
+            }
+        }
+        return index;
+    }
+
+    const Bvh& bvh_;
+    const CostConstants& costs_;
+    const CollapseParams& params_;
+    std::vector<double> p_;
+    std::vector<std::uint32_t> begin_, count_;  // each binary node's range of primitive slots
+    std::vector<float> cost_;
+    std::vector<std::uint8_t> choice_;
+    std::vector<std::uint8_t> leaf_;  // C(n, 1) makes n a leaf
+};
+
+}  // namespace
+
+void CollapseParams::validate() const {
+    if (!(node_cost >= 0) || std::isinf(node_cost))
+        throw std::invalid_argument("collapse parameter 'node_cost' must be finite and >= 0, got " +
+                                    std::to_string(node_cost));
+    if (max_leaf_size < 1)
+        throw std::invalid_argument("collapse parameter 'max_leaf_size' must be >= 1, got " +
+                                    std::to_string(max_leaf_size));
+}
+
+template <int N>
+WideBvh<N> collapse(const Bvh& bvh, const std::function<double(const Aabb&)>& probability,
+                    const CostConstants& costs, const CollapseParams& params, int threads) {
+    params.validate();
+    if (bvh.empty()) return {};
+    WideBvh<N> out;
+    detail::run_with_threads(threads, [&] { out = Collapser<N>(bvh, costs, params).run(probability); });
+    return out;
+}
+
+template WideBvh<4> collapse<4>(const Bvh&, const std::function<double(const Aabb&)>&, const CostConstants&,
+                                   const CollapseParams&, int);
+template WideBvh<8> collapse<8>(const Bvh&, const std::function<double(const Aabb&)>&, const CostConstants&,
+                                   const CollapseParams&, int);
+
+}  // namespace bvhlab
