@@ -1,6 +1,6 @@
 // Times bvhlab against Embree 3 on one mesh and one ray set, in one process and one harness:
-// build (rtcCommitScene against the TriangleBvh constructor) and single-ray closest-hit
-// queries (rtcIntersect1 against TriangleBvh::intersect), with 1 and with all threads.
+// build (rtcCommitScene, medium quality, against the TriangleBvh constructor of the given
+// width) and single-ray closest-hit queries (rtcIntersect1 against TriangleBvh::intersect).
 // Input: a binary file written by bench/vs_embree.py. Output: one JSON object on stdout.
 #include <embree3/rtcore.h>
 #include <tbb/blocked_range.h>
@@ -112,19 +112,21 @@ void trace_all(const std::vector<Ray>& rays, std::vector<Hit>& hits, Query&& que
 
 int main(int argc, char** argv) {
     if (argc < 3) {
-        std::fprintf(stderr, "usage: %s INPUT THREADS [REPEATS]\n", argv[0]);
+        std::fprintf(stderr, "usage: %s INPUT THREADS [REPEATS [WIDTH]]\n", argv[0]);
         return 2;
     }
     const Input input = read_input(argv[1]);
     const int threads = std::stoi(argv[2]);
     const int repeats = argc > 3 ? std::stoi(argv[3]) : 5;
+    BuildParams params;
+    if (argc > 4) params.width = std::stoi(argv[4]);
     const Mesh mesh{input.vertices, input.faces};
     tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
 
     double build_bvhlab = 0, build_embree = 0, trace_bvhlab = 0, trace_embree = 0;
     std::vector<Hit> ours(input.rays.size()), theirs(input.rays.size());
     arena.execute([&] {
-        build_bvhlab = median_seconds(repeats, [&] { TriangleBvh bvh(mesh, {}, threads); });
+        build_bvhlab = median_seconds(repeats, [&] { TriangleBvh bvh(mesh, params, threads); });
     });
     // Embree's build is rtcCommitScene alone, without device and buffer set-up.
     std::vector<double> commits;
@@ -137,18 +139,28 @@ int main(int argc, char** argv) {
     std::sort(commits.begin(), commits.end());
     build_embree = commits[commits.size() / 2];
 
-    const TriangleBvh bvh(mesh, {}, threads);
+    const TriangleBvh bvh(mesh, params, threads);
     Embree embree(input, threads);
     embree.commit();
+    // The two tracers take turns, so that a change in the machine's load hits both alike.
+    std::vector<double> ours_s, theirs_s;
     arena.execute([&] {
-        trace_bvhlab = median_seconds(repeats, [&] {
-            trace_all(input.rays, ours, [&](const Ray& r) {
-                NoStats none;
-                return bvh.intersect<Mode::closest>(r, none);
-            });
-        });
-        trace_embree = median_seconds(repeats, [&] { trace_all(input.rays, theirs, [&](const Ray& r) { return embree.intersect(r); }); });
+        for (int i = 0; i < repeats; ++i) {
+            ours_s.push_back(median_seconds(1, [&] {
+                trace_all(input.rays, ours, [&](const Ray& r) {
+                    NoStats none;
+                    return bvh.intersect<Mode::closest>(r, none);
+                });
+            }));
+            theirs_s.push_back(median_seconds(1, [&] {
+                trace_all(input.rays, theirs, [&](const Ray& r) { return embree.intersect(r); });
+            }));
+        }
     });
+    std::sort(ours_s.begin(), ours_s.end());
+    std::sort(theirs_s.begin(), theirs_s.end());
+    trace_bvhlab = ours_s[ours_s.size() / 2];
+    trace_embree = theirs_s[theirs_s.size() / 2];
 
     // Rays whose answers differ are settled by brute force: `wrong` counts bvhlab's errors.
     std::size_t differ = 0, wrong = 0, other_prim = 0, hits = 0;
@@ -169,7 +181,7 @@ int main(int argc, char** argv) {
     std::printf(
         "{\"build_bvhlab_s\": %.6g, \"build_embree_s\": %.6g, \"trace_bvhlab_s\": %.6g, \"trace_embree_s\": %.6g, "
         "\"rays\": %zu, \"hits\": %zu, \"differ\": %zu, \"wrong\": %zu, \"tie_prims\": %zu, \"sah_cost\": %.6g, "
-        "\"nodes\": %zu}\n",
+        "\"nodes\": %zu, \"width\": %d}\n",
         build_bvhlab, build_embree, trace_bvhlab, trace_embree, ours.size(), hits, differ, wrong, other_prim,
-        bvh.bvh().sah_cost(), bvh.bvh().node_count());
+        bvh.sah_cost(), bvh.traced_node_count(), bvh.width());
 }

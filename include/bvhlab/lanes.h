@@ -34,6 +34,13 @@ template <int N>
     return v;
 }
 
+template <int N>
+[[nodiscard]] inline typename Lanes<N>::F splat(float x) {
+    typename Lanes<N>::F v;
+    for (int i = 0; i < N; ++i) v[i] = x;
+    return v;
+}
+
 // Bit i set where lane i of a comparison's result is true (all ones).
 template <int N>
 [[nodiscard]] inline unsigned mask_bits(typename Lanes<N>::I m) {

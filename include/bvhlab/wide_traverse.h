@@ -24,16 +24,16 @@ struct WideBoxRay {
 
     explicit WideBoxRay(const BoxRay& ray) {
         for (int k = 0; k < 3; ++k) {
-            org[k] = F{} + ray.org[k];
-            inv_dir[k] = F{} + ray.inv_dir[k];
-            inv_dir_far[k] = F{} + ray.inv_dir_far[k];
+            org[k] = splat<N>(ray.org[k]);
+            inv_dir[k] = splat<N>(ray.inv_dir[k]);
+            inv_dir_far[k] = splat<N>(ray.inv_dir_far[k]);
             near_row[k] = 2 * k + int(std::signbit(ray.inv_dir[k]));
         }
     }
 
     // The children whose box the segment [tmin, tmax] meets, as bits, with entry distances.
     [[nodiscard]] unsigned intersect(const WideNode<N>& node, float tmin, float tmax, F& t_enter) const {
-        F t0 = F{} + tmin, t1 = F{} + tmax;
+        F t0 = splat<N>(tmin), t1 = splat<N>(tmax);
         for (int k = 0; k < 3; ++k) {
             const F tn = (load_lanes<N>(node.bounds[near_row[k]]) - org[k]) * inv_dir[k];
             const F tf = (load_lanes<N>(node.bounds[near_row[k] ^ 1]) - org[k]) * inv_dir_far[k];
@@ -44,6 +44,19 @@ struct WideBoxRay {
         return mask_bits<N>(t0 <= t1);
     }
 };
+
+namespace detail {
+// Asks for the cache lines of an interior child before it is visited: when a node meets
+// several children, the others' memory latency overlaps the nearest one's traversal. (Asking
+// for a leaf's triangles too measured slower: many leaves met are culled before they are
+// visited.)
+template <class Node, class Entry>
+inline void prefetch(const Node* nodes, const Entry& e) {
+    if (e.count != 0) return;
+    const char* p = reinterpret_cast<const char*>(nodes + e.first);
+    for (std::size_t line = 0; line < sizeof(Node); line += 64) __builtin_prefetch(p + line);
+}
+}  // namespace detail
 
 // Walks the children whose boxes the segment meets, as traverse(Bvh) does: `leaf(first,
 // count, tmax)` handles a leaf, may lower tmax (closest mode) and returns true to stop. An
@@ -83,9 +96,11 @@ void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) 
                     continue;
                 }
                 const Entry first{node.first[i], node.count[i], t[i]};
+                detail::prefetch(nodes, first);
                 i = std::countr_zero(hit);
                 hit &= hit - 1;
                 const Entry second{node.first[i], node.count[i], t[i]};
+                detail::prefetch(nodes, second);
                 if (hit == 0) {  // two: the nearer is taken (closest mode), the other pushed
                     const bool swap = mode == Mode::closest && second.t < first.t;
                     stack[size++] = swap ? first : second;
@@ -101,6 +116,7 @@ void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) 
                     i = std::countr_zero(hit);
                     hit &= hit - 1;
                     stack[size++] = {node.first[i], node.count[i], t[i]};
+                    detail::prefetch(nodes, stack[size - 1]);
                 }
                 if constexpr (mode == Mode::closest) {
                     for (int a = base + 1; a < size; ++a) {
