@@ -47,7 +47,8 @@ struct CollapseParams {
     double node_cost = 4.0;  // a wide node's visit, in units of C_box
     int max_leaf_size = 8;   // leaves the collapse makes hold at most this many primitives
 
-    // Throws std::invalid_argument naming the offending field and value.
+    // Throws std::invalid_argument naming the offending field (as BuildParams knows it:
+    // collapse_node_cost, collapse_leaf_size) and value.
     void validate() const;
 };
 

@@ -8,12 +8,14 @@
 
 from . import rays
 from .area import InfluenceArea, PlaneArea, PointArea
-from .bvh import Bvh, Hits, brute_force_all_hits_stats, brute_force_intersect, build_bvh
+from .bvh import DEFAULT_WIDTH, WIDTHS, Bvh, Hits, brute_force_all_hits_stats, brute_force_intersect, build_bvh
 from .experiment import Experiment, ExperimentError, ExperimentResult
 from .mesh import Mesh, MeshError, load_mesh, scene_path
 from .scene import Scene, SceneHits
 
 __all__ = [
+    "DEFAULT_WIDTH",
+    "WIDTHS",
     "Bvh",
     "Experiment",
     "ExperimentError",

@@ -21,14 +21,16 @@ def paper_areas():
     ]
 
 
+@pytest.mark.parametrize("width", [2, 4, 8])
 @pytest.mark.parametrize("case", range(5))
 @pytest.mark.parametrize("heuristic, orientation", PAIRS)
-def test_pah_identity(case, heuristic, orientation):
-    """The mean all-hits cost of the area's own rays equals the PAH estimate (4 sigma)."""
+def test_pah_identity(case, heuristic, orientation, width):
+    """The mean all-hits cost of the area's own rays equals the PAH estimate (4 sigma), for
+    the binary tree and for the wide trees collapsed from it."""
     scene, area = paper_areas()[case]
     mesh = bvhlab.load_mesh(bvhlab.scene_path(scene))
     bvh = bvhlab.build_bvh(mesh, heuristic=heuristic, orientation=orientation, area=area,
-                           triangles=area.select_triangles(mesh))
+                           triangles=area.select_triangles(mesh), width=width)
     rays = area.sample_rays(200_000, seed=case)
     cost = bvh.intersect(rays, mode="all", stats=True).cost
     predicted = bvh.cost(area=area)

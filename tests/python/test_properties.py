@@ -45,12 +45,15 @@ def ray_batches(draw, mesh):
     return rays
 
 
-@settings(max_examples=150, deadline=None)
-@given(data=st.data(), max_leaf=st.integers(1, 8), bins=st.integers(2, 40))
-def test_every_mode_matches_brute_force(data, max_leaf, bins):
+@settings(max_examples=300, deadline=None)
+@given(data=st.data(), max_leaf=st.integers(1, 8), bins=st.integers(2, 40), width=st.sampled_from([2, 4, 8]),
+       collapse_leaf=st.integers(1, 8), node_cost=st.floats(0, 16))
+def test_every_mode_matches_brute_force(data, max_leaf, bins, width, collapse_leaf, node_cost):
     mesh = data.draw(soups())
     rays = data.draw(ray_batches(mesh))
-    bvh = bvhlab.build_bvh(mesh, max_triangles_per_leaf=1, max_leaf_size=max_leaf, bins=bins)
+    bvh = bvhlab.build_bvh(mesh, max_triangles_per_leaf=1, max_leaf_size=max_leaf, bins=bins, width=width,
+                           collapse_leaf_size=collapse_leaf, collapse_node_cost=node_cost)
+    assert bvh.width == width
     want, want_count = bvhlab.brute_force_intersect(mesh, rays, mode="all")
     closest = bvh.intersect(rays, mode="closest")
     np.testing.assert_array_equal(closest.t, want.t)

@@ -20,17 +20,22 @@ def edge_points(mesh, fractions):
     return np.concatenate([a + f * (b - a) for f in fractions])
 
 
+WIDTHS = [2, 4, 8]
+
+
+@pytest.mark.parametrize("width", WIDTHS)
 @pytest.mark.parametrize("origin", [(0.0, 0.0, 0.0), (0.1, -0.05, 0.02)])
-def test_rays_from_inside_through_vertices_and_edges(sphere, origin):
-    bvh = bvhlab.build_bvh(sphere)
+def test_rays_from_inside_through_vertices_and_edges(sphere, origin, width):
+    bvh = bvhlab.build_bvh(sphere, width=width)
     targets = np.concatenate([sphere.vertices, edge_points(sphere, [0.5, 0.25, 0.125, 1 / 3])])
     rays = make_rays(np.asarray(origin, dtype=np.float32), targets - np.asarray(origin))
     hits = bvh.intersect(rays)
     assert hits.hit.all(), f"{(~hits.hit).sum()} of {len(rays)} rays slipped through"
 
 
-def test_rays_from_outside_through_vertices_and_edges(sphere):
-    bvh = bvhlab.build_bvh(sphere)
+@pytest.mark.parametrize("width", WIDTHS)
+def test_rays_from_outside_through_vertices_and_edges(sphere, width):
+    bvh = bvhlab.build_bvh(sphere, width=width)
     rng = np.random.default_rng(3)
     targets = np.concatenate([sphere.vertices, edge_points(sphere, [0.5, 0.3])]).astype(np.float64)
     # From far away towards each target: the segment crosses the sphere at least at the target.
@@ -42,7 +47,8 @@ def test_rays_from_outside_through_vertices_and_edges(sphere):
     assert hits.hit.all(), f"{(~hits.hit).sum()} of {len(rays)} rays slipped through"
 
 
-def test_axis_aligned_rays_through_a_grid_of_shared_edges():
+@pytest.mark.parametrize("width", WIDTHS)
+def test_axis_aligned_rays_through_a_grid_of_shared_edges(width):
     # A 16 x 16 grid of unit squares, two triangles each: rays along -z through every grid line
     # and every vertex exactly.
     n = 16
@@ -54,4 +60,4 @@ def test_axis_aligned_rays_through_a_grid_of_shared_edges():
     g = np.linspace(0, n, 4 * n + 1)[1:-1]
     px, py = np.meshgrid(g, g)
     rays = make_rays(np.stack([px.ravel(), py.ravel(), np.ones(px.size)], 1), (0, 0, -1))
-    assert bvhlab.build_bvh(mesh).intersect(rays).hit.all()
+    assert bvhlab.build_bvh(mesh, width=width).intersect(rays).hit.all()
