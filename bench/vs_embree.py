@@ -1,13 +1,18 @@
 """bvhlab against Embree 3 (Debian's libembree-dev): build time and single-ray closest-hit
-throughput on the same meshes and the same rays, with one thread and with all threads; and
-bvhlab's PAH builds against its SAH builds of the same triangles.
+throughput on the same meshes and the same rays, with one thread and with all threads, for
+bvhlab's binary tree and its 4- and 8-wide trees; and bvhlab's PAH builds against its SAH
+builds of the same triangles.
 
-    python bench/vs_embree.py [MESH ...] [--rays 262144] [--repeats 5]
+    python bench/vs_embree.py [MESH ...] [--rays 262144] [--repeats 5] [--widths 2 4 8]
 
-With no meshes it uses the bundled Suzanne, Stanford bunny and Crytek Sponza. Prints a table
-of medians and the bvhlab/Embree ratios (build: lower is better; Mrays/s: higher is better),
-the number of rays whose hits differ from Embree's (hit/miss, or t beyond 1e-4 relative), and
-how many of those bvhlab answers wrongly, settled by brute force over every triangle.
+With no meshes it uses the bundled Suzanne, Stanford bunny and Crytek Sponza. The ray sets:
+two orthographic grids and a perspective camera that frame each mesh's silhouette (coherent;
+most rays hit), and rays from uniform points of the bounds in uniform directions (random).
+Prints a table of medians (each run times bvhlab and Embree in turns) and the bvhlab/Embree
+ratios per width (build: lower is better, Embree's medium-quality rtcCommitScene; Mrays/s:
+higher is better, Embree's rtcIntersect1), the share of rays that hit, and how many rays
+bvhlab answers wrongly (rays whose hits differ from Embree's are settled by brute force over
+every triangle).
 
 The third table traces each area's own rays through a specialised Scene (one local PAH BVH
 for the area, the global SAH BVH for what is left; with the default octree index and with the
@@ -52,16 +57,16 @@ def build_executable() -> None:
 
 def ray_sets(mesh: bvhlab.Mesh, count: int) -> dict[str, np.ndarray]:
     side = int(round(np.sqrt(count)))
-    bounds = mesh.bounds
+    points = mesh.vertices[np.unique(mesh.faces)]
     return {
-        "ortho axis": R.orthographic(bounds, (0.0, 0.0, -1.0), (side, side)),
-        "ortho oblique": R.orthographic(bounds, (-0.48, -0.6, -0.64), (side, side)),
-        "perspective": R.camera_for(bounds, (side, side)),
-        "random": R.random_in_bounds(bounds, side * side, seed=1),
+        "ortho axis": R.framed_orthographic(points, (0.0, 0.0, -1.0), (side, side)),
+        "ortho oblique": R.framed_orthographic(points, (-0.48, -0.6, -0.64), (side, side)),
+        "perspective": R.framed_perspective(points, (side, side)),
+        "random": R.random_in_bounds(mesh.bounds, side * side, seed=1),
     }
 
 
-def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int) -> dict:
+def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int, width: int | None = None) -> dict:
     with tempfile.NamedTemporaryFile(suffix=".bin", delete=False) as f:
         np.array([len(mesh.vertices), len(mesh.faces), len(rays)], dtype=np.uint64).tofile(f)
         mesh.vertices.tofile(f)
@@ -69,7 +74,8 @@ def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int) ->
         rays.tofile(f)
         path = f.name
     try:
-        out = subprocess.run([str(EXE), path, str(threads), str(repeats)], check=True, capture_output=True, text=True)
+        args = [str(EXE), path, str(threads), str(repeats)] + ([str(width)] if width else [])
+        out = subprocess.run(args, check=True, capture_output=True, text=True)
     finally:
         os.unlink(path)
     result = json.loads(out.stdout)
@@ -176,6 +182,10 @@ def main() -> int:
     parser.add_argument("meshes", nargs="*", help="mesh files (default: bundled suzanne, bunny, sponza)")
     parser.add_argument("--rays", type=int, default=262144, help="rays per set (a square grid)")
     parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (the median is shown)")
+    parser.add_argument("--widths", type=int, nargs="+", default=[2, 4, 8], choices=[2, 4, 8],
+                        help="tree widths to time (default: 2 4 8)")
+    parser.add_argument("--skip", nargs="*", default=[], choices=["pah", "scene"],
+                        help="tables to leave out")
     args = parser.parse_args()
     paths = [Path(p) for p in args.meshes] or [bvhlab.scene_path(n) for n in ("suzanne", "bunny", "sponza")]
     console = Console(width=200)
@@ -183,9 +193,11 @@ def main() -> int:
         console.print("building the benchmark executable ...")
         build_executable()
 
+    widths = args.widths
     table = Table(title=f"bvhlab vs Embree 3 ({args.rays} rays per set, median of {args.repeats})")
-    for col in ("mesh", "tris", "rays", "threads", "build ms bvhlab", "build ms Embree", "build ratio",
-                "Mrays/s bvhlab", "Mrays/s Embree", "Mrays/s ratio", "hit %", "differ", "bvhlab wrong"):
+    for col in ("mesh", "tris", "rays", "threads", "build ms Embree", *[f"build w{w}" for w in widths],
+                "Mrays/s Embree", *[f"Mrays/s w{w}" for w in widths], *[f"ratio w{w}" for w in widths], "hit %",
+                "wrong"):
         table.add_column(col, justify="right" if col not in ("mesh", "rays") else "left")
     worst = 0
     notes = []
@@ -194,26 +206,36 @@ def main() -> int:
             mesh = bvhlab.load_mesh(path)
             for name, rays in ray_sets(mesh, args.rays).items():
                 for threads in (1, os.cpu_count() or 1):
-                    status.update(f"{path.name}: {name}, {threads} thread(s)")
-                    r = run_case(mesh, rays, threads, args.repeats)
-                    ours, theirs = r["rays"] / r["trace_bvhlab_s"] / 1e6, r["rays"] / r["trace_embree_s"] / 1e6
-                    worst = max(worst, r["wrong"])
-                    if r["details"] and threads == 1:
-                        notes += [f"{path.name}, {name}: {line}" for line in r["details"].splitlines()]
+                    runs = {}
+                    for w in widths:
+                        status.update(f"{path.name}: {name}, {threads} thread(s), width {w}")
+                        runs[w] = run_case(mesh, rays, threads, args.repeats, w)
+                        worst = max(worst, runs[w]["wrong"])
+                        if runs[w]["details"] and threads == 1:
+                            notes += [f"{path.name}, {name}, width {w}: {line}"
+                                      for line in runs[w]["details"].splitlines()]
+                    last = runs[widths[-1]]
+                    embree = last["rays"] / last["trace_embree_s"] / 1e6
                     table.add_row(
                         path.name, str(mesh.triangle_count), name, str(threads),
-                        f"{r['build_bvhlab_s'] * 1e3:.1f}", f"{r['build_embree_s'] * 1e3:.1f}",
-                        f"{r['build_bvhlab_s'] / r['build_embree_s']:.2f}x",
-                        f"{ours:.2f}", f"{theirs:.2f}", f"{ours / theirs:.2f}x",
-                        f"{100 * r['hits'] / r['rays']:.1f}", str(r["differ"]), str(r["wrong"]),
+                        f"{last['build_embree_s'] * 1e3:.1f}",
+                        *[f"{r['build_bvhlab_s'] / r['build_embree_s']:.2f}x" for r in runs.values()],
+                        f"{embree:.2f}",
+                        *[f"{r['rays'] / r['trace_bvhlab_s'] / 1e6:.2f}" for r in runs.values()],
+                        *[f"{r['trace_embree_s'] / r['trace_bvhlab_s']:.2f}x" for r in runs.values()],
+                        f"{100 * last['hits'] / last['rays']:.1f}", str(max(r["wrong"] for r in runs.values())),
                     )
     console.print(table)
     for line in notes:
         console.print(line, soft_wrap=True)
-    console.print("build ratio: bvhlab time / Embree time (lower is better); Mrays/s ratio: bvhlab / Embree.")
-    console.print(pah_table(paths, args.repeats, console))
-    table, differ = scene_table(args.rays, args.repeats, console)
-    console.print(table)
+    console.print("build wN: bvhlab time / Embree time at width N (lower is better); ratio wN: bvhlab Mrays/s at "
+                  "width N / Embree's, each pair timed in turns in one run (higher is better).")
+    differ = 0
+    if "pah" not in args.skip:
+        console.print(pah_table(paths, args.repeats, console))
+    if "scene" not in args.skip:
+        table, differ = scene_table(args.rays, args.repeats, console)
+        console.print(table)
     return 1 if worst or differ else 0
 
 

@@ -45,7 +45,8 @@ public:
             WideNode<N>& w = out.nodes.emplace_back(empty_node());
             set_slot(w, 0, 0);
         } else {
-            emit(out, 0);
+            out.nodes.push_back(empty_node());
+            emit(out, 0, 0);
         }
         return out;
     }
@@ -135,26 +136,27 @@ private:
         gather(l + 1, j - c, pieces, k);
     }
 
-    // Writes the wide node for binary node n (interior) and, depth first, those below it.
-    std::uint32_t emit(WideBvh<N>& out, std::uint32_t n) {
-        const auto index = std::uint32_t(out.nodes.size());
-        out.nodes.push_back(empty_node());
+    // Writes the wide node for binary node n (interior) and those below it. The interior
+    // children of a node are written side by side, before any of their own children, so the
+    // children a ray meets lie together in memory.
+    void emit(WideBvh<N>& out, std::uint32_t n, std::uint32_t index) {
         std::uint32_t pieces[N];
         int k = 0;
         const std::uint32_t l = bvh_.nodes[n].first;
         const int left = choice(n, 1);
         gather(l, left, pieces, k);
         gather(l + 1, N - left, pieces, k);
+        std::uint32_t children[N];
         for (int i = 0; i < k; ++i) {
-            const std::uint32_t child = leaf_[pieces[i]] ? kEmptySlot : emit(out, pieces[i]);
-            WideNode<N>& w = out.nodes[index];  // emit may have moved the array
-            set_slot(w, i, pieces[i]);
-            if (child != kEmptySlot) {
-                w.first[i] = child;
-                w.count[i] = 0;
-            }
+            set_slot(out.nodes[index], i, pieces[i]);
+            if (leaf_[pieces[i]]) continue;
+            children[i] = std::uint32_t(out.nodes.size());
+            out.nodes.push_back(empty_node());
+            out.nodes[index].first[i] = children[i];
+            out.nodes[index].count[i] = 0;
         }
-        return index;
+        for (int i = 0; i < k; ++i)
+            if (!leaf_[pieces[i]]) emit(out, pieces[i], children[i]);
     }
 
     const Bvh& bvh_;

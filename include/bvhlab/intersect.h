@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -76,16 +77,19 @@ struct BoxRay {
 // Ray/Triangle Intersection" (JCGT 2013): shear the triangle into the ray's space, where the
 // ray runs along +z through the origin, and read the hit from three 2D edge functions.
 struct TriangleRay {
-    Vec3 org;
     int kx, ky, kz;
+    float ox, oy, oz;  // the origin's coordinates kx, ky, kz
     float sx, sy, sz;
 
-    explicit TriangleRay(const Ray& ray) : org(ray.org) {
+    explicit TriangleRay(const Ray& ray) {
         const Vec3 a{std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)};
         kz = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
         kx = (kz + 1) % 3;
         ky = (kx + 1) % 3;
         if (ray.dir[kz] < 0.0f) std::swap(kx, ky);  // keep the winding
+        ox = ray.org[kx];
+        oy = ray.org[ky];
+        oz = ray.org[kz];
         sz = 1.0f / ray.dir[kz];
         sx = ray.dir[kx] * sz;
         sy = ray.dir[ky] * sz;
@@ -99,17 +103,21 @@ struct TriangleRay {
     // `edge`), so two triangles that share an edge agree on which side of it a ray passes.
     [[nodiscard, gnu::always_inline]] bool intersect(const Triangle& tri, float tmin, float tmax, float& t,
                                                      float& u, float& v) const {
-        const Vec3 a = tri.v0 - org, b = tri.v1 - org, c = tri.v2 - org;
-        const float ax = a[kx] - sx * a[kz], ay = a[ky] - sy * a[kz];
-        const float bx = b[kx] - sx * b[kz], by = b[ky] - sy * b[kz];
-        const float cx = c[kx] - sx * c[kz], cy = c[ky] - sy * c[kz];
+        // The vertices' coordinates in the ray's axis order, by index into the 9 floats.
+        float p[9];
+        static_assert(sizeof(Triangle) == sizeof(p));
+        std::memcpy(p, &tri, sizeof(p));
+        const float az = p[kz] - oz, bz = p[3 + kz] - oz, cz = p[6 + kz] - oz;
+        const float ax = (p[kx] - ox) - sx * az, ay = (p[ky] - oy) - sy * az;
+        const float bx = (p[3 + kx] - ox) - sx * bz, by = (p[3 + ky] - oy) - sy * bz;
+        const float cx = (p[6 + kx] - ox) - sx * cz, cy = (p[6 + ky] - oy) - sy * cz;
         const double eu = edge(cx, cy, bx, by);
         const double ev = edge(ax, ay, cx, cy);
         const double ew = edge(bx, by, ax, ay);
         if ((eu < 0 || ev < 0 || ew < 0) && (eu > 0 || ev > 0 || ew > 0)) return false;
         const double det = eu + ev + ew;
         if (det == 0) return false;
-        const double scaled_t = eu * (sz * a[kz]) + ev * (sz * b[kz]) + ew * (sz * c[kz]);
+        const double scaled_t = eu * (sz * az) + ev * (sz * bz) + ew * (sz * cz);
         const double inv_det = 1.0 / det;
         const auto th = float(scaled_t * inv_det);
         if (!(th >= tmin && th <= tmax)) return false;

@@ -67,6 +67,40 @@ def orthographic(bounds, direction, resolution: tuple[int, int]) -> np.ndarray:
     return make_rays(origins, f)
 
 
+def framed_orthographic(points, direction, resolution: tuple[int, int]) -> np.ndarray:
+    """Parallel rays along `direction` on a grid that frames the silhouette of `points` (n, 3)
+    tightly, from a plane just in front of them: most rays of a closed mesh's vertices hit."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    f, r, u = _basis(direction)
+    x, y, z = p @ r, p @ u, p @ f
+    pad = 1e-3 * max(np.ptp(x), np.ptp(y), 1e-30)
+    w, h = resolution
+    s = x.min() + (np.arange(w) + 0.5) / w * np.ptp(x)
+    t = y.max() - (np.arange(h) + 0.5) / h * np.ptp(y)
+    ss, tt = np.meshgrid(s, t)
+    origins = ss.reshape(-1, 1) * r + tt.reshape(-1, 1) * u + (z.min() - pad) * f
+    return make_rays(origins, f)
+
+
+def framed_perspective(points, resolution: tuple[int, int], direction=(-0.6, -0.35, -1.0)) -> np.ndarray:
+    """Pinhole camera rays looking along `direction` from outside the bounding sphere of
+    `points` (n, 3), over the image rectangle that frames their silhouette tightly."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    f, r, u = _basis(direction)
+    center = (p.min(axis=0) + p.max(axis=0)) / 2
+    radius = max(np.linalg.norm(p - center, axis=1).max(), 1e-30)
+    eye = center - f * 2.5 * radius
+    q = p - eye
+    z = q @ f
+    x, y = (q @ r) / z, (q @ u) / z
+    w, h = resolution
+    s = x.min() + (np.arange(w) + 0.5) / w * np.ptp(x)
+    t = y.max() - (np.arange(h) + 0.5) / h * np.ptp(y)
+    ss, tt = np.meshgrid(s, t)
+    dirs = f + ss.reshape(-1, 1) * r + tt.reshape(-1, 1) * u
+    return make_rays(eye, dirs / np.linalg.norm(dirs, axis=1, keepdims=True))
+
+
 def perspective(eye, target, fov_deg: float, resolution: tuple[int, int], up=(0.0, 1.0, 0.0)) -> np.ndarray:
     """Pinhole camera rays, row by row from the top left, with a vertical field of view."""
     eye = np.asarray(eye, dtype=np.float64)

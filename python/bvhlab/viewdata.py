@@ -160,7 +160,8 @@ def case_view(case, area, area_spec: dict, scene, own, closest, allhits, rays, w
         table, levels = node_table(bvh, area, view_depth)
         return {"table": table, "levels": levels, "name": name, "heuristic": bvh.heuristic,
                 "orientation": bvh.orientation, "nodes": bvh.node_count, "depth": bvh.depth,
-                "triangles": bvh.triangle_count, "pah_cost": bvh.cost(area=area, tree="binary"), "sah_cost": bvh.cost(tree="binary")}
+                "triangles": bvh.triangle_count, "pah_cost": bvh.cost(area=area, tree="binary"),
+                "sah_cost": bvh.cost(tree="binary")}
 
     cells, cell_count = cell_table(scene)
     closest_cost = closest.local_cost + closest.fallback_cost

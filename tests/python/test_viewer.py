@@ -40,8 +40,9 @@ def test_node_table_is_the_tree_with_exact_probabilities_and_costs(bunny, which,
     assert len(full) == bvh.node_count and levels[-1] == len(full) and len(levels) == bvh.depth + 2
     root = full[0]
     # P(root) (C_box + cost(root)) is the PAH estimate; the same under SA(n)/SA(root) is SAH's.
-    assert root[COL["p"]] * (bvh.c_box + root[COL["cost"]]) == pytest.approx(bvh.cost(area=area, tree="binary"), rel=1e-5)
-    assert root[COL["p_sa"]] * (bvh.c_box + root[COL["cost_sa"]]) == pytest.approx(bvh.cost(tree="binary"), rel=1e-5)
+    pah, sah = bvh.cost(area=area, tree="binary"), bvh.cost(tree="binary")
+    assert root[COL["p"]] * (bvh.c_box + root[COL["cost"]]) == pytest.approx(pah, rel=1e-5)
+    assert root[COL["p_sa"]] * (bvh.c_box + root[COL["cost_sa"]]) == pytest.approx(sah, rel=1e-5)
     assert root[COL["triangles"]] == bvh.triangle_count
     np.testing.assert_allclose(full[:, COL["p"]], area.probability(full[:, 0:3], full[:, 3:6]), rtol=1e-6)
     inner = np.flatnonzero(full[:, COL["left"]] >= 0)
