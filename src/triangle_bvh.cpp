@@ -60,6 +60,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
         });
     });
     timings_.reorder = seconds_since(start);
+    triangle_count_ = tris_.size();
     start = Clock::now();
     width_ = params.width;
     if (width_ > 2 && !bvh_.empty()) {
@@ -71,10 +72,41 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
             const double sah = double(b.half_area()) / root_area;
             return w >= 1.0 ? sah : (1 - w) * area->probability(b) + w * sah;
         };
-        if (width_ == 4) wide4_ = collapse<4>(bvh_, probability, params.costs, params.collapse, threads);
-        else wide8_ = collapse<8>(bvh_, probability, params.costs, params.collapse, threads);
+        if (width_ == 4) {
+            wide4_ = collapse<4>(bvh_, probability, params.costs, params.collapse, threads);
+            pack_leaves(wide4_);
+        } else {
+            wide8_ = collapse<8>(bvh_, probability, params.costs, params.collapse, threads);
+            pack_leaves(wide8_);
+        }
     }
     timings_.collapse = seconds_since(start);
+}
+
+// Copies each leaf's triangles into packets of four, in leaf order, and points the leaf at its
+// first packet; the AoS triangles are then no longer needed.
+template <int N>
+void TriangleBvh::pack_leaves(WideBvh<N>& wide) {
+    constexpr int lanes = TrianglePacket::kLanes;
+    for (WideNode<N>& node : wide.nodes) {
+        for (int c = 0, k = node.children(); c < k; ++c) {
+            if (node.count[c] == 0) continue;
+            const std::uint32_t first = node.first[c], count = node.count[c];
+            node.first[c] = std::uint32_t(packets_.size());
+            for (std::uint32_t i = 0; i < count; i += lanes) {
+                TrianglePacket& p = packets_.emplace_back();
+                for (int lane = 0; lane < lanes; ++lane) {
+                    const bool used = i + std::uint32_t(lane) < count;
+                    const Triangle& t = tris_[used ? first + i + std::uint32_t(lane) : first];
+                    const Vec3 vertices[3] = {t.v0, t.v1, t.v2};
+                    for (int v = 0; v < 3; ++v)
+                        for (int a = 0; a < 3; ++a) p.v[v][a][lane] = used ? vertices[v][a] : 0.0f;
+                    p.prim[lane] = used ? std::int32_t(bvh_.prim_ids[first + i + std::uint32_t(lane)]) : -1;
+                }
+            }
+        }
+    }
+    tris_ = {};
 }
 
 std::size_t TriangleBvh::traced_node_count() const {

@@ -34,11 +34,11 @@ template <int N>
     return v;
 }
 
+// Every lane x (one broadcast instruction, where a lane-by-lane loop would insert each).
 template <int N>
 [[nodiscard]] inline typename Lanes<N>::F splat(float x) {
-    typename Lanes<N>::F v;
-    for (int i = 0; i < N; ++i) v[i] = x;
-    return v;
+    if constexpr (N == 4) return typename Lanes<4>::F{x, x, x, x};
+    else return typename Lanes<8>::F{x, x, x, x, x, x, x, x};
 }
 
 // Bit i set where lane i of a comparison's result is true (all ones).

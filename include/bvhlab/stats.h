@@ -18,6 +18,7 @@ struct TraversalStats {
     void interior() { ++interior_visits; }
     void leaf() { ++leaf_visits; }
     void triangle() { ++triangle_tests; }
+    void triangles(std::uint32_t n) { triangle_tests += n; }
 
     // The measured cost of the cost model: C_box box tests + C_tri triangle tests.
     [[nodiscard]] double cost(const CostConstants& c) const {
@@ -31,6 +32,7 @@ struct NoStats {
     void interior() {}
     void leaf() {}
     void triangle() {}
+    void triangles(std::uint32_t) {}
 };
 
 }  // namespace bvhlab

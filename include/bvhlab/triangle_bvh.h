@@ -1,6 +1,7 @@
 // A BVH over a triangle mesh: the tree plus the triangles in leaf order, and the queries.
 #pragma once
 
+#include <bit>
 #include <cstdint>
 #include <optional>
 #include <span>
@@ -11,6 +12,7 @@
 #include "bvhlab/mesh.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/traverse.h"
+#include "bvhlab/triangle_packet.h"
 #include "bvhlab/wide_bvh.h"
 #include "bvhlab/wide_traverse.h"
 
@@ -37,12 +39,15 @@ public:
     // The binary tree, as built (whatever the width).
     [[nodiscard]] const Bvh& bvh() const { return bvh_; }
     [[nodiscard]] int width() const { return width_; }
+    // The wide trees: their leaves point at triangle packets (first packet, triangle count),
+    // not at primitive slots as collapse() gives them.
     [[nodiscard]] const WideBvh<4>& wide4() const { return wide4_; }
     [[nodiscard]] const WideBvh<8>& wide8() const { return wide8_; }
     [[nodiscard]] const BuildTimings& timings() const { return timings_; }
-    [[nodiscard]] std::size_t triangle_count() const { return tris_.size(); }
+    [[nodiscard]] std::size_t triangle_count() const { return triangle_count_; }
     [[nodiscard]] std::size_t memory_bytes() const {
-        return bvh_.memory_bytes() + wide4_.memory_bytes() + wide8_.memory_bytes() + tris_.size() * sizeof(Triangle);
+        return bvh_.memory_bytes() + wide4_.memory_bytes() + wide8_.memory_bytes() +
+               tris_.size() * sizeof(Triangle) + packets_.size() * sizeof(TrianglePacket);
     }
     // Nodes and leaves of the tree that is traced (the wide one for width 4 and 8).
     [[nodiscard]] std::size_t traced_node_count() const;
@@ -72,25 +77,47 @@ private:
     template <Mode mode, class Tree, class Stats>
     [[nodiscard]] Hit intersect(const Tree& tree, const Ray& ray, Stats& stats, std::uint32_t* hit_count) const {
         Hit hit;
-        // Set up for triangles at the first leaf: most rays of a wide camera never reach one.
-        std::optional<TriangleRay> shear;
         std::uint32_t hits = 0;
+        // A hit of face `prim`; true when the traversal may stop.
+        const auto record = [&](float t, float u, float v, std::int32_t prim, float& tmax) {
+            if constexpr (mode == Mode::any) {
+                hit = {t, prim, u, v};
+                return true;
+            }
+            ++hits;
+            if (t < hit.t || (t == hit.t && prim < hit.prim)) {
+                hit = {t, prim, u, v};
+                if constexpr (mode == Mode::closest) tmax = t;
+            }
+            return false;
+        };
+        // Set up for triangles at the first leaf: most rays of a wide camera never reach one.
+        struct LeafRay {
+            TriangleRay scalar;
+            PacketRay packet;
+            explicit LeafRay(const Ray& r) : scalar(r), packet(scalar) {}
+        };
+        std::optional<LeafRay> shear;
         traverse<mode>(tree, ray, stats, [&](std::uint32_t first, std::uint32_t count, float& tmax) {
             if (!shear) shear.emplace(ray);
-            const TriangleRay& tri_ray = *shear;
-            for (std::uint32_t i = first, end = first + count; i < end; ++i) {
-                stats.triangle();
-                float t, u, v;
-                if (!tri_ray.intersect(tris_[i], ray.tmin, tmax, t, u, v)) continue;
-                const auto prim = std::int32_t(bvh_.prim_ids[i]);
-                if constexpr (mode == Mode::any) {
-                    hit = {t, prim, u, v};
-                    return true;
+            const TriangleRay& tri_ray = shear->scalar;
+            float t, u, v;
+            if constexpr (std::is_same_v<Tree, Bvh>) {
+                for (std::uint32_t i = first, end = first + count; i < end; ++i) {
+                    stats.triangle();
+                    if (!tri_ray.intersect(tris_[i], ray.tmin, tmax, t, u, v)) continue;
+                    if (record(t, u, v, std::int32_t(bvh_.prim_ids[i]), tmax)) return true;
                 }
-                ++hits;
-                if (t < hit.t || (t == hit.t && prim < hit.prim)) {
-                    hit = {t, prim, u, v};
-                    if constexpr (mode == Mode::closest) tmax = t;
+            } else {  // a wide tree's leaf: packets of four
+                stats.triangles(count);
+                const std::uint32_t end = first + (count + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
+                for (std::uint32_t k = first; k < end; ++k) {
+                    const TrianglePacket& p = packets_[k];
+                    for (unsigned lanes = shear->packet.candidates(p); lanes != 0; lanes &= lanes - 1) {
+                        const int lane = std::countr_zero(lanes);
+                        if (!tri_ray.intersect(p.triangle(lane), ray.tmin, tmax, t, u, v)) continue;
+                        if (record(t, u, v, p.prim[lane], tmax)) return true;
+                    }
                 }
             }
             return false;
@@ -99,11 +126,17 @@ private:
         return hit;
     }
 
+    template <int N>
+    void pack_leaves(WideBvh<N>& wide);
+
     Bvh bvh_;
     int width_ = 2;
     WideBvh<4> wide4_;  // for width 4
     WideBvh<8> wide8_;  // for width 8
-    std::vector<Triangle> tris_;  // tris_[i] is face bvh_.prim_ids[i]
+    std::vector<Triangle> tris_;  // for width 2: tris_[i] is face bvh_.prim_ids[i]
+    // For width 4 and 8: the wide tree's leaves point here (first packet; count triangles).
+    std::vector<TrianglePacket, AlignedAllocator<TrianglePacket, 64>> packets_;
+    std::size_t triangle_count_ = 0;
     BuildTimings timings_;
 };
 

@@ -66,9 +66,10 @@ def _summary(mesh, bvh: Bvh) -> Table:
         ("triangles", f"{mesh.triangle_count:,} ({mesh.triangle_count - bvh.triangle_count:,} degenerate)"),
         ("bounds", f"[{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]"),
         ("build time", f"{bvh.build_seconds * 1e3:.1f} ms"),
-        ("nodes / leaves", f"{bvh.node_count:,} / {bvh.leaf_count:,}"),
-        ("depth", str(bvh.depth)),
-        ("SAH cost", f"{bvh.cost():.2f} (C_box {bvh.c_box:g}, C_tri {bvh.c_tri:g})"),
+        ("binary tree", f"{bvh.node_count:,} nodes, {bvh.leaf_count:,} leaves, depth {bvh.depth}, "
+                        f"SAH cost {bvh.cost(tree='binary'):.2f}"),
+        ("traced tree", f"width {bvh.width}: {bvh.traced_node_count:,} nodes, {bvh.traced_leaf_count:,} leaves, "
+                        f"SAH cost {bvh.cost():.2f} (C_box {bvh.c_box:g}, C_tri {bvh.c_tri:g})"),
         ("memory", f"{bvh.memory_bytes / 2**20:.2f} MiB"),
     ]:
         table.add_row(f"[bold]{key}[/]", value)

@@ -45,9 +45,11 @@ TEST(Wide, CollapseIsWellFormed) {
             params.width = width;
             params.collapse.max_leaf_size = int(seed);
             const TriangleBvh bvh(soup.mesh(), params, 1);
-            if (width == 4) expect_well_formed(bvh.wide4(), bvh.bvh(), params.collapse.max_leaf_size);
-            else expect_well_formed(bvh.wide8(), bvh.bvh(), params.collapse.max_leaf_size);
-            EXPECT_LT(bvh.traced_node_count(), bvh.bvh().node_count());
+            const Bvh& binary = bvh.bvh();
+            const auto sah = [&](const Aabb& b) { return double(b.half_area()) / binary.nodes[0].bounds().half_area(); };
+            if (width == 4) expect_well_formed(collapse<4>(binary, sah, {}, params.collapse, 1), binary, int(seed));
+            else expect_well_formed(collapse<8>(binary, sah, {}, params.collapse, 1), binary, int(seed));
+            EXPECT_LT(bvh.traced_node_count(), binary.node_count());
         }
     }
 }
