@@ -177,22 +177,8 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
     return table, worst
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("meshes", nargs="*", help="mesh files (default: bundled suzanne, bunny, sponza)")
-    parser.add_argument("--rays", type=int, default=262144, help="rays per set (a square grid)")
-    parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (the median is shown)")
-    parser.add_argument("--widths", type=int, nargs="+", default=[2, 4, 8], choices=[2, 4, 8],
-                        help="tree widths to time (default: 2 4 8)")
-    parser.add_argument("--skip", nargs="*", default=[], choices=["pah", "scene"],
-                        help="tables to leave out")
-    args = parser.parse_args()
-    paths = [Path(p) for p in args.meshes] or [bvhlab.scene_path(n) for n in ("suzanne", "bunny", "sponza")]
-    console = Console(width=200)
-    if not EXE.exists():
-        console.print("building the benchmark executable ...")
-        build_executable()
-
+def trace_table(paths: list[Path], args, console: Console) -> int:
+    """The first table; returns the most wrong answers of any run."""
     widths = args.widths
     table = Table(title=f"bvhlab vs Embree 3 ({args.rays} rays per set, median of {args.repeats})")
     for col in ("mesh", "tris", "rays", "threads", "build ms Embree", *[f"build w{w}" for w in widths],
@@ -230,6 +216,25 @@ def main() -> int:
         console.print(line, soft_wrap=True)
     console.print("build wN: bvhlab time / Embree time at width N (lower is better); ratio wN: bvhlab Mrays/s at "
                   "width N / Embree's, each pair timed in turns in one run (higher is better).")
+    return worst
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("meshes", nargs="*", help="mesh files (default: bundled suzanne, bunny, sponza)")
+    parser.add_argument("--rays", type=int, default=262144, help="rays per set (a square grid)")
+    parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (the median is shown)")
+    parser.add_argument("--widths", type=int, nargs="+", default=[2, 4, 8], choices=[2, 4, 8],
+                        help="tree widths to time (default: 2 4 8)")
+    parser.add_argument("--skip", nargs="*", default=[], choices=["trace", "pah", "scene"],
+                        help="tables to leave out")
+    args = parser.parse_args()
+    paths = [Path(p) for p in args.meshes] or [bvhlab.scene_path(n) for n in ("suzanne", "bunny", "sponza")]
+    console = Console(width=200)
+    if not EXE.exists():
+        console.print("building the benchmark executable ...")
+        build_executable()
+    worst = trace_table(paths, args, console) if "trace" not in args.skip else 0
     differ = 0
     if "pah" not in args.skip:
         console.print(pah_table(paths, args.repeats, console))

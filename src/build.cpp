@@ -183,8 +183,9 @@ private:
 
         const double p_father = probability_(box);
         if (!records_.empty()) records_[index].p_father = p_father;
-        const double c_tri = params_.costs.c_tri, c_box = params_.costs.c_box;
-        if ((params_.max_leaf_cost > 0 && c_tri * n * p_father <= params_.max_leaf_cost) ||
+        const CostConstants& costs = params_.costs;
+        const double c_tri = costs.c_tri;
+        if ((params_.max_leaf_cost > 0 && costs.leaf(n, p_father) <= params_.max_leaf_cost) ||
             (params_.max_leaf_area > 0 && 2 * box.half_area() <= params_.max_leaf_area) ||
             (params_.max_leaf_hit_probability > 0 && p_father <= params_.max_leaf_hit_probability))
             return;
@@ -202,8 +203,8 @@ private:
             const Binning& binning = bin(begin, end, map, scratch, large);
             choice = choose(binning, n, box, spread, p_father, depth);
             if (choice.split.valid()) {
-                const double split_cost = 2 * c_box * p_father + choice.split.cost;
-                if (!params_.always_split && fits && c_tri * n * p_father <= split_cost) return;
+                const double split_cost = costs.interior(2, p_father) + choice.split.cost;
+                if (!params_.always_split && fits && costs.leaf(n, p_father) <= split_cost) return;
                 const Bin* bins = &binning.bins[std::size_t(choice.split.axis) * nb];
                 for (int b = 0; b < nb; ++b) (b <= choice.split.bin ? left_box : right_box).extend(bins[b].box);
                 mid = partition(begin, end, map, choice.split, left_c, right_c);

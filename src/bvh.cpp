@@ -35,11 +35,11 @@ int Bvh::depth() const {
 
 double Bvh::predicted_cost(const CostConstants& costs, const std::function<double(const Aabb&)>& probability) const {
     if (nodes.empty()) return 0.0;
-    double cost = costs.c_box * probability(nodes[0].bounds());
+    double cost = costs.interior(1, probability(nodes[0].bounds()));  // the root's own box test
     for_each_node([&](std::uint32_t i, int) {
         const Node& n = nodes[i];
         const double p = probability(n.bounds());
-        cost += n.is_leaf() ? costs.c_tri * double(n.count) * p : 2.0 * costs.c_box * p;
+        cost += n.is_leaf() ? costs.leaf(n.count, p) : costs.interior(2, p);
     });
     return cost;
 }

@@ -60,13 +60,13 @@ private:
 
     void solve(std::uint32_t n) {
         const Node& node = bvh_.nodes[n];
-        const double c_tri = costs_.c_tri, p = p_[n];
+        const double p = p_[n];
         if (node.is_leaf()) {  // a leaf of the binary tree stays one
             begin_[n] = node.first;
             count_[n] = node.count;
             leaf_[n] = 1;
             for (int j = 1; j <= N; ++j) {
-                cost(n, j) = float(c_tri * node.count * p);
+                cost(n, j) = float(costs_.leaf(node.count, p));
                 choice(n, j) = 0;
             }
             return;
@@ -87,8 +87,9 @@ private:
                 }
             }
         }
-        const double as_node = params_.node_cost * costs_.c_box * p + split[N];
-        const double as_leaf = count_[n] <= std::uint32_t(params_.max_leaf_size) ? c_tri * count_[n] * p
+        // A wide node's visit is priced as node_cost box tests, whatever its fill.
+        const double as_node = costs_.interior(1, params_.node_cost * p) + split[N];
+        const double as_leaf = count_[n] <= std::uint32_t(params_.max_leaf_size) ? costs_.leaf(count_[n], p)
                                                                                   : std::numeric_limits<double>::infinity();
         leaf_[n] = as_leaf <= as_node;
         const auto one = float(std::min(as_leaf, as_node));

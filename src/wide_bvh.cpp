@@ -42,13 +42,13 @@ template <int N>
 double WideBvh<N>::predicted_cost(const CostConstants& costs,
                                   const std::function<double(const Aabb&)>& probability) const {
     if (nodes.empty()) return 0.0;
-    double cost = costs.c_box * probability(root.bounds());
+    double cost = costs.interior(1, probability(root.bounds()));  // the root's own box test
     for_each_node([&](std::uint32_t i, const Aabb& box, int) {
         const WideNode<N>& node = nodes[i];
         const int k = node.children();
-        cost += costs.c_box * k * probability(box);
+        cost += costs.interior(k, probability(box));
         for (int c = 0; c < k; ++c)
-            if (node.count[c] > 0) cost += costs.c_tri * double(node.count[c]) * probability(node.child_bounds(c));
+            if (node.count[c] > 0) cost += costs.leaf(node.count[c], probability(node.child_bounds(c)));
     });
     return cost;
 }

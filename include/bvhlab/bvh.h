@@ -43,10 +43,16 @@ struct AlignedAllocator {
     bool operator==(const AlignedAllocator&) const { return true; }
 };
 
-// Cost constants of the cost model: one box test, one triangle test (the paper's 1 and 1.2).
+// Cost constants of the cost model: one box test, one triangle test (the paper's 1 and 1.2),
+// and the model's two terms, the one definition every tree's cost and every builder uses.
 struct CostConstants {
     float c_box = 1.0f;
     float c_tri = 1.2f;
+
+    // An interior node of `children` children, entered with probability p: their box tests.
+    [[nodiscard]] double interior(int children, double p) const { return double(c_box) * children * p; }
+    // A leaf of n primitives, entered with probability p: their tests.
+    [[nodiscard]] double leaf(double n, double p) const { return double(c_tri) * n * p; }
 };
 
 // nodes[0] is the root; nodes[1] is padding so that every sibling pair starts a cache line.
@@ -67,7 +73,8 @@ struct Bvh {
 
     // Predicted cost of a traversal that never stops early, with the root's own box test
     // counted: C_box P(root) + sum over interior nodes 2 C_box P(n) + sum over leaves
-    // C_tri |leaf| P(leaf). `probability` gives P of a box; with SA(box) / SA(root) this is SAH.
+    // C_tri |leaf| P(leaf) (CostConstants). `probability` gives P of a box; with SA(box) /
+    // SA(root) this is SAH.
     [[nodiscard]] double predicted_cost(const CostConstants& costs,
                                         const std::function<double(const Aabb&)>& probability) const;
     [[nodiscard]] double sah_cost(const CostConstants& costs = {}) const;

@@ -1,6 +1,9 @@
 #include <gtest/gtest.h>
 
+#include <random>
+
 #include "bvhlab/intersect.h"
+#include "bvhlab/triangle_packet.h"
 
 using namespace bvhlab;
 
@@ -77,4 +80,44 @@ TEST(Box, SegmentAndInsideOrigin) {
     const BoxRay far(Ray{{-3, 0.5f, 0.5f}, 0.0f, {1, 0, 0}, kInf});
     EXPECT_EQ(far.enter(box, 0.0f, 2.0f), kInf);
     EXPECT_FLOAT_EQ(far.enter(box, 0.0f, 3.0f), 3.0f);  // the segment just touches the face
+}
+
+// The packet prefilter may pass more than the scalar test accepts, never less: on integer
+// grids, where edge functions are exactly zero again and again, and on random triangles.
+TEST(TrianglePacket, PrefilterNeverRejectsAHit) {
+    std::mt19937 rng(7);
+    std::uniform_int_distribution<int> grid(-2, 2);
+    std::uniform_real_distribution<float> real(-2.0f, 2.0f);
+    int hits = 0;
+    for (int round = 0; round < 4000; ++round) {
+        const bool on_grid = round % 2 == 0;
+        auto coord = [&] { return on_grid ? float(grid(rng)) : real(rng); };
+        TrianglePacket p{};
+        Triangle tris[4];
+        const int used = 1 + round % 4;
+        for (int lane = 0; lane < 4; ++lane) {
+            tris[lane] = {{coord(), coord(), coord()}, {coord(), coord(), coord()}, {coord(), coord(), coord()}};
+            const Vec3 v[3] = {tris[lane].v0, tris[lane].v1, tris[lane].v2};
+            for (int i = 0; i < 3; ++i)
+                for (int a = 0; a < 3; ++a) p.v[i][a][lane] = v[i][a];
+            p.prim[lane] = lane < used ? lane : -1;
+        }
+        Ray ray{{coord(), coord(), coord() + 5}, 0.0f, {coord(), coord(), -1.0f - float(round % 3)}, kInf};
+        if (round % 5 == 0) ray.dir = {0, 0, -1};
+        const TriangleRay scalar(ray);
+        const unsigned candidates = PacketRay(scalar).candidates(p);
+        for (int lane = 0; lane < 4; ++lane) {
+            float t, u, v;
+            const bool hit = scalar.intersect(tris[lane], ray.tmin, ray.tmax, t, u, v);
+            if (lane >= used) {
+                EXPECT_FALSE(candidates >> lane & 1u) << "unused lane " << lane;
+                continue;
+            }
+            hits += hit;
+            if (hit) {
+                EXPECT_TRUE(candidates >> lane & 1u) << "round " << round << " lane " << lane;
+            }
+        }
+    }
+    EXPECT_GT(hits, 100);
 }
