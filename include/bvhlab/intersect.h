@@ -101,6 +101,11 @@ struct TriangleRay {
     // function to change sign exactly when its edge is crossed. The shear is per vertex, and
     // an edge function is a function of its edge alone, antisymmetric in its two vertices (see
     // `edge`), so two triangles that share an edge agree on which side of it a ray passes.
+    //
+    // Where all three edge functions are finite and nonzero in float (nearly always), the hit
+    // is finished in float, by exactly the operations TrianglePacket's SIMD test performs
+    // lane by lane (triangle_packet.h), so both give the same answer to the bit. Otherwise
+    // the edge functions are taken from `edge` and the hit is finished in double.
     [[nodiscard, gnu::always_inline]] bool intersect(const Triangle& tri, float tmin, float tmax, float& t,
                                                      float& u, float& v) const {
         // The vertices' coordinates in the ray's axis order, by index into the 9 floats.
@@ -111,6 +116,21 @@ struct TriangleRay {
         const float ax = (p[kx] - ox) - sx * az, ay = (p[ky] - oy) - sy * az;
         const float bx = (p[3 + kx] - ox) - sx * bz, by = (p[3 + ky] - oy) - sy * bz;
         const float cx = (p[6 + kx] - ox) - sx * cz, cy = (p[6 + ky] - oy) - sy * cz;
+        const float fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
+        if (sure(fu) && sure(fv) && sure(fw)) [[likely]] {
+            if ((fu < 0 || fv < 0 || fw < 0) && (fu > 0 || fv > 0 || fw > 0)) return false;
+            const float det = (fu + fv) + fw;
+            if (std::isfinite(det)) [[likely]] {
+                const float scaled_t = (fu * (sz * az) + fv * (sz * bz)) + fw * (sz * cz);
+                const float inv_det = 1.0f / det;
+                const float th = scaled_t * inv_det;
+                if (!(th >= tmin && th <= tmax && th < kInf)) return false;
+                t = th;
+                u = fv * inv_det;
+                v = fw * inv_det;
+                return true;
+            }
+        }
         const double eu = edge(cx, cy, bx, by);
         const double ev = edge(ax, ay, cx, cy);
         const double ew = edge(bx, by, ax, ay);
@@ -127,6 +147,9 @@ struct TriangleRay {
         return true;
     }
 
+    // A float edge function whose sign can be trusted: finite and nonzero.
+    [[nodiscard]] static bool sure(float e) { return e != 0.0f && std::isfinite(e); }
+
     // The edge function p x q of two sheared vertices: in float, a difference of two rounded
     // products, which is exactly -edge(q, p) (the library is built with -ffp-contract=off, so
     // no fused multiply-add breaks that symmetry). Where it rounds to zero or overflows, the
@@ -134,8 +157,7 @@ struct TriangleRay {
     // (the approach of pbrt-v4). Either way the value depends on the edge alone.
     [[nodiscard]] static double edge(float px, float py, float qx, float qy) {
         const float e = px * qy - py * qx;
-        if (e != 0.0f && std::isfinite(e)) [[likely]]
-            return e;
+        if (sure(e)) return e;
         return double(px) * qy - double(py) * qx;
     }
 };

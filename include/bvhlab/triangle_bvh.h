@@ -113,7 +113,14 @@ private:
                 const std::uint32_t end = first + (count + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
                 for (std::uint32_t k = first; k < end; ++k) {
                     const TrianglePacket& p = packets_[k];
-                    for (unsigned lanes = shear->packet.candidates(p); lanes != 0; lanes &= lanes - 1) {
+                    const PacketRay::Result r = shear->packet.intersect(p, ray.tmin, tmax);
+                    for (unsigned lanes = r.hits; lanes != 0; lanes &= lanes - 1) {
+                        const int lane = std::countr_zero(lanes);
+                        // A hit of an earlier lane may have shortened the segment.
+                        if (mode == Mode::closest && r.t[lane] > tmax) continue;
+                        if (record(r.t[lane], r.u[lane], r.v[lane], p.prim[lane], tmax)) return true;
+                    }
+                    for (unsigned lanes = r.scalar; lanes != 0; lanes &= lanes - 1) {
                         const int lane = std::countr_zero(lanes);
                         if (!tri_ray.intersect(p.triangle(lane), ray.tmin, tmax, t, u, v)) continue;
                         if (record(t, u, v, p.prim[lane], tmax)) return true;

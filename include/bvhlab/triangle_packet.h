@@ -1,9 +1,8 @@
-// Four triangles stored per coordinate, for the leaves of wide trees, and a SIMD prefilter for
-// the watertight test: it computes the float edge functions of TriangleRay (intersect.h) for
-// four triangles at once, with the same operations in the same order, and rejects a lane only
-// where the scalar test would reject it too (three nonzero finite edge functions of mixed
-// signs). What it does not reject is decided by the scalar test, so every answer is the
-// scalar test's, bit for bit.
+// Four triangles stored per coordinate, for the leaves of wide trees, and the watertight test
+// of TriangleRay (intersect.h) for four at once. Each lane performs the scalar test's float
+// path, operation for operation, so where that path applies (all three edge functions finite
+// and nonzero, a finite determinant) a lane's answer is the scalar test's to the bit; the few
+// lanes where it does not are handed to the scalar test.
 #pragma once
 
 #include <cmath>
@@ -31,31 +30,46 @@ struct PacketRay {
     using F = Lanes<4>::F;
     using I = Lanes<4>::I;
     int kx, ky, kz;
-    F ox, oy, oz, sx, sy;
+    F ox, oy, oz, sx, sy, sz;
 
     explicit PacketRay(const TriangleRay& r)
         : kx(r.kx), ky(r.ky), kz(r.kz), ox(splat<4>(r.ox)), oy(splat<4>(r.oy)), oz(splat<4>(r.oz)),
-          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)) {}
+          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)), sz(splat<4>(r.sz)) {}
 
-    // The lanes the scalar test must decide, as bits.
-    [[nodiscard]] unsigned candidates(const TrianglePacket& p) const {
+    struct Result {
+        unsigned hits;    // lanes hit inside [tmin, tmax], with t, u, v below
+        unsigned scalar;  // lanes the scalar test must decide (its double path)
+        F t, u, v;
+    };
+
+    [[nodiscard]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
         const auto row = [&](int vertex, int axis) { return load_lanes<4>(p.v[vertex][axis]); };
         const F az = row(0, kz) - oz, bz = row(1, kz) - oz, cz = row(2, kz) - oz;
         const F ax = (row(0, kx) - ox) - sx * az, ay = (row(0, ky) - oy) - sy * az;
         const F bx = (row(1, kx) - ox) - sx * bz, by = (row(1, ky) - oy) - sy * bz;
         const F cx = (row(2, kx) - ox) - sx * cz, cy = (row(2, ky) - oy) - sy * cz;
-        const F eu = cx * by - cy * bx;  // TriangleRay::edge(cx, cy, bx, by)
-        const F ev = ax * cy - ay * cx;  // edge(ax, ay, cx, cy)
-        const F ew = bx * ay - by * ax;  // edge(bx, by, ax, ay)
+        const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
         const F inf = splat<4>(kInf), zero = splat<4>(0.0f);
-        const auto finite_nonzero = [&](F e) { return (e != zero) & (e < inf) & (e > -inf); };
-        const I sure = finite_nonzero(eu) & finite_nonzero(ev) & finite_nonzero(ew);
-        const I negative = (eu < zero) | (ev < zero) | (ew < zero);
-        const I positive = (eu > zero) | (ev > zero) | (ew > zero);
+        const auto finite = [&](F e) { return (e < inf) & (e > -inf); };
+        const I sure = (fu != zero) & (fv != zero) & (fw != zero) & finite(fu) & finite(fv) & finite(fw);
+        const I negative = (fu < zero) | (fv < zero) | (fw < zero);
+        const I positive = (fu > zero) | (fv > zero) | (fw > zero);
+        const I inside = ~(negative & positive);
+        const F det = (fu + fv) + fw;
+        const I det_finite = finite(det);
+        const F scaled_t = (fu * (sz * az) + fv * (sz * bz)) + fw * (sz * cz);
+        const F inv_det = splat<4>(1.0f) / det;
+        Result r;
+        r.t = scaled_t * inv_det;
+        r.u = fv * inv_det;
+        r.v = fw * inv_det;
         I prims;
         std::memcpy(&prims, p.prim, sizeof(prims));
         const I used = prims >= 0;
-        return mask_bits<4>(used & ~(sure & negative & positive));
+        const I in_range = (r.t >= splat<4>(tmin)) & (r.t <= splat<4>(tmax)) & (r.t < inf);
+        r.hits = mask_bits<4>(used & sure & inside & det_finite & in_range);
+        r.scalar = mask_bits<4>(used & ~(sure & (~inside | det_finite)));
+        return r;
     }
 };
 

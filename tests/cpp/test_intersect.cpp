@@ -82,13 +82,14 @@ TEST(Box, SegmentAndInsideOrigin) {
     EXPECT_FLOAT_EQ(far.enter(box, 0.0f, 3.0f), 3.0f);  // the segment just touches the face
 }
 
-// The packet prefilter may pass more than the scalar test accepts, never less: on integer
-// grids, where edge functions are exactly zero again and again, and on random triangles.
-TEST(TrianglePacket, PrefilterNeverRejectsAHit) {
+// The packet test answers each lane as the scalar test does, bit for bit, or hands the lane
+// to it: on integer grids, where edge functions are exactly zero again and again, and on
+// random triangles.
+TEST(TrianglePacket, LanesAnswerAsTheScalarTest) {
     std::mt19937 rng(7);
     std::uniform_int_distribution<int> grid(-2, 2);
     std::uniform_real_distribution<float> real(-2.0f, 2.0f);
-    int hits = 0;
+    int hits = 0, scalar_lanes = 0;
     for (int round = 0; round < 4000; ++round) {
         const bool on_grid = round % 2 == 0;
         auto coord = [&] { return on_grid ? float(grid(rng)) : real(rng); };
@@ -104,20 +105,28 @@ TEST(TrianglePacket, PrefilterNeverRejectsAHit) {
         }
         Ray ray{{coord(), coord(), coord() + 5}, 0.0f, {coord(), coord(), -1.0f - float(round % 3)}, kInf};
         if (round % 5 == 0) ray.dir = {0, 0, -1};
+        if (round % 7 == 0) ray.tmax = 5.0f;
         const TriangleRay scalar(ray);
-        const unsigned candidates = PacketRay(scalar).candidates(p);
+        const PacketRay::Result r = PacketRay(scalar).intersect(p, ray.tmin, ray.tmax);
+        EXPECT_EQ(r.hits & r.scalar, 0u);
         for (int lane = 0; lane < 4; ++lane) {
             float t, u, v;
             const bool hit = scalar.intersect(tris[lane], ray.tmin, ray.tmax, t, u, v);
             if (lane >= used) {
-                EXPECT_FALSE(candidates >> lane & 1u) << "unused lane " << lane;
+                EXPECT_FALSE((r.hits | r.scalar) >> lane & 1u) << "unused lane " << lane;
                 continue;
             }
             hits += hit;
+            scalar_lanes += r.scalar >> lane & 1u;
+            if (r.scalar >> lane & 1u) continue;  // the scalar test decides
+            ASSERT_EQ(bool(r.hits >> lane & 1u), hit) << "round " << round << " lane " << lane;
             if (hit) {
-                EXPECT_TRUE(candidates >> lane & 1u) << "round " << round << " lane " << lane;
+                EXPECT_EQ(r.t[lane], t);
+                EXPECT_EQ(r.u[lane], u);
+                EXPECT_EQ(r.v[lane], v);
             }
         }
     }
     EXPECT_GT(hits, 100);
+    EXPECT_GT(scalar_lanes, 10);  // the grids do reach the double path
 }
