@@ -24,8 +24,14 @@ inline constexpr int kTraversalStackSize = 128;
 // handles a leaf (primitive slots [first, first + count)); it may lower tmax (closest mode)
 // and returns true to stop the traversal (any mode).
 // An interior node that is entered costs the box tests of its two children.
-template <Mode mode, class Stats, class Leaf>
-void traverse(const Bvh& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) {
+// What a traversal may ask for when it meets a leaf it will visit later: by default nothing.
+// (The binary loop takes one for symmetry with the wide loop, and asks for nothing.)
+struct NoPrefetch {
+    void operator()(std::uint32_t, std::uint32_t) const {}
+};
+
+template <Mode mode, class Stats, class Leaf, class LeafPrefetch = NoPrefetch>
+void traverse(const Bvh& bvh, const Ray& ray, Stats& stats, Leaf&& leaf, const LeafPrefetch& = {}) {
     if (bvh.nodes.empty()) return;
     const Node* nodes = bvh.nodes.data();
     const BoxRay box_ray(ray);

@@ -128,6 +128,10 @@ private:
                 }
             }
             return false;
+        }, [&](std::uint32_t first, std::uint32_t) {
+            // A wide leaf's first packet (asking for all of them measured slower: many leaves
+            // met are culled before they are visited).
+            if constexpr (!std::is_same_v<Tree, Bvh>) __builtin_prefetch(packets_.data() + first);
         });
         if (hit_count) *hit_count = mode == Mode::any ? std::uint32_t(hit.found()) : hits;
         return hit;

@@ -46,23 +46,27 @@ struct WideBoxRay {
 };
 
 namespace detail {
-// Asks for the cache lines of an interior child before it is visited: when a node meets
-// several children, the others' memory latency overlaps the nearest one's traversal. (Asking
-// for a leaf's triangles too measured slower: many leaves met are culled before they are
-// visited.)
-template <class Node, class Entry>
-inline void prefetch(const Node* nodes, const Entry& e) {
-    if (e.count != 0) return;
+// Asks for the cache lines of a child before it is visited: when a node meets several
+// children, the others' memory latency overlaps the nearest one's traversal. For a leaf the
+// caller's `leaf_prefetch(first, count)` says what to ask for.
+template <class Node, class Entry, class LeafPrefetch>
+inline void prefetch(const Node* nodes, const Entry& e, const LeafPrefetch& leaf) {
+    if (e.count != 0) {
+        leaf(e.first, e.count);
+        return;
+    }
     const char* p = reinterpret_cast<const char*>(nodes + e.first);
     for (std::size_t line = 0; line < sizeof(Node); line += 64) __builtin_prefetch(p + line);
 }
 }  // namespace detail
 
 // Walks the children whose boxes the segment meets, as traverse(Bvh) does: `leaf(first,
-// count, tmax)` handles a leaf, may lower tmax (closest mode) and returns true to stop. An
+// count, tmax)` handles a leaf, may lower tmax (closest mode) and returns true to stop;
+// `leaf_prefetch(first, count)` may ask for a leaf's primitives when the leaf is met. An
 // interior node that is entered costs the box tests of its children.
-template <Mode mode, int N, class Stats, class Leaf>
-void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) {
+template <Mode mode, int N, class Stats, class Leaf, class LeafPrefetch = NoPrefetch>
+void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf,
+              const LeafPrefetch& leaf_prefetch = {}) {
     if (bvh.nodes.empty()) return;
     const BoxRay box_ray(ray);
     float tmax = ray.tmax;
@@ -84,6 +88,9 @@ void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) 
             if (leaf(current.first, current.count, tmax)) return;
         } else {
             const WideNode<N>& node = nodes[current.first];
+            // The child references lie past the boxes (the node's last cache line for N = 8):
+            // ask for them now, so that their latency overlaps the box test's.
+            __builtin_prefetch(node.first);
             stats.interior();
             if constexpr (!std::is_same_v<Stats, NoStats>) stats.box(std::uint32_t(node.children()));
             typename Lanes<N>::F t;
@@ -96,11 +103,11 @@ void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) 
                     continue;
                 }
                 const Entry first{node.first[i], node.count[i], t[i]};
-                detail::prefetch(nodes, first);
+                detail::prefetch(nodes, first, leaf_prefetch);
                 i = std::countr_zero(hit);
                 hit &= hit - 1;
                 const Entry second{node.first[i], node.count[i], t[i]};
-                detail::prefetch(nodes, second);
+                detail::prefetch(nodes, second, leaf_prefetch);
                 if (hit == 0) {  // two: the nearer is taken (closest mode), the other pushed
                     const bool swap = mode == Mode::closest && second.t < first.t;
                     stack[size++] = swap ? first : second;
@@ -116,7 +123,7 @@ void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf) 
                     i = std::countr_zero(hit);
                     hit &= hit - 1;
                     stack[size++] = {node.first[i], node.count[i], t[i]};
-                    detail::prefetch(nodes, stack[size - 1]);
+                    detail::prefetch(nodes, stack[size - 1], leaf_prefetch);
                 }
                 if constexpr (mode == Mode::closest) {
                     for (int a = base + 1; a < size; ++a) {
