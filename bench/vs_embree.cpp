@@ -112,7 +112,8 @@ void trace_all(const std::vector<Ray>& rays, std::vector<Hit>& hits, Query&& que
 
 int main(int argc, char** argv) {
     if (argc < 3) {
-        std::fprintf(stderr, "usage: %s INPUT THREADS [REPEATS [WIDTH]]\n", argv[0]);
+        std::fprintf(stderr, "usage: %s INPUT THREADS [REPEATS [WIDTH [COLLAPSE_NODE_COST COLLAPSE_LEAF_SIZE]]]\n",
+                     argv[0]);
         return 2;
     }
     const Input input = read_input(argv[1]);
@@ -120,6 +121,10 @@ int main(int argc, char** argv) {
     const int repeats = argc > 3 ? std::stoi(argv[3]) : 5;
     BuildParams params;
     if (argc > 4) params.width = std::stoi(argv[4]);
+    if (argc > 6) {
+        params.collapse.node_cost = std::stod(argv[5]);
+        params.collapse.max_leaf_size = std::stoi(argv[6]);
+    }
     const Mesh mesh{input.vertices, input.faces};
     tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
 

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <string>
 
@@ -25,9 +26,11 @@ public:
         p_.resize(n);
         begin_.resize(n);
         count_.resize(n);
-        cost_.resize(n * N);
-        choice_.resize(n * N);
+        // Every entry is written before it is read (children before parents): no zeroing.
+        cost_ = std::make_unique_for_overwrite<float[]>(n * N);
+        choice_ = std::make_unique_for_overwrite<std::uint8_t[]>(n * N);
         leaf_.resize(n);
+        leaves_.resize(n);
     }
 
     WideBvh<N> run(const std::function<double(const Aabb&)>& probability) {
@@ -65,6 +68,7 @@ private:
             begin_[n] = node.first;
             count_[n] = node.count;
             leaf_[n] = 1;
+            leaves_[n] = 1;
             for (int j = 1; j <= N; ++j) {
                 cost(n, j) = float(costs_.leaf(node.count, p));
                 choice(n, j) = 0;
@@ -74,12 +78,21 @@ private:
         const std::uint32_t l = node.first, r = node.first + 1;
         begin_[n] = begin_[l];
         count_[n] = count_[l] + count_[r];
-        // D(n, j): the two subtrees share j children.
-        float split[N + 1];
-        std::uint8_t split_k[N + 1];
+        // D(n, j): the two subtrees share j children. A subtree of L leaves can take no more
+        // than L children (C(n, j) is C(n, L) for j > L), so only useful shares are tried.
+        const int left_leaves = leaves_[l], right_leaves = leaves_[r];
+        const int most = std::min(N, left_leaves + right_leaves);
+        leaves_[n] = std::uint8_t(most);
+        float split[N + 1] = {};
+        std::uint8_t split_k[N + 1] = {};
         for (int j = 2; j <= N; ++j) {
+            if (j > most) {
+                split[j] = split[most];
+                split_k[j] = split_k[most];
+                continue;
+            }
             split[j] = std::numeric_limits<float>::infinity();
-            for (int k = 1; k < j; ++k) {
+            for (int k = std::max(1, j - right_leaves), last = std::min(j - 1, left_leaves); k <= last; ++k) {
                 const float c = cost(l, k) + cost(r, j - k);
                 if (c < split[j]) {
                     split[j] = c;
@@ -165,9 +178,10 @@ private:
     const CollapseParams& params_;
     std::vector<double> p_;
     std::vector<std::uint32_t> begin_, count_;  // each binary node's range of primitive slots
-    std::vector<float> cost_;
-    std::vector<std::uint8_t> choice_;
-    std::vector<std::uint8_t> leaf_;  // C(n, 1) makes n a leaf
+    std::unique_ptr<float[]> cost_;
+    std::unique_ptr<std::uint8_t[]> choice_;
+    std::vector<std::uint8_t> leaf_;    // C(n, 1) makes n a leaf
+    std::vector<std::uint8_t> leaves_;  // binary leaves below n, at most N
 };
 
 }  // namespace

@@ -88,6 +88,10 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
 template <int N>
 void TriangleBvh::pack_leaves(WideBvh<N>& wide) {
     constexpr int lanes = TrianglePacket::kLanes;
+    std::size_t total = 0;
+    for (const WideNode<N>& node : wide.nodes)
+        for (int c = 0, k = node.children(); c < k; ++c) total += (node.count[c] + lanes - 1) / lanes;
+    packets_.reserve(total);
     for (WideNode<N>& node : wide.nodes) {
         for (int c = 0, k = node.children(); c < k; ++c) {
             if (node.count[c] == 0) continue;

@@ -44,7 +44,7 @@ static_assert(sizeof(WideNode<4>) == 128 && sizeof(WideNode<8>) == 256);
 // once, in units of C_box) against the triangle tests of its leaves, each event weighted by
 // its probability, as the builder weighed splits.
 struct CollapseParams {
-    double node_cost = 4.0;  // a wide node's visit, in units of C_box
+    double node_cost = 8.0;  // a wide node's visit, in units of C_box (measured best for 4 and 8)
     int max_leaf_size = 8;   // leaves the collapse makes hold at most this many primitives
 
     // Throws std::invalid_argument naming the offending field (as BuildParams knows it:

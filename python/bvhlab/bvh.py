@@ -272,7 +272,7 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     `width` (2, 4 or 8; default `DEFAULT_WIDTH`, the fastest on this CPU): children per node of
     the tree that is traced. For 4 and 8 the binary tree is collapsed into a wide one under the
     probability that built it (SA, or the area's P), weighing `collapse_node_cost` (a wide node's
-    visit in units of C_box; 4) against C_tri per triangle, with leaves of at most
+    visit in units of C_box; 8) against C_tri per triangle, with leaves of at most
     `collapse_leaf_size` (8) triangles. Answers are the same for every width.
 
     >>> bvh = build_bvh(load_mesh(scene_path("bunny")))  # doctest: +SKIP
