@@ -58,7 +58,8 @@ public:
     [[nodiscard]] double sah_cost(const CostConstants& costs = {}) const;
 
     // One ray. Ties in t go to the smaller triangle index, so the answer does not depend on the
-    // tree. In `all` mode the hit is the nearest one and *hit_count counts every hit.
+    // tree. In `all` mode the hit is the nearest one and *hit_count counts every hit (in the other
+    // modes it is 1 on a hit, 0 on a miss).
     template <Mode mode, class Stats = NoStats>
     [[nodiscard]] Hit intersect(const Ray& ray, Stats& stats, std::uint32_t* hit_count = nullptr) const {
         switch (width_) {
@@ -84,7 +85,7 @@ private:
                 hit = {t, prim, u, v};
                 return true;
             }
-            ++hits;
+            if constexpr (mode == Mode::all) ++hits;
             if (t < hit.t || (t == hit.t && prim < hit.prim)) {
                 hit = {t, prim, u, v};
                 if constexpr (mode == Mode::closest) tmax = t;
@@ -133,7 +134,7 @@ private:
             // met are culled before they are visited).
             if constexpr (!std::is_same_v<Tree, Bvh>) __builtin_prefetch(packets_.data() + first);
         });
-        if (hit_count) *hit_count = mode == Mode::any ? std::uint32_t(hit.found()) : hits;
+        if (hit_count) *hit_count = mode == Mode::all ? hits : std::uint32_t(hit.found());
         return hit;
     }
 
