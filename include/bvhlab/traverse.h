@@ -1,8 +1,12 @@
-// One traversal kernel for every query. What happens in a leaf is a callback, so the same
-// loop serves closest-hit, any-hit and all-hits queries over any primitive.
+// One traversal loop for every query and every layout. What happens in a leaf is a callback,
+// so the loop serves closest-hit, any-hit and all-hits queries over any primitive; how a node's
+// children are tested is a node intersector (binary nodes here, wide nodes in
+// wide_traverse.h), so the same loop walks every width.
 #pragma once
 
+#include <bit>
 #include <cstdint>
+#include <type_traits>
 
 #include "bvhlab/bvh.h"
 #include "bvhlab/geometry.h"
@@ -20,55 +24,77 @@ enum class Mode {
 // Deeper than any tree `build` makes (BuildParams::max_levels is at most this less 8).
 inline constexpr int kTraversalStackSize = 128;
 
-// Walks the nodes whose boxes the segment [ray.tmin, tmax] meets. `leaf(first, count, tmax)`
-// handles a leaf (primitive slots [first, first + count)); it may lower tmax (closest mode)
-// and returns true to stop the traversal (any mode).
-// An interior node that is entered costs the box tests of its two children.
 // What a traversal may ask for when it meets a leaf it will visit later: by default nothing.
-// (The binary loop takes one for symmetry with the wide loop, and asks for nothing.)
 struct NoPrefetch {
     void operator()(std::uint32_t, std::uint32_t) const {}
 };
 
-template <Mode mode, class Stats, class Leaf, class LeafPrefetch = NoPrefetch>
-void traverse(const Bvh& bvh, const Ray& ray, Stats& stats, Leaf&& leaf, const LeafPrefetch& = {}) {
-    if (bvh.nodes.empty()) return;
-    const Node* nodes = bvh.nodes.data();
-    const BoxRay box_ray(ray);
-    float tmax = ray.tmax;
-    stats.box(1);
-    if (box_ray.enter(nodes[0].box(), ray.tmin, tmax) == kInf) return;
+// A subtree to visit: an interior node (count 0: node `first`) or a leaf (count > 0: primitive
+// slots [first, first + count)), with the distance at which the segment enters its box.
+struct TraversalEntry {
+    std::uint32_t first, count;
+    float t;
+};
 
-    struct Entry {
-        std::uint32_t node;
-        float t;
-    };
-    Entry stack[kTraversalStackSize];
+namespace detail {
+
+// The loop. A node intersector `nodes` has kMaxChildren; meet(node, tmin, tmax, met) returns
+// the children of an interior node whose boxes the segment meets, as bits, and entry(met, i)
+// the i-th of them; children(node) counts a node's children (for the counters); prefetch(e)
+// asks for what a met child will need. An interior node that is entered costs the box tests
+// of its children.
+template <Mode mode, class Nodes, class Stats, class Leaf>
+void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, Stats& stats, Leaf& leaf) {
+    TraversalEntry stack[kTraversalStackSize * (Nodes::kMaxChildren - 1)];
     int size = 0;
-    std::uint32_t index = 0;
     while (true) {
-        const Node& node = nodes[index];
-        if (node.is_leaf()) {
+        if (current.count > 0) {
             stats.leaf();
-            if (leaf(node.first, node.count, tmax)) return;
+            if (leaf(current.first, current.count, tmax)) return;
         } else {
             stats.interior();
-            stats.box(2);
-            const std::uint32_t left = node.first, right = node.first + 1;
-            const float t_left = box_ray.enter(nodes[left].box(), ray.tmin, tmax);
-            const float t_right = box_ray.enter(nodes[right].box(), ray.tmin, tmax);
-            if (t_left != kInf) {
-                if (t_right != kInf) {
-                    const bool swap = mode == Mode::closest && t_right < t_left;
-                    stack[size++] = swap ? Entry{left, t_left} : Entry{right, t_right};
-                    index = swap ? right : left;
-                } else {
-                    index = left;
+            if constexpr (!std::is_same_v<Stats, NoStats>) stats.box(std::uint32_t(nodes.children(current.first)));
+            typename Nodes::Met met;
+            unsigned hit = nodes.meet(current.first, tmin, tmax, met);
+            if (hit != 0) {
+                int i = std::countr_zero(hit);
+                hit &= hit - 1;
+                if (hit == 0) {  // one child met: no stack
+                    current = nodes.entry(met, i);
+                    continue;
                 }
-                continue;
-            }
-            if (t_right != kInf) {
-                index = right;
+                const TraversalEntry first = nodes.entry(met, i);
+                nodes.prefetch(first);
+                i = std::countr_zero(hit);
+                hit &= hit - 1;
+                const TraversalEntry second = nodes.entry(met, i);
+                nodes.prefetch(second);
+                if (hit == 0) {  // two: the nearer is taken (closest mode), the other pushed
+                    const bool swap = mode == Mode::closest && second.t < first.t;
+                    stack[size++] = swap ? first : second;
+                    current = swap ? second : first;
+                    continue;
+                }
+                // More: all are pushed, sorted far to near in place (closest mode), and the
+                // nearest is taken.
+                const int base = size;
+                stack[size++] = first;
+                stack[size++] = second;
+                while (hit != 0) {
+                    i = std::countr_zero(hit);
+                    hit &= hit - 1;
+                    stack[size++] = nodes.entry(met, i);
+                    nodes.prefetch(stack[size - 1]);
+                }
+                if constexpr (mode == Mode::closest) {
+                    for (int a = base + 1; a < size; ++a) {
+                        const TraversalEntry e = stack[a];
+                        int j = a;
+                        for (; j > base && stack[j - 1].t < e.t; --j) stack[j] = stack[j - 1];
+                        stack[j] = e;
+                    }
+                }
+                current = stack[--size];
                 continue;
             }
         }
@@ -77,8 +103,55 @@ void traverse(const Bvh& bvh, const Ray& ray, Stats& stats, Leaf&& leaf, const L
             if (size == 0) return;
             --size;
         } while (mode == Mode::closest && stack[size].t > tmax);
-        index = stack[size].node;
+        current = stack[size];
     }
+}
+
+// The node intersector of the binary layout: a node's two children side by side.
+class BinaryNodes {
+public:
+    static constexpr int kMaxChildren = 2;
+    struct Met {
+        std::uint32_t left;
+        float t[2];
+    };
+
+    BinaryNodes(const Bvh& bvh, const BoxRay& ray) : nodes_(bvh.nodes.data()), ray_(ray) {}
+
+    [[nodiscard]] unsigned meet(std::uint32_t node, float tmin, float tmax, Met& met) const {
+        met.left = nodes_[node].first;
+        met.t[0] = ray_.enter(nodes_[met.left].box(), tmin, tmax);
+        met.t[1] = ray_.enter(nodes_[met.left + 1].box(), tmin, tmax);
+        return unsigned(met.t[0] != kInf) | unsigned(met.t[1] != kInf) << 1;
+    }
+    [[nodiscard]] TraversalEntry entry(const Met& met, int i) const { return of(met.left + std::uint32_t(i), met.t[i]); }
+    [[nodiscard]] TraversalEntry of(std::uint32_t index, float t) const {
+        const Node& n = nodes_[index];
+        return n.is_leaf() ? TraversalEntry{n.first, n.count, t} : TraversalEntry{index, 0, t};
+    }
+    [[nodiscard]] static int children(std::uint32_t) { return 2; }
+    static void prefetch(const TraversalEntry&) {}
+
+private:
+    const Node* nodes_;
+    const BoxRay& ray_;
+};
+
+}  // namespace detail
+
+// Walks the nodes whose boxes the segment [ray.tmin, tmax] meets. `leaf(first, count, tmax)`
+// handles a leaf (primitive slots [first, first + count)); it may lower tmax (closest mode)
+// and returns true to stop the traversal (any mode). The root's own box is tested first.
+// (`LeafPrefetch` is for symmetry with the wide trees' traverse: binary leaves need none.)
+template <Mode mode, class Stats, class Leaf, class LeafPrefetch = NoPrefetch>
+void traverse(const Bvh& bvh, const Ray& ray, Stats& stats, Leaf&& leaf, const LeafPrefetch& = {}) {
+    if (bvh.nodes.empty()) return;
+    const BoxRay box_ray(ray);
+    stats.box(1);
+    const float t = box_ray.enter(bvh.nodes[0].box(), ray.tmin, ray.tmax);
+    if (t == kInf) return;
+    const detail::BinaryNodes nodes(bvh, box_ray);
+    detail::walk<mode>(nodes, nodes.of(0, t), ray.tmin, ray.tmax, stats, leaf);
 }
 
 }  // namespace bvhlab
