@@ -1,8 +1,9 @@
 # Two commands do all the set-up on a fresh Debian machine:
 #   make demo   installs what is missing, then builds, traces and pictures the bundled bunny
 #   make test   installs what is missing, then runs the C++ tests, the C++ tests again under
-#               AddressSanitizer + UndefinedBehaviorSanitizer, the Python tests, and the web
-#               viewer's browser test (headless Chromium)
+#               AddressSanitizer + UndefinedBehaviorSanitizer, again built for the baseline
+#               x86-64 instruction set (no AVX: the portable code paths), the Python tests, and
+#               the web viewer's browser test (headless Chromium)
 SHELL := /bin/bash
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -12,13 +13,13 @@ PY_BUILD := scikit-build-core nanobind
 PY_TEST := pytest hypothesis ruff "dask[distributed]"
 VIEWER_SOURCES := $(wildcard viewer/src/*) viewer/index.html viewer/vite.config.js viewer/package-lock.json
 
-.PHONY: demo test test-cpp test-asan test-python test-viewer install system system-node system-browser viewer \
+.PHONY: demo test test-cpp test-asan test-portable test-python test-viewer install system system-node system-browser viewer \
 	bench clean
 
 demo: install
 	$(VENV)/bin/bvhlab demo
 
-test: test-cpp test-asan test-python test-viewer
+test: test-cpp test-asan test-portable test-python test-viewer
 
 # apt-install the Debian packages named in $(1) that are missing.
 define apt_install
@@ -69,6 +70,11 @@ test-asan: system
 	cmake --build build/asan -j $(JOBS)
 	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  ctest --test-dir build/asan --output-on-failure -j $(JOBS)
+
+test-portable: system
+	cmake -S . -B build/portable -G Ninja -DCMAKE_BUILD_TYPE=Release -DBVHLAB_WERROR=ON -DBVHLAB_NATIVE=OFF
+	cmake --build build/portable -j $(JOBS)
+	ctest --test-dir build/portable --output-on-failure -j $(JOBS)
 
 test-python: install
 	$(PY) -m ruff check python bench tests
