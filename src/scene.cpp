@@ -70,7 +70,8 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         // An area whose volume meets no triangle has no local BVH: its rays go on to the global one.
         BuildObserver* observer = local_observers.empty() ? nullptr : local_observers[i];
         locals_.push_back(faces.empty() ? nullptr
-                                        : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer, faces));
+                                        : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
+                                                                        std::span<const std::uint32_t>(faces)));
     }
     IndexParams index_params = params.index_params;
     index_params.tolerance = tolerance_;

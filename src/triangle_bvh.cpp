@@ -12,18 +12,20 @@
 namespace bvhlab {
 
 TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
-                         BuildObserver* observer, std::span<const std::uint32_t> subset) {
+                         BuildObserver* observer, std::optional<std::span<const std::uint32_t>> selection) {
     using Clock = std::chrono::steady_clock;
     const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
     auto start = Clock::now();
     mesh.validate();
+    const bool all = !selection.has_value();
+    const std::span<const std::uint32_t> subset = all ? std::span<const std::uint32_t>{} : *selection;
     for (std::size_t i = 0; i < subset.size(); ++i)
         if (subset[i] >= mesh.faces.size())
             throw std::invalid_argument("triangle subset entry " + std::to_string(i) + " is " +
                                         std::to_string(subset[i]) + ", out of range for " +
                                         std::to_string(mesh.faces.size()) + " faces");
-    const std::size_t m = subset.empty() ? mesh.faces.size() : subset.size();
-    auto face_of = [&](std::size_t i) { return subset.empty() ? std::uint32_t(i) : subset[i]; };
+    const std::size_t m = all ? mesh.faces.size() : subset.size();
+    auto face_of = [&](std::size_t i) { return all ? std::uint32_t(i) : subset[i]; };
     std::vector<Aabb> boxes(m);
     std::vector<std::uint32_t> faces;  // the face of each box, unless it is the identity
     std::vector<char> degenerate(m);
@@ -36,7 +38,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
             }
         });
     });
-    if (!subset.empty() || std::find(degenerate.begin(), degenerate.end(), 1) != degenerate.end()) {
+    if (!all || std::find(degenerate.begin(), degenerate.end(), 1) != degenerate.end()) {
         std::size_t kept = 0;
         for (std::size_t i = 0; i < m; ++i) {
             if (degenerate[i]) continue;

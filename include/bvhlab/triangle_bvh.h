@@ -29,12 +29,13 @@ struct BuildTimings {
 class TriangleBvh {
 public:
     // Validates the mesh (see Mesh::validate) and builds over its non-degenerate triangles, or
-    // over those of `subset` (face indices) when it is not empty. PAH and SPFH need `area`.
+    // over those of `subset` (face indices) when one is given: an empty subset gives an empty
+    // tree, which every ray misses. PAH and SPFH need `area`.
     // With params.width 4 or 8 the binary tree is collapsed into a wide one under the
     // probability that built it, and the queries trace the wide tree.
     explicit TriangleBvh(const Mesh& mesh, const BuildParams& params = {}, int threads = 0,
                          const InfluenceArea* area = nullptr, BuildObserver* observer = nullptr,
-                         std::span<const std::uint32_t> subset = {});
+                         std::optional<std::span<const std::uint32_t>> subset = std::nullopt);
 
     // The binary tree, as built (whatever the width).
     [[nodiscard]] const Bvh& bvh() const { return bvh_; }

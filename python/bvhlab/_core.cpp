@@ -255,8 +255,8 @@ NB_MODULE(_core, m) {
                const BuildParams& params, int threads, const InfluenceArea* area, Construction* record,
                std::optional<In<std::uint32_t, -1>> subset) {
                 const Mesh mesh = as_mesh(vertices, faces);
-                std::span<const std::uint32_t> faces_subset;
-                if (subset) faces_subset = {subset->data(), subset->shape(0)};
+                std::optional<std::span<const std::uint32_t>> faces_subset;
+                if (subset) faces_subset = std::span<const std::uint32_t>{subset->data(), subset->shape(0)};
                 nb::gil_scoped_release release;
                 new (self) TriangleBvh(mesh, params, threads, area, record, faces_subset);
             },
@@ -359,7 +359,15 @@ NB_MODULE(_core, m) {
             "vertices"_a, "faces"_a, "areas"_a, "local"_a, "global_"_a, "index"_a, "max_depth"_a, "resolution"_a,
             "affinity_deg"_a, "compat_paper"_a, "threads"_a, "records"_a)
         .def(
-            "local", [](const Scene& s, std::size_t i) { return s.local(i); }, "area"_a,
+            "local",
+            [](const Scene& s, std::size_t i) {
+                if (i >= s.area_count())
+                    throw nb::index_error(("area " + std::to_string(i) + " out of range: the scene has " +
+                                           std::to_string(s.area_count()) + " area(s)")
+                                              .c_str());
+                return s.local(i);
+            },
+            "area"_a,
             nb::rv_policy::reference_internal)
         .def(
             "global_bvh", [](const Scene& s) { return &s.global(); }, nb::rv_policy::reference_internal)

@@ -41,11 +41,14 @@ def answers(raw: np.ndarray) -> dict[str, np.ndarray]:
     return dict(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
 
 
+MAX_THREADS = 4096  # the core's limit (src/parallel.h)
+
+
 def _threads(threads: int | None) -> int:
     if threads is None:
         return 0
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
-        raise ValueError(f"threads must be a positive integer or None (all cores), got {threads!r}")
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= MAX_THREADS:
+        raise ValueError(f"threads must be an integer in [1, {MAX_THREADS}] or None (all cores), got {threads!r}")
     return int(threads)
 
 

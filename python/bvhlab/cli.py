@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -36,7 +37,8 @@ def _progress():
 
 
 def _fail(message: str) -> None:
-    console.print(f"[bold red]error:[/] {message}", soft_wrap=True)
+    # The message quotes the user's input (file names, keys, values): never read it as markup.
+    console.print(f"[bold red]error:[/] {escape(message)}", soft_wrap=True)
     raise typer.Exit(1)
 
 
@@ -50,7 +52,7 @@ def _trace(bvh: Bvh, rays: np.ndarray, mode: str, stats: bool, threads: int | No
 
 
 def _load_and_build(mesh_path: Path, threads: int | None, progress: Progress):
-    task = progress.add_task(f"loading {mesh_path.name}", total=None)
+    task = progress.add_task(escape(f"loading {mesh_path.name}"), total=None)
     mesh = load_mesh(mesh_path)
     progress.update(task, description=f"building BVH over {mesh.triangle_count:,} triangles")
     bvh = build_bvh(mesh, threads=threads)
@@ -62,7 +64,7 @@ def _summary(mesh, bvh: Bvh) -> Table:
     lo, hi = mesh.bounds
     table = Table(show_header=False, box=None)
     for key, value in [
-        ("mesh", mesh.name),
+        ("mesh", escape(mesh.name)),
         ("triangles", f"{mesh.triangle_count:,} ({mesh.triangle_count - bvh.triangle_count:,} degenerate)"),
         ("bounds", f"[{lo[0]:.4g}, {lo[1]:.4g}, {lo[2]:.4g}] .. [{hi[0]:.4g}, {hi[1]:.4g}, {hi[2]:.4g}]"),
         ("build time", f"{bvh.build_seconds * 1e3:.1f} ms"),
@@ -138,7 +140,7 @@ def demo(scene: str = typer.Option("bunny", help="bundled scene (suzanne, bunny,
                   f"{len(rays) / seconds / 1e6:.2f} Mrays/s (closest hit)")
     console.print(f"[bold]cost per ray[/]    {counted.cost.mean():.2f} (mean box tests {counted.box_tests.mean():.1f}, "
                   f"triangle tests {counted.triangle_tests.mean():.1f})")
-    console.print(f"[bold]picture[/]         {written}", soft_wrap=True)
+    console.print(f"[bold]picture[/]         {escape(str(written))}", soft_wrap=True)
 
 
 @app.command()
@@ -160,7 +162,7 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
         _fail(str(e))
     if not Quiet.enabled:
         console.print(f"{len(result.results)} rows in {result.seconds:.1f} s", soft_wrap=True)
-    console.print(f"wrote {len(written)} files to {out} (report: {out / 'report.md'})", soft_wrap=True)
+    console.print(escape(f"wrote {len(written)} files to {out} (report: {out / 'report.md'})"), soft_wrap=True)
 
 
 @app.command()
@@ -179,7 +181,7 @@ def view(run_dir: Path = typer.Argument(..., help="a run directory written by `b
     except ViewerError as e:
         _fail(str(e))
     url = f"http://127.0.0.1:{server.server_address[1]}/{query}"
-    console.print(f"serving {run_dir} at {url} (Ctrl-C stops)", soft_wrap=True)
+    console.print(escape(f"serving {run_dir} at {url} (Ctrl-C stops)"), soft_wrap=True)
     console.file.flush()
     if browser:
         webbrowser.open(url)

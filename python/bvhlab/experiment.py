@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from rich.markup import escape
 
 from .area import DISTRIBUTIONS, PlaneArea, PointArea
 from .bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, make_build_params
@@ -528,11 +529,15 @@ class Experiment:
         import pandas as pd
         from rich.progress import Progress
 
+        from .bvh import _threads
+
+        _threads(threads)  # checked before anything runs
+
         start = time.perf_counter()
         jobs = self.cases
         outcomes, meshes = [], None
         with Progress(disable=not progress, transient=True) as bar:
-            task = bar.add_task(f"{Path(self.source).name}: {len(jobs)} cases", total=len(jobs))
+            task = bar.add_task(escape(f"{Path(self.source).name}: {len(jobs)} cases"), total=len(jobs))
             if dask is None:
                 meshes = {}
                 for spec, case in jobs:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import gzip
 import io
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -95,14 +96,53 @@ def load_mesh(path: str | Path) -> Mesh:
             raw = gzip.decompress(raw)
     except (OSError, EOFError) as e:
         raise MeshError(f"{path}: cannot read: {e}") from e
+    source = io.BytesIO(raw)
+    if kind in ("obj", "off"):
+        # Text: decoded here (bytes that are not UTF-8, in a comment say, become U+FFFD), so
+        # that no guess at the encoding is needed; OBJ face indices are checked by line.
+        text = raw.decode("utf-8", errors="replace")
+        if kind == "obj" and _OBJ_ZERO_INDEX.search(text):
+            _check_obj_faces(text, path)  # names the line
+        source = io.StringIO(text)
     try:
-        loaded = trimesh.load(io.BytesIO(raw), file_type=kind, force="mesh", process=False)
+        loaded = trimesh.load(source, file_type=kind, force="mesh", process=False)
     except Exception as e:  # trimesh raises many types for malformed files
+        if kind == "obj":
+            _check_obj_faces(text, path)  # a face index that refers to no vertex, by line
         raise MeshError(f"{path}: not a readable {kind.upper()} file: {e}") from e
     faces = getattr(loaded, "faces", None)
     if faces is None or len(faces) == 0:
         raise MeshError(f"{path}: the file holds no triangles")
-    return Mesh(np.asarray(loaded.vertices), np.asarray(faces), name=path.name)
+    vertices, faces = np.asarray(loaded.vertices), np.asarray(faces)
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        i = int(np.argwhere((faces < 0) | (faces >= len(vertices)))[0][0])
+        raise MeshError(f"{path}: face {i} has vertex indices {faces[i].tolist()}, out of range for "
+                        f"{len(vertices)} vertices")
+    return Mesh(vertices, faces, name=path.name)
+
+
+# A face line with an index 0 (alone or before a '/'): one search over the whole text.
+_OBJ_ZERO_INDEX = re.compile(r"^f[^\n]*?[ \t][-+]?0+(?=[/ \t\r\n]|$)", re.M)
+
+
+def _check_obj_faces(text: str, path: Path) -> None:
+    """Raises naming the line of the first face index that is 0 (OBJ counts from 1) or refers
+    to a vertex not defined (yet: negative indices count back from the last one defined)."""
+    vertices = 0
+    for number, line in enumerate(text.splitlines(), start=1):
+        if line.startswith("v "):
+            vertices += 1
+        elif line.startswith("f "):
+            for token in line.split()[1:]:
+                try:
+                    index = int(token.split("/", 1)[0])
+                except ValueError:
+                    raise MeshError(f"{path}: line {number}: face index {token!r} is not an integer") from None
+                if index == 0:
+                    raise MeshError(f"{path}: line {number}: face index 0 (OBJ indices start at 1)")
+                if index > vertices or index < -vertices:
+                    raise MeshError(f"{path}: line {number}: face index {index} refers to no vertex "
+                                    f"({vertices} defined so far)")
 
 
 def scene_path(name: str) -> Path:

@@ -195,8 +195,12 @@ class Scene:
 
     def local_bvh(self, area: int) -> Bvh | None:
         """The local BVH of an area (with its per-node records, see Bvh.construction), or None
-        when the area's volume meets no triangle."""
-        core = self._core.local(area)
+        when the area's volume meets no triangle. `area` indexes `areas` (IndexError outside it)."""
+        if isinstance(area, bool) or not isinstance(area, (int, np.integer)):
+            raise TypeError(f"area must be an integer index, got {area!r}")
+        if not 0 <= area < len(self.areas):
+            raise IndexError(f"area {area} out of range: the scene has {len(self.areas)} area(s)")
+        core = self._core.local(int(area))
         if core is None:
             return None
         heuristic, orientation = self._local_names

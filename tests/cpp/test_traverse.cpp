@@ -100,3 +100,25 @@ TEST(Traverse, AllDegenerateMeshMissesEverything) {
     NoStats none;
     EXPECT_FALSE(bvh.intersect<Mode::closest>({{0, 0, 1}, 0, {0, 0, -1}, kInf}, none).found());
 }
+
+TEST(Traverse, AbsurdThreadCountsAreRefused) {
+    const auto soup = test::random_soup(3, 100);
+    EXPECT_THROW(TriangleBvh(soup.mesh(), {}, 100000), std::invalid_argument);
+    const TriangleBvh bvh(soup.mesh());
+    const auto rays = test::random_rays(4, 10);
+    std::vector<Hit> hits(rays.size());
+    EXPECT_THROW(bvh.intersect(rays, Mode::closest, hits, {}, {}, 1 << 20), std::invalid_argument);
+}
+
+TEST(Traverse, EmptySelectionIsAnEmptyTree) {
+    const auto soup = test::random_soup(3, 100);
+    const std::vector<std::uint32_t> none;
+    for (const int width : {2, 4, 8}) {
+        BuildParams params;
+        params.width = width;
+        const TriangleBvh bvh(soup.mesh(), params, 1, nullptr, nullptr, std::span<const std::uint32_t>(none));
+        EXPECT_EQ(bvh.triangle_count(), 0u);
+        NoStats stats;
+        for (const Ray& r : test::random_rays(5, 100)) EXPECT_FALSE(bvh.intersect<Mode::closest>(r, stats).found());
+    }
+}

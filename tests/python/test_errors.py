@@ -75,7 +75,7 @@ def test_ray_layout_is_checked():
         bvh.intersect([[0] * 8])
     with pytest.raises(ValueError, match="unknown mode 'nearest'"):
         bvh.intersect(good_rays(), mode="nearest")
-    with pytest.raises(ValueError, match="threads must be a positive integer"):
+    with pytest.raises(ValueError, match="threads must be an integer"):
         bvh.intersect(good_rays(), threads=0)
     # A strided view is accepted (made contiguous), and an empty batch gives empty answers.
     wide = np.zeros((4, 16), dtype=np.float32)
