@@ -260,6 +260,15 @@ double PlaneArea::measure(const Polygon& poly) const {
     return poly.size() < 3 ? 0.0 : std::fabs(area(poly)) / (4 * half_w_ * half_h_);
 }
 
+double InfluenceArea::window_share(const Polygon& hull) const {
+    if (hull.size() < 3) return 0;
+    const Point2 window[4] = {{-half_w_, -half_h_}, {half_w_, -half_h_}, {half_w_, half_h_}, {-half_w_, half_h_}};
+    if (std::all_of(std::begin(window), std::end(window), [&](const Point2& p) { return bvhlab::contains(hull, p); }))
+        return 1;
+    // What rounding leaves outside [0, 1] is clamped; nothing else can be outside it.
+    return std::clamp(measure(clip_rect(hull, -half_w_, -half_h_, half_w_, half_h_)), 0.0, 1.0);
+}
+
 double PlaneArea::probability(const Aabb& box) const {
     // The box's extent along each axis of the OBB decides the common cases cheaply.
     const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5 - frame_.origin, e = (d3(box.hi) - d3(box.lo)) * 0.5;
@@ -273,9 +282,9 @@ double PlaneArea::probability(const Aabb& box) const {
         z - rz >= 0) {
         // Inside: the silhouette of a box seen along unit d is |dx| ey ez + |dy| ex ez + |dz| ex ey.
         const DVec3 d = abs(frame_.forward);
-        return 4 * (d.x * e.y * e.z + d.y * e.x * e.z + d.z * e.x * e.y) / (4 * half_w_ * half_h_);
+        return std::min(1.0, 4 * (d.x * e.y * e.z + d.y * e.x * e.z + d.z * e.x * e.y) / (4 * half_w_ * half_h_));
     }
-    return measure(projected_polygon(box, true));
+    return window_share(projected_polygon(box, false));
 }
 
 PointArea::PointArea(Vec3 eye, Vec3 direction, float fov_h_deg, float fov_v_deg, float near, float far, Vec3 up,
@@ -453,8 +462,9 @@ double PointArea::silhouette(const Aabb& box) const {
 double PointArea::probability(const Aabb& box) const {
     const Placement where = place(box);
     if (where == Placement::outside) return 0;
-    if (where == Placement::inside && distribution_ != PointDistribution::angles) return silhouette(box);
-    return measure(projected_polygon(box, true));
+    if (where == Placement::inside && distribution_ != PointDistribution::angles)
+        return std::clamp(silhouette(box), 0.0, 1.0);
+    return window_share(projected_polygon(box, false));
 }
 
 }  // namespace bvhlab

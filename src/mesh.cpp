@@ -1,5 +1,6 @@
 #include "bvhlab/mesh.h"
 
+#include <cmath>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -22,10 +23,14 @@ constexpr const char* kAxis[3] = {"x", "y", "z"};
 void Mesh::validate() const {
     if (faces.empty()) fail("mesh has no faces");
     for (std::size_t i = 0; i < vertices.size(); ++i)
-        for (int k = 0; k < 3; ++k)
+        for (int k = 0; k < 3; ++k) {
             if (!std::isfinite(vertices[i][k]))
                 fail("vertex " + std::to_string(i) + " has a non-finite " + kAxis[k] + " coordinate (" +
                      str(vertices[i][k]) + ")");
+            if (std::fabs(vertices[i][k]) > kMaxCoordinate)
+                fail("vertex " + std::to_string(i) + " has " + kAxis[k] + " coordinate " + str(vertices[i][k]) +
+                     ", beyond +-" + str(kMaxCoordinate) + ": box areas would overflow float (scale the mesh)");
+        }
     for (std::size_t i = 0; i < faces.size(); ++i)
         for (int c = 0; c < 3; ++c)
             if (faces[i][c] >= vertices.size())

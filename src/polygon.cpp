@@ -76,4 +76,10 @@ double area(std::span<const Point2> p) {
     return 0.5 * a;
 }
 
+bool contains(const Polygon& poly, const Point2& p) {
+    for (std::size_t i = 0, n = poly.size(); i < n; ++i)
+        if (cross(poly[i], poly[(i + 1) % n], p) < 0) return false;
+    return poly.size() >= 3;
+}
+
 }  // namespace bvhlab

@@ -132,6 +132,10 @@ public:
     }
 
 private:
+    // A bound on memory (about 160 MB of nodes): a deep octree around a volume's surface
+    // grows by four times a level.
+    static constexpr std::size_t kMaxNodes = std::size_t(1) << 23;
+
     // 20 bytes: a lookup walks only centres, so that more of the tree stays in cache.
     struct Node {
         Vec3 center;            // where the children meet
@@ -160,6 +164,10 @@ private:
             lists_.add(entries);
             return;
         }
+        if (nodes_.size() + 8 > kMaxNodes)
+            throw std::invalid_argument("top-level index: an octree of max_depth " + std::to_string(max_depth) +
+                                        " over these volumes needs more than " + std::to_string(kMaxNodes) +
+                                        " nodes; give a smaller max_depth");
         const Vec3 c = nodes_[index].center;
         const auto first = std::int32_t(nodes_.size());
         nodes_[index].children = first;

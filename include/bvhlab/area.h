@@ -88,6 +88,10 @@ protected:
     // The vertices of the box clipped to z_lo <= z <= z_hi in local coordinates (corners kept,
     // edges cut), projected to the window: (x, y), or (x / z, y / z) when `perspective`.
     [[nodiscard]] Polygon clipped_projection(const Aabb& box, double z_lo, double z_hi, bool perspective) const;
+    // The measure of the part of `hull` (a projected_polygon, not culled) inside the window,
+    // in [0, 1]. A hull that covers the whole window is 1 without clipping: clipping a polygon
+    // far larger than the window (or a window far smaller than the polygon) loses every digit.
+    [[nodiscard]] double window_share(const Polygon& hull) const;
 
     Frame frame_;
     double half_w_ = 0, half_h_ = 0;

@@ -17,8 +17,12 @@ struct Mesh {
     std::span<const Vec3> vertices;
     std::span<const Face> faces;
 
+    // Coordinates beyond this make the cost model's box areas overflow float.
+    static constexpr float kMaxCoordinate = 1e18f;
+
     // Throws std::invalid_argument naming the first problem: no faces, a non-finite vertex
-    // coordinate (vertex index, axis, value), an index out of range (face, corner, value).
+    // coordinate or one beyond kMaxCoordinate (vertex index, axis, value), an index out of
+    // range (face, corner, value).
     void validate() const;
     [[nodiscard]] Triangle triangle(std::size_t face) const {
         const Face& f = faces[face];

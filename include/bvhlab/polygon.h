@@ -62,6 +62,9 @@ private:
 // The part of `poly` inside the rectangle [x0, x1] x [y0, y1].
 [[nodiscard]] Polygon clip_rect(const Polygon& poly, double x0, double y0, double x1, double y1);
 
+// Is p inside the convex counter-clockwise `poly` (its boundary included)?
+[[nodiscard]] bool contains(const Polygon& poly, const Point2& p);
+
 // Signed area (shoelace): positive for counter-clockwise polygons.
 [[nodiscard]] double area(std::span<const Point2> poly);
 

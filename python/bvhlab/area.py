@@ -33,6 +33,14 @@ def _boxes(box_min, box_max) -> tuple[np.ndarray, np.ndarray, bool]:
     return np.ascontiguousarray(lo), np.ascontiguousarray(hi), np.ndim(box_min) == 1
 
 
+def _check_jitter(jitter_deg) -> None:
+    """The cap of directions a ray may tilt into: 0 (none) to 90 degrees (a hemisphere)."""
+    if isinstance(jitter_deg, bool) or not isinstance(jitter_deg, (int, float, np.integer, np.floating)):
+        raise TypeError(f"jitter_deg must be a number of degrees, got {jitter_deg!r}")
+    if not 0 <= jitter_deg <= 90:  # NaN fails too
+        raise ValueError(f"jitter_deg must be in [0, 90] degrees, got {jitter_deg!r}")
+
+
 def _cap(rng, axes: np.ndarray, max_deg: float) -> np.ndarray:
     """Unit vectors uniform on the spherical cap of angular radius max_deg around each row of axes."""
     n = len(axes)
@@ -144,6 +152,7 @@ class PlaneArea(InfluenceArea):
     def sample_rays(self, n: int, seed: int = 0, jitter_deg: float = 0.0) -> np.ndarray:
         """(n, 8) rays distributed as declared: uniform origins on the rectangle, the area's
         direction (tilted by up to jitter_deg, uniformly over the cap), cut to the volume."""
+        _check_jitter(jitter_deg)
         rng = np.random.default_rng(seed)
         f = self.frame
         w, h = self.size
@@ -211,6 +220,7 @@ class PointArea(InfluenceArea):
         """(n, 8) rays distributed as declared, each from where it crosses the near plane to
         where it crosses the far plane; jitter_deg tilts each direction by up to that angle
         (uniformly over the cap) and cuts the ray to the volume."""
+        _check_jitter(jitter_deg)
         rng = np.random.default_rng(seed)
         f = self.frame
         local = self._local_directions(rng, n)

@@ -18,6 +18,7 @@ from rich.markup import escape
 from .area import DISTRIBUTIONS, PlaneArea, PointArea
 from .bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, make_build_params
 from .mesh import Mesh, load_mesh, scene_path
+from .scene import TOP_LEVEL_RANGES
 from .viewdata import VIEW_DEPTH
 
 SECTIONS = ("experiment", "meshes", "generators", "areas", "builds", "cases", "sweep")
@@ -312,7 +313,8 @@ def _check_build(check, key, spec):
     tl = check.table(f"{key}.top_level_params", spec.get("top_level_params", {}))
     check.keys(f"{key}.top_level_params", tl, {"max_depth", "resolution"})
     for name, value in tl.items():
-        check.integer(f"{key}.top_level_params.{name}", value, lo=0, hi=256)
+        lo, hi = TOP_LEVEL_RANGES[name]
+        check.integer(f"{key}.top_level_params.{name}", value, lo=lo, hi=hi)
     compat = check.string(f"{key}.compat", spec.get("compat", ""), ["", "paper"])
     return {"local": _check_bvh_params(check, f"{key}.local", spec.get("local", {}), "pah"),
             "global": _check_bvh_params(check, f"{key}.global", spec.get("global", {}), "sah"),

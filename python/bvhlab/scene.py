@@ -13,6 +13,7 @@ from .rays import check_rays
 
 TOP_LEVELS = ("list", "octree", "grid", "kdtree")
 TOP_LEVEL_PARAMETERS = {"max_depth": 5, "resolution": 16}
+TOP_LEVEL_RANGES = {"max_depth": (0, 12), "resolution": (1, 256)}  # the core's (src/toplevel.cpp)
 COUNTERS = ("box_tests", "triangle_tests", "interior_visits", "leaf_visits")
 
 
@@ -101,7 +102,12 @@ class Scene:
         for key, value in (top_level_params or {}).items():
             if key not in TOP_LEVEL_PARAMETERS:
                 raise TypeError(f"unknown top-level parameter '{key}' (known: {', '.join(TOP_LEVEL_PARAMETERS)})")
-            tl[key] = value
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise TypeError(f"top-level parameter '{key}' must be an integer, got {value!r}")
+            lo, hi = TOP_LEVEL_RANGES[key]
+            if not lo <= value <= hi:
+                raise ValueError(f"top-level parameter '{key}' must be in [{lo}, {hi}], got {value!r}")
+            tl[key] = int(value)
         if compat not in (None, "paper"):
             raise ValueError(f"unknown compat '{compat}' (expected None or 'paper')")
         local = dict(local or {})

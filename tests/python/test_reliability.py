@@ -105,3 +105,63 @@ def test_cli_errors_print_user_text_verbatim(tmp_path):
     assert result.exit_code == 1
     assert "[bold]scan[/bold].obj" in result.output
     assert "MarkupError" not in result.output
+
+
+@pytest.mark.parametrize("size", [1e20, 1e12, 1.0, 1e-12])
+@pytest.mark.parametrize("window", [1e-20, 1e-6, 2.0, 1e6])
+def test_probability_is_a_probability_at_extreme_size_ratios(size, window):
+    lo, hi = np.full(3, -size, np.float32), np.full(3, size, np.float32)
+    for area in (bvhlab.PlaneArea((0, 0, 5), (0, 0, -1), size=(window, window), depth=10),
+                 bvhlab.PointArea((0, 0, 5), (0, 0, -1), fov=(50, 50), near=1e-3, far=10)):
+        p = float(np.asarray(area.probability(lo, hi)).ravel()[0])
+        assert 0.0 <= p <= 1.0, (type(area).__name__, size, window, p)
+        if size >= 1e12:  # the box holds the whole volume: every ray meets it
+            assert p == 1.0
+    tiny = bvhlab.PlaneArea((0, 0, 5), (0, 0, -1), size=(1e-20, 1e-20), depth=10)
+    assert float(np.asarray(tiny.probability(np.full(3, -1, np.float32), np.ones(3, np.float32))).ravel()[0]) == 1.0
+
+
+@pytest.mark.parametrize("scale", [1e19, 3e20, 1e30])
+def test_coordinates_whose_areas_overflow_are_refused(scale):
+    mesh = bvhlab.Mesh(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float64) * scale, [[0, 1, 2]])
+    with pytest.raises(bvhlab.MeshError, match="beyond"):
+        bvhlab.build_bvh(mesh)
+
+
+def test_large_but_representable_coordinates_build_a_sane_tree():
+    rng = np.random.default_rng(1)
+    mesh = bvhlab.Mesh(rng.random((3000, 3)) * 1e17, np.arange(3000).reshape(-1, 3))
+    bvh = bvhlab.build_bvh(mesh)
+    assert np.isfinite(bvh.cost()) and bvh.depth < 40
+
+
+@pytest.mark.parametrize("jitter", [-1.0, float("nan"), 181.0, 91.0, float("inf"), "5", True])
+def test_bad_jitter_is_refused(jitter):
+    area = bvhlab.PlaneArea((0, 0, 5), (0, 0, -1), size=(2, 2), depth=10)
+    point = bvhlab.PointArea((0, 0, 5), (0, 0, -1), fov=(50, 50), near=1, far=10)
+    for a in (area, point):
+        with pytest.raises((ValueError, TypeError), match="jitter_deg"):
+            a.sample_rays(10, jitter_deg=jitter)
+
+
+@pytest.mark.parametrize("params", [dict(resolution=2.5), dict(resolution="8"), dict(max_depth=13),
+                                    dict(max_depth=-1), dict(resolution=True), dict(resolution=0)])
+def test_bad_top_level_parameters_are_refused(suzanne, params):
+    lo, hi = suzanne.bounds.astype(np.float64)
+    area = bvhlab.PlaneArea((lo + hi) / 2 + np.array([0, 0, 3.0]), (0, 0, -1), size=(3, 3), depth=6)
+    with pytest.raises((ValueError, TypeError), match="top-level parameter"):
+        bvhlab.Scene(suzanne, [area], top_level="grid", top_level_params=params)
+
+
+def test_the_experiment_checker_uses_the_cores_ranges():
+    with pytest.raises(bvhlab.ExperimentError, match="max_depth"):
+        bvhlab.Experiment.from_toml("experiments/quickstart.toml", ["builds.*.top_level_params.max_depth=13"])
+
+
+def test_an_octree_too_deep_for_memory_is_refused_not_allocated(suzanne):
+    lo, hi = suzanne.bounds.astype(np.float64)
+    # Oblique volumes: their faces cut many octree cells at every level.
+    areas = [bvhlab.PointArea((lo + hi) / 2 + np.array([3.0, 2.0, 4.0]), (-3, -2, -4), fov=(40, 30), near=0.5, far=9),
+             bvhlab.PlaneArea((lo + hi) / 2 + np.array([-3.0, 1.0, 2.0]), (3, -1, -2), size=(2, 2), depth=7)]
+    with pytest.raises(ValueError, match="smaller max_depth"):
+        bvhlab.Scene(suzanne, areas, top_level="octree", top_level_params=dict(max_depth=12))
