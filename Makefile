@@ -82,7 +82,7 @@ test-python: install
 
 # The viewer in headless Chromium on the quickstart run (screenshots in build/viewer-test).
 test-viewer: install system-browser
-	$(VENV)/bin/bvhlab --quiet run experiments/quickstart.toml --out build/viewer-run --no-plots
+	$(VENV)/bin/bvhlab --quiet run experiments/quickstart.toml --out build/viewer-run --no-plots --force
 	BVHLAB_RUN=build/viewer-run BVHLAB=$(VENV)/bin/bvhlab BVHLAB_ARTEFACTS=build/viewer-test \
 	  node --test viewer/tests/
 

@@ -150,14 +150,19 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
         dask: str = typer.Option(None, "--dask", help="run the cases on the Dask scheduler at this address"),
         plots: bool = typer.Option(True, "--plots/--no-plots", help="write the PNG plots"),
         viewer: bool = typer.Option(True, "--viewer/--no-viewer", help="write the web viewer's data (bvhlab view)"),
-        threads: int = typer.Option(None, help="threads per case (default: all cores)")) -> None:
+        threads: int = typer.Option(None, help="threads per case (default: all cores)"),
+        force: bool = typer.Option(False, "--force", help="replace an --out directory that holds other files")) -> None:
     """Run an experiment: build, trace and measure every case, and write the results."""
-    from .experiment import Experiment
+    from .experiment import Experiment, check_output_directory
 
     try:
+        check_output_directory(out, force)  # before any case runs
         experiment = Experiment.from_toml(file, set_ or [])
         result = experiment.run(progress=not Quiet.enabled, threads=threads, dask=dask, viewer=viewer)
-        written = result.write(out, plots=plots, viewer=viewer)
+        written = result.write(out, plots=plots, viewer=viewer, force=force)
+    except KeyboardInterrupt:
+        console.print(escape(f"interrupted: nothing was written; {out} is as it was"), soft_wrap=True)
+        raise typer.Exit(130) from None
     except (OSError, ValueError, TypeError) as e:
         _fail(str(e))
     if not Quiet.enabled:

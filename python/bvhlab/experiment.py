@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 import itertools
 import math
+import re
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -22,6 +23,8 @@ from .scene import TOP_LEVEL_RANGES
 from .viewdata import VIEW_DEPTH
 
 SECTIONS = ("experiment", "meshes", "generators", "areas", "builds", "cases", "sweep")
+# Names of meshes, generators, areas, builds and cases become parts of file names.
+NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*")
 ORIENTATION_NAMES = {"facing": "spfh", "longest": "lsph", "all": "all"}
 
 
@@ -73,6 +76,17 @@ class _Checker:
     def table(self, key, v):
         if not isinstance(v, dict):
             self.fail(key, f"expected a table, got {v!r}")
+        return v
+
+    def names(self, key, table):
+        """The names a section gives (they become file names): plain identifiers only."""
+        for name in table:
+            self.name(f"{key}.{name}", name)
+        return table
+
+    def name(self, key, v):
+        if not isinstance(v, str) or not NAME.fullmatch(v):
+            self.fail(key, f"names must be letters, digits, '_', '-' and '.' (not first), got {v!r}")
         return v
 
     def keys(self, key, table, allowed):
@@ -356,14 +370,16 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
         check.fail("experiment.levels", f"expected a list of depths, got {levels!r}")
     levels = [check.integer(f"experiment.levels[{i}]", v, lo=0, hi=200) for i, v in enumerate(levels)]
     meshes = {n: _check_mesh(check, f"meshes.{n}", s, base)
-              for n, s in check.table("meshes", doc.get("meshes", {})).items()}
+              for n, s in check.names("meshes", check.table("meshes", doc.get("meshes", {}))).items()}
     generators = {n: _check_generator(check, f"generators.{n}", s)
-                  for n, s in check.table("generators", doc.get("generators", {})).items()}
+                  for n, s in check.names("generators", check.table("generators", doc.get("generators", {}))).items()}
     clash = set(meshes) & set(generators)
     if clash:
         check.fail(f"generators.{sorted(clash)[0]}", "a mesh has the same name")
-    areas = {n: _check_area(check, f"areas.{n}", s) for n, s in check.table("areas", doc.get("areas", {})).items()}
-    builds = {n: _check_build(check, f"builds.{n}", s) for n, s in check.table("builds", doc.get("builds", {})).items()}
+    areas = {n: _check_area(check, f"areas.{n}", s)
+             for n, s in check.names("areas", check.table("areas", doc.get("areas", {}))).items()}
+    builds = {n: _check_build(check, f"builds.{n}", s)
+              for n, s in check.names("builds", check.table("builds", doc.get("builds", {}))).items()}
     raw_cases = doc.get("cases", [])
     if not isinstance(raw_cases, list) or not raw_cases:
         check.fail("cases", "expected at least one [[cases]] table")
@@ -372,7 +388,7 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
         key = f"cases[{i}]"
         check.table(key, c)
         check.keys(key, c, {"name", "label", "scene", "area", "rays", "builds"})
-        name = check.string(f"{key}.name", check.required(key, c, "name"))
+        name = check.name(f"{key}.name", check.required(key, c, "name"))
         scene = check.string(f"{key}.scene", check.required(key, c, "scene"))
         if scene not in meshes and scene not in generators:
             check.fail(f"{key}.scene", f"unknown scene {scene!r} (meshes and generators: "
@@ -387,7 +403,7 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
             check.string(f"{key}.builds[{j}]", b, sorted(builds))
             cases.append(Case(name=name, label=check.string(f"{key}.label", c.get("label", name)), scene=scene,
                               area=area, build=b, rays=rays, sweep=dict(sweep_point or {})))
-    return ExperimentSpec(name=check.string("experiment.name", exp.get("name", Path(source).stem)), seed=seed,
+    return ExperimentSpec(name=check.name("experiment.name", exp.get("name", Path(source).stem)), seed=seed,
                           per_ray=per_ray, levels=levels, view_depth=view_depth, meshes=meshes,
                           generators=generators, areas=areas, builds=builds, cases=cases)
 
@@ -472,24 +488,101 @@ class ExperimentResult:
     views: list = field(default_factory=list)
     meshes: dict = field(default_factory=dict)
 
-    def write(self, out: str | Path, plots: bool = True, viewer: bool = True) -> list[Path]:
-        """Writes results.csv, construction.parquet, rays.parquet (if any), report.md, the plots
-        and (with `viewer`) the web viewer's data in viewer/ into `out`; returns the paths
-        written."""
+    def write(self, out: str | Path, plots: bool = True, viewer: bool = True, force: bool = False) -> list[Path]:
+        """Writes results.csv, construction.parquet, rays.parquet (if any), report.md, the plots,
+        (with `viewer`) the web viewer's data in viewer/, and last `RUN_MANIFEST` (see
+        `check_run_directory`) into `out`; returns the paths written.
+
+        The run owns `out`: everything is written into a temporary sibling directory, which
+        then replaces `out` as a whole, so a run that is stopped half way leaves `out` as it
+        was, and no file of an earlier run survives beside the new results. An `out` that
+        holds files but no earlier run is refused unless `force`."""
+        import shutil
+        import tempfile
+
         from .report import write_report
         from .viewdata import write_viewer_data
 
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        written = [out / "results.csv", out / "construction.parquet"]
-        self.results.to_csv(written[0], index=False)
-        self.construction.to_parquet(written[1], index=False)
-        if self.rays is not None:
-            written.append(out / "rays.parquet")
-            self.rays.to_parquet(written[-1], index=False)
-        if viewer and self.views:
-            written += write_viewer_data(self.name, self.views, self.meshes, out)
-        return written + write_report(self, out, plots=plots)
+        out = check_output_directory(out, force)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.writing-", dir=out.parent))
+        try:
+            written = [tmp / "results.csv", tmp / "construction.parquet"]
+            self.results.to_csv(written[0], index=False)
+            self.construction.to_parquet(written[1], index=False)
+            if self.rays is not None:
+                written.append(tmp / "rays.parquet")
+                self.rays.to_parquet(written[-1], index=False)
+            if viewer and self.views:
+                written += write_viewer_data(self.name, self.views, self.meshes, tmp)
+            written += write_report(self, tmp, plots=plots)
+            written.append(_write_run_manifest(self, tmp, written))
+            if out.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+                out.rename(old / out.name)
+                tmp.rename(out)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                tmp.rename(out)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return [out / p.relative_to(tmp) for p in written]
+
+
+RUN_MANIFEST = "run.json"
+
+
+def _write_run_manifest(result: ExperimentResult, directory: Path, files: list[Path]) -> Path:
+    import hashlib
+    import json
+
+    from . import __version__
+
+    entries = {}
+    for f in files:
+        data = f.read_bytes()
+        entries[f.relative_to(directory).as_posix()] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    path = directory / RUN_MANIFEST
+    path.write_text(json.dumps({"format": 1, "status": "complete", "bvhlab": __version__, "experiment": result.name,
+                                "rows": len(result.results), "files": entries}, indent=1))
+    return path
+
+
+def check_output_directory(out: str | Path, force: bool = False) -> Path:
+    """`out` as a path a run may write: not a file, and not a directory of other files
+    (unless `force`); raises naming the problem. Called before any case runs."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()) and not (out / RUN_MANIFEST).exists() and not force:
+        raise FileExistsError(f"{out}: holds files that are not a bvhlab run; give another --out, or --force to "
+                              "replace them")
+    return out
+
+
+def check_run_directory(run_dir: str | Path) -> dict:
+    """The manifest of a complete run, checked: every file it lists is there with its size.
+    Raises naming what is missing or wrong."""
+    import json
+
+    run_dir = Path(run_dir)
+    path = run_dir / RUN_MANIFEST
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: missing, so {run_dir} is not a complete run (run `bvhlab run FILE --out "
+                                f"{run_dir}` again)")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path}: not valid JSON: {e}") from e
+    if not isinstance(manifest, dict) or manifest.get("status") != "complete" or not isinstance(
+            manifest.get("files"), dict):
+        raise ValueError(f"{path}: not the manifest of a complete bvhlab run")
+    for name, entry in manifest["files"].items():
+        f = run_dir / name
+        if not f.is_file() or not isinstance(entry, dict) or f.stat().st_size != entry.get("bytes"):
+            raise ValueError(f"{f}: missing or not as the run wrote it (run the experiment again)")
+    return manifest
 
 
 class Experiment:

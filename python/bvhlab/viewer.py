@@ -26,9 +26,15 @@ def page_dir() -> Path:
 
 def load_manifest(run_dir: Path) -> dict:
     """The run's viewer manifest, checked."""
+    from .experiment import check_run_directory
+
     path = Path(run_dir) / "viewer" / "manifest.json"
     if not Path(run_dir).is_dir():
         raise ViewerError(f"{run_dir}: no such run directory")
+    try:
+        check_run_directory(run_dir)
+    except (OSError, ValueError) as e:
+        raise ViewerError(str(e)) from e
     if not path.exists():
         raise ViewerError(f"{path}: missing (write it with `bvhlab run FILE --out {run_dir}`)")
     try:

@@ -1,12 +1,16 @@
 """Defects found by trying bad inputs as a user would: each test here failed before its fix
 (a crash, a silent wrong answer, or an error that did not name the problem)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 import bvhlab
 from bvhlab.cli import app
+
+QUICKSTART = Path(__file__).resolve().parents[2] / "experiments" / "quickstart.toml"
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +51,7 @@ def test_absurd_thread_counts_are_refused_not_crashed(suzanne, threads):
 
 
 def test_run_refuses_absurd_threads_before_anything_runs(tmp_path):
-    experiment = bvhlab.Experiment.from_toml("experiments/quickstart.toml")
+    experiment = bvhlab.Experiment.from_toml(QUICKSTART)
     with pytest.raises(ValueError, match="threads must be an integer in"):
         experiment.run(progress=False, threads=1_000_000)
 
@@ -155,7 +159,7 @@ def test_bad_top_level_parameters_are_refused(suzanne, params):
 
 def test_the_experiment_checker_uses_the_cores_ranges():
     with pytest.raises(bvhlab.ExperimentError, match="max_depth"):
-        bvhlab.Experiment.from_toml("experiments/quickstart.toml", ["builds.*.top_level_params.max_depth=13"])
+        bvhlab.Experiment.from_toml(QUICKSTART, ["builds.*.top_level_params.max_depth=13"])
 
 
 def test_an_octree_too_deep_for_memory_is_refused_not_allocated(suzanne):
@@ -165,3 +169,71 @@ def test_an_octree_too_deep_for_memory_is_refused_not_allocated(suzanne):
              bvhlab.PlaneArea((lo + hi) / 2 + np.array([-3.0, 1.0, 2.0]), (3, -1, -2), size=(2, 2), depth=7)]
     with pytest.raises(ValueError, match="smaller max_depth"):
         bvhlab.Scene(suzanne, areas, top_level="octree", top_level_params=dict(max_depth=12))
+
+
+@pytest.fixture(scope="module")
+def small_run():
+    return bvhlab.Experiment.from_toml(QUICKSTART, {"cases.rays.count": 300}).run(progress=False, viewer=False)
+
+
+def test_names_that_are_not_plain_identifiers_are_refused(tmp_path):
+    text = open(QUICKSTART).read().replace("[meshes.suzanne]", '[meshes."../../../escaped"]', 1)
+    assert "escaped" in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(bvhlab.ExperimentError, match=r"meshes\.\.\./\.\./\.\./escaped.*names must be"):
+        bvhlab.Experiment.from_toml(path)
+
+
+def test_a_run_replaces_its_directory_as_a_whole(small_run, tmp_path):
+    out = tmp_path / "out"
+    small_run.write(out, plots=False)
+    (out / "stale.png").write_text("from an earlier run")
+    small_run.write(out, plots=False)
+    assert not (out / "stale.png").exists()
+    manifest = bvhlab.experiment.check_run_directory(out)
+    assert manifest["status"] == "complete" and "results.csv" in manifest["files"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_a_directory_of_other_files_is_refused_without_force(small_run, tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    with pytest.raises(FileExistsError, match="not a bvhlab run"):
+        small_run.write(out, plots=False)
+    assert (out / "thesis.tex").exists()
+    small_run.write(out, plots=False, force=True)
+    assert not (out / "thesis.tex").exists() and (out / "run.json").exists()
+
+
+def test_a_file_cut_short_is_found(small_run, tmp_path):
+    out = tmp_path / "out"
+    small_run.write(out, plots=False)
+    with open(out / "results.csv", "r+") as f:
+        f.truncate(10)
+    with pytest.raises(ValueError, match="results.csv: missing or not as the run wrote it"):
+        bvhlab.experiment.check_run_directory(out)
+
+
+def test_an_interrupted_write_leaves_the_directory_as_it_was(small_run, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    small_run.write(out, plots=False)
+    before = sorted(p.name for p in out.iterdir())
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("bvhlab.report.write_report", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        small_run.write(out, plots=False)
+    assert sorted(p.name for p in out.iterdir()) == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_run_with_out_a_file_fails_before_computing(tmp_path):
+    target = tmp_path / "results.txt"
+    target.write_text("x")
+    result = CliRunner().invoke(app, ["run", str(QUICKSTART), "--out", str(target), "--no-plots"])
+    assert result.exit_code == 1
+    assert "exists and is not a directory" in result.output and "rows in" not in result.output

@@ -190,18 +190,21 @@ def test_server_serves_the_page_and_the_data(run_dir):
 
 
 def test_view_errors_name_the_problem(run_dir, tmp_path):
+    import shutil
+
     from typer.testing import CliRunner
 
     from bvhlab.cli import app
 
     with pytest.raises(ViewerError, match="no such run directory"):
         load_manifest(tmp_path / "none")
-    with pytest.raises(ViewerError, match=r"viewer/manifest\.json: missing"):
+    with pytest.raises(ViewerError, match=r"run\.json: missing, so .* is not a complete run"):
         load_manifest(tmp_path)
-    (tmp_path / "viewer").mkdir()
-    (tmp_path / "viewer" / "manifest.json").write_text("{")
-    with pytest.raises(ViewerError, match="not valid JSON"):
-        load_manifest(tmp_path)
+    copy = tmp_path / "copy"
+    shutil.copytree(run_dir, copy)
+    (copy / "viewer" / "manifest.json").write_text("{")  # cut short, as by a kill
+    with pytest.raises(ViewerError, match=r"viewer/manifest\.json: missing or not as the run wrote it"):
+        load_manifest(copy)
     manifest = load_manifest(run_dir)
     assert case_query(manifest, "suzanne-plane-parallel") == "?case=suzanne-plane-parallel"
     assert case_query(manifest, "suzanne-plane-parallel/sah_lsph") == "?case=suzanne-plane-parallel/sah_lsph"
