@@ -9,6 +9,7 @@ from functools import partial
 from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from importlib.resources import files
 from pathlib import Path
+from urllib.parse import unquote
 
 
 class ViewerError(ValueError):
@@ -41,8 +42,12 @@ def load_manifest(run_dir: Path) -> dict:
         manifest = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ViewerError(f"{path}: not valid JSON: {e}") from e
-    if manifest.get("format") != 1 or not manifest.get("cases"):
-        raise ViewerError(f"{path}: not a bvhlab viewer manifest (format {manifest.get('format')!r})")
+    cases = manifest.get("cases") if isinstance(manifest, dict) else None
+    if not isinstance(manifest, dict) or manifest.get("format") != 1 or not isinstance(cases, list) or not cases or \
+            not all(isinstance(c, dict) and isinstance(c.get("id"), str) and isinstance(c.get("name"), str)
+                    for c in cases):
+        found = manifest.get("format") if isinstance(manifest, dict) else type(manifest).__name__
+        raise ViewerError(f"{path}: not a bvhlab viewer manifest (format {found!r})")
     return manifest
 
 
@@ -60,7 +65,10 @@ def case_query(manifest: dict, case: str | None) -> str:
 
 
 class _Handler(SimpleHTTPRequestHandler):
-    """The page at /, the run's viewer data under /data/."""
+    """The page at /, the run's viewer data under /data/; no directory listings, and a
+    connection idle for `timeout` seconds is closed."""
+
+    timeout = 30
 
     def __init__(self, *args, page: Path, data: Path, **kwargs):
         self.data = data
@@ -69,13 +77,17 @@ class _Handler(SimpleHTTPRequestHandler):
     def translate_path(self, path: str) -> str:
         clean = path.split("?", 1)[0].split("#", 1)[0]
         if clean.startswith("/data/"):
-            target = (self.data / clean.removeprefix("/data/")).resolve()
+            target = (self.data / unquote(clean.removeprefix("/data/"))).resolve()
             return str(target) if target.is_relative_to(self.data) else str(self.data / "missing")
         return super().translate_path(path)
 
     def end_headers(self):
         self.send_header("Cache-Control", "no-store")
         super().end_headers()
+
+    def list_directory(self, path):
+        self.send_error(404, "no directory listings")
+        return None
 
     def log_message(self, format, *args):  # quiet: the CLI prints the address
         pass

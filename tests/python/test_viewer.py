@@ -231,3 +231,37 @@ def test_no_viewer_writes_no_viewer_data(tmp_path):
     assert result.views == [] and len(result.results) == 12
     written = result.write(tmp_path, plots=False)
     assert not (tmp_path / "viewer").exists() and all(p.relative_to(tmp_path).parts[0] != "viewer" for p in written)
+
+
+def test_server_decodes_names_lists_no_directories_and_times_out(run_dir, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(run_dir, copy)
+    (copy / "viewer" / "my scene.bin").write_bytes(b"12345678")  # a name with a space
+    server = make_server(copy, port=0)
+    assert server.RequestHandlerClass.func.timeout > 0  # idle connections are closed
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    base = f"http://127.0.0.1:{server.server_address[1]}"
+    try:
+        assert _get(base + "/data/my%20scene.bin") == (200, b"12345678")
+        for listing in ("/data/", "/data/meshes/", "/assets/"):
+            with pytest.raises(urllib.error.HTTPError, match="404"):
+                _get(base + listing)
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+@pytest.mark.parametrize("text", ["[]", '{"format": 1, "cases": "all"}', '{"format": 1, "cases": [3]}', "null"])
+def test_a_malformed_viewer_manifest_is_a_clear_error(tmp_path, text):
+    import hashlib
+
+    (tmp_path / "viewer").mkdir()
+    (tmp_path / "viewer" / "manifest.json").write_text(text)
+    data = text.encode()
+    (tmp_path / "run.json").write_text(json.dumps({"format": 1, "status": "complete", "files": {
+        "viewer/manifest.json": {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}}}))
+    with pytest.raises(ViewerError, match="not a bvhlab viewer manifest"):
+        load_manifest(tmp_path)
