@@ -183,11 +183,12 @@ def case_view(case, area, area_spec: dict, scene, own, closest, allhits, rays, w
 
 
 def _save(out: Path, folder: str, table: np.ndarray) -> str:
-    """Writes a table under its content's hash (identical trees are written once)."""
+    """Writes a table under its content's hash (identical trees are written once). A file of
+    that name is reused only when it holds exactly these bytes: one cut short is written again."""
     data = np.ascontiguousarray(table, dtype="<f4").tobytes()
     name = f"{folder}/{hashlib.sha1(data).hexdigest()[:16]}.bin"
     path = out / name
-    if not path.exists():
+    if not (path.is_file() and path.stat().st_size == len(data) and path.read_bytes() == data):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(data)
     return name

@@ -265,3 +265,13 @@ def test_a_malformed_viewer_manifest_is_a_clear_error(tmp_path, text):
         "viewer/manifest.json": {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}}}))
     with pytest.raises(ViewerError, match="not a bvhlab viewer manifest"):
         load_manifest(tmp_path)
+
+
+def test_a_table_cut_short_is_written_again(tmp_path):
+    from bvhlab.viewdata import _save
+
+    table = np.arange(24, dtype=np.float32).reshape(6, 4)
+    name = _save(tmp_path, "bvh", table)
+    (tmp_path / name).write_bytes((tmp_path / name).read_bytes()[:10])  # as a kill would leave it
+    assert _save(tmp_path, "bvh", table) == name
+    assert (tmp_path / name).read_bytes() == table.astype("<f4").tobytes()
