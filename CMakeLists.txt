@@ -12,6 +12,7 @@ option(BVHLAB_NATIVE "Compile for the instruction set of this machine (-march=na
 option(BVHLAB_WERROR "Treat warnings as errors" OFF)
 option(BVHLAB_BUILD_TESTS "Build the GoogleTest suite" ${PROJECT_IS_TOP_LEVEL})
 option(BVHLAB_BUILD_BENCH "Build the benchmark against Embree 3" OFF)
+option(BVHLAB_BUILD_FUZZ "Build the libFuzzer targets (clang; with BVHLAB_SANITIZE=address,undefined,fuzzer-no-link)" OFF)
 option(BVHLAB_NODE_TIMINGS "Time every node of every build (NodeInfo::seconds); costs nothing when off" OFF)
 set(BVHLAB_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,undefined")
 
@@ -59,6 +60,10 @@ endif()
 
 if(BVHLAB_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+
+if(BVHLAB_BUILD_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
 
 if(SKBUILD)

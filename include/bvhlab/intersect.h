@@ -44,15 +44,21 @@ struct Triangle {
 // component gives an infinite reciprocal; the NaN of 0 * inf (origin exactly on a slab plane)
 // is dropped, so that slab does not limit the interval.
 struct BoxRay {
+    static constexpr float kWiden = 1.0f + 2.0f * gamma(4);
+    static constexpr float kShrink = 1.0f - 2.0f * gamma(4);
+
     Vec3 org, inv_dir, inv_dir_far;
     int near_index[3];  // index into a node's {lo.x, lo.y, lo.z, -, hi.x, hi.y, hi.z, -}
     int far_index[3];
+    // The segment starts behind the origin (tmin < 0), where a box's far distance can be
+    // negative: scaling a negative distance by kWiden would move it nearer, not farther, so
+    // such rays widen each far distance by its sign (far_distance).
+    bool behind;
 
-    explicit BoxRay(const Ray& ray) : org(ray.org) {
-        constexpr float widen = 1.0f + 2.0f * gamma(4);
+    explicit BoxRay(const Ray& ray) : org(ray.org), behind(ray.tmin < 0) {
         for (int k = 0; k < 3; ++k) {
             inv_dir[k] = 1.0f / ray.dir[k];
-            inv_dir_far[k] = inv_dir[k] * widen;
+            inv_dir_far[k] = inv_dir[k] * kWiden;
             const bool neg = std::signbit(inv_dir[k]);
             near_index[k] = neg ? 4 + k : k;
             far_index[k] = neg ? k : 4 + k;
@@ -65,12 +71,16 @@ struct BoxRay {
         float t0 = tmin, t1 = tmax;
         for (int k = 0; k < 3; ++k) {
             const float tn = (box[near_index[k]] - org[k]) * inv_dir[k];
-            const float tf = (box[far_index[k]] - org[k]) * inv_dir_far[k];
+            const float tf = behind ? far_distance((box[far_index[k]] - org[k]) * inv_dir[k])
+                                    : (box[far_index[k]] - org[k]) * inv_dir_far[k];
             t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
             t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
         }
         return t0 <= t1 ? t0 : kInf;
     }
+
+    // A far distance moved farther by its rounding bound, whatever its sign (NaN stays NaN).
+    [[nodiscard]] static float far_distance(float t) { return t > 0 ? t * kWiden : t * kShrink; }
 };
 
 // Per-ray data for the watertight ray-triangle test of Woop, Benthin and Wald, "Watertight

@@ -21,8 +21,9 @@ struct WideBoxRay {
     using F = typename Lanes<N>::F;
     F org[3], inv_dir[3], inv_dir_far[3];
     int near_row[3];  // row of WideNode::bounds holding the near plane of axis k: 2k or 2k + 1
+    bool behind;      // as BoxRay::behind
 
-    explicit WideBoxRay(const BoxRay& ray) {
+    explicit WideBoxRay(const BoxRay& ray) : behind(ray.behind) {
         for (int k = 0; k < 3; ++k) {
             org[k] = splat<N>(ray.org[k]);
             inv_dir[k] = splat<N>(ray.inv_dir[k]);
@@ -36,7 +37,13 @@ struct WideBoxRay {
         F t0 = splat<N>(tmin), t1 = splat<N>(tmax);
         for (int k = 0; k < 3; ++k) {
             const F tn = (load_lanes<N>(node.bounds[near_row[k]]) - org[k]) * inv_dir[k];
-            const F tf = (load_lanes<N>(node.bounds[near_row[k] ^ 1]) - org[k]) * inv_dir_far[k];
+            F tf;
+            if (behind) {  // BoxRay::far_distance, lane by lane
+                const F raw = (load_lanes<N>(node.bounds[near_row[k] ^ 1]) - org[k]) * inv_dir[k];
+                tf = raw > splat<N>(0.0f) ? raw * splat<N>(BoxRay::kWiden) : raw * splat<N>(BoxRay::kShrink);
+            } else {
+                tf = (load_lanes<N>(node.bounds[near_row[k] ^ 1]) - org[k]) * inv_dir_far[k];
+            }
             t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
             t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
         }

@@ -40,6 +40,7 @@ inline std::vector<Ray> random_rays(std::uint32_t seed, int count) {
         Ray r{{pos(rng), pos(rng), pos(rng)}, 0.0f, {dir(rng), dir(rng), dir(rng)}, kInf};
         if (r.dir.x == 0 && r.dir.y == 0 && r.dir.z == 0) continue;
         if (rays.size() % 3 == 1) r.tmax = len(rng);                 // bounded segments
+        if (rays.size() % 5 == 3) r.tmin = -len(rng);                // segments starting behind the origin
         if (rays.size() % 7 == 2) r.dir = {0.0f, 0.0f, dir(rng) < 0 ? -1.0f : 1.0f};  // axis-aligned
         rays.push_back(r);
     }

@@ -122,3 +122,24 @@ TEST(Traverse, EmptySelectionIsAnEmptyTree) {
         for (const Ray& r : test::random_rays(5, 100)) EXPECT_FALSE(bvh.intersect<Mode::closest>(r, stats).found());
     }
 }
+
+// A flat box met exactly at a negative tmin: the far distance is negative, and scaling it by
+// the widening factor would move it nearer and lose the hit (found by the fuzzer).
+TEST(Traverse, FlatBoxMetBehindTheOrigin) {
+    const std::vector<Vec3> v{{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}};
+    const std::vector<Face> f{{0, 1, 2}, {0, 2, 3}};
+    const Mesh mesh{v, f};
+    for (const int width : {2, 4, 8}) {
+        BuildParams params;
+        params.width = width;
+        const TriangleBvh bvh(mesh, params);
+        for (const float x : {0.25f, 0.5f, 0.75f}) {
+            const Ray ray{{x, 0.3f, 1.0f}, -1.0f, {0, 0, 1}, kInf};  // the plane is at t = -1
+            NoStats none;
+            const Hit want = brute_force_intersect(mesh, ray, Mode::closest);
+            ASSERT_TRUE(want.found());
+            EXPECT_EQ(bvh.intersect<Mode::closest>(ray, none).t, want.t) << "width " << width;
+            EXPECT_TRUE(bvh.intersect<Mode::any>(ray, none).found());
+        }
+    }
+}
