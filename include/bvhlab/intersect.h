@@ -66,9 +66,11 @@ struct BoxRay {
     }
 
     // Entry distance of the segment [tmin, tmax] into the box stored as 8 floats (lo, pad, hi,
-    // pad), or +inf when the segment misses it.
+    // pad), or +inf when the segment misses it. tmax is widened as a far distance is: a box
+    // whose rounded entry distance exceeds tmax by rounding alone holds triangles hit at tmax
+    // (the nearest hit so far, in closest mode, whose ties must still be found).
     [[nodiscard]] float enter(const float* box, float tmin, float tmax) const {
-        float t0 = tmin, t1 = tmax;
+        float t0 = tmin, t1 = far_distance(tmax);
         for (int k = 0; k < 3; ++k) {
             const float tn = (box[near_index[k]] - org[k]) * inv_dir[k];
             const float tf = behind ? far_distance((box[far_index[k]] - org[k]) * inv_dir[k])

@@ -98,11 +98,12 @@ void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, St
                 continue;
             }
         }
-        // Pop the next subtree that can still hold a nearer hit.
+        // Pop the next subtree that can still hold a nearer hit (or a tie: see BoxRay::enter).
+        const float cull = BoxRay::far_distance(tmax);
         do {
             if (size == 0) return;
             --size;
-        } while (mode == Mode::closest && stack[size].t > tmax);
+        } while (mode == Mode::closest && stack[size].t > cull);
         current = stack[size];
     }
 }

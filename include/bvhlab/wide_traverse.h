@@ -34,7 +34,7 @@ struct WideBoxRay {
 
     // The children whose box the segment [tmin, tmax] meets, as bits, with entry distances.
     [[nodiscard]] unsigned intersect(const WideNode<N>& node, float tmin, float tmax, F& t_enter) const {
-        F t0 = splat<N>(tmin), t1 = splat<N>(tmax);
+        F t0 = splat<N>(tmin), t1 = splat<N>(BoxRay::far_distance(tmax));
         for (int k = 0; k < 3; ++k) {
             const F tn = (load_lanes<N>(node.bounds[near_row[k]]) - org[k]) * inv_dir[k];
             F tf;
@@ -48,7 +48,8 @@ struct WideBoxRay {
             t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
         }
         t_enter = t0;
-        return mask_bits<N>(t0 <= t1);
+        // As BoxRay::enter, an entry distance of +inf (a reciprocal that overflowed) is a miss.
+        return mask_bits<N>((t0 <= t1) & (t0 < splat<N>(kInf)));
     }
 };
 

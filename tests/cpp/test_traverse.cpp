@@ -143,3 +143,46 @@ TEST(Traverse, FlatBoxMetBehindTheOrigin) {
         }
     }
 }
+
+// Directions of denormal components: their reciprocals overflow, and a box can be entered at
+// +inf, which the scalar test counts as a miss; the SIMD test must too (found by the fuzzer).
+TEST(Traverse, OverflowingReciprocalsAgreeAcrossWidths) {
+    const auto soup = test::random_soup(9, 300);
+    const Ray ray{{2.9e-42f, 2.4e-38f, 3.8e-37f}, -1.0f, {7.4e-40f, 8.9e-41f, 2.9e-42f}, kInf};
+    for (const int width : {2, 4, 8}) {
+        BuildParams params;
+        params.width = width;
+        const TriangleBvh bvh(soup.mesh(), params, 1);
+        TraversalStats stats;
+        std::uint32_t count = 0;
+        const Hit hit = bvh.intersect<Mode::all>(ray, stats, &count);
+        const TraversalStats ref = brute_force_all_hits_stats(bvh, ray);
+        EXPECT_EQ(stats.box_tests, ref.box_tests) << "width " << width;
+        EXPECT_EQ(stats.triangle_tests, ref.triangle_tests) << "width " << width;
+        EXPECT_EQ(hit.prim, brute_force_intersect(soup.mesh(), ray, Mode::closest).prim);
+    }
+}
+
+// Every triangle twice: each hit is a tie, which must go to the smaller index whatever the tree
+// (a box whose rounded entry distance exceeds the nearest hit by rounding alone still counts).
+TEST(Traverse, TiesGoToTheSmallerIndexInEveryWidth) {
+    auto soup = test::random_soup(17, 400);
+    const std::vector<Face> once = soup.faces;
+    soup.faces.insert(soup.faces.end(), once.begin(), once.end());
+    const auto rays = test::random_rays(18, 3000);
+    for (const int width : {2, 4, 8}) {
+        BuildParams params;
+        params.width = width;
+        params.max_triangles_per_leaf = 1;
+        params.max_leaf_size = 1;
+        params.collapse.max_leaf_size = 1;
+        const TriangleBvh bvh(soup.mesh(), params, 1);
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            NoStats none;
+            const Hit got = bvh.intersect<Mode::closest>(rays[i], none);
+            const Hit want = brute_force_intersect(soup.mesh(), rays[i], Mode::closest);
+            ASSERT_EQ(got.prim, want.prim) << "width " << width << " ray " << i;
+            ASSERT_EQ(got.t, want.t);
+        }
+    }
+}
