@@ -2,7 +2,8 @@
 #   make demo   installs what is missing, then builds, traces and pictures the bundled bunny
 #   make test   installs what is missing, then runs the C++ tests, the C++ tests again under
 #               AddressSanitizer + UndefinedBehaviorSanitizer, again built for the baseline
-#               x86-64 instruction set (no AVX: the portable code paths), the Python tests, and
+#               x86-64 instruction set (no AVX: the portable code paths), the libFuzzer targets
+#               for FUZZ_SECONDS each (clang, AddressSanitizer + UBSan), the Python tests, and
 #               the web viewer's browser test (headless Chromium)
 SHELL := /bin/bash
 VENV ?= .venv
@@ -10,16 +11,16 @@ PY := $(VENV)/bin/python
 JOBS ?= $(shell nproc)
 APT_PACKAGES := cmake ninja-build g++ pkg-config libtbb-dev libembree-dev libgtest-dev python3-dev python3-venv
 PY_BUILD := scikit-build-core nanobind
-PY_TEST := pytest hypothesis ruff "dask[distributed]"
+PY_TEST := pytest hypothesis ruff "dask[distributed]" tomli-w
 VIEWER_SOURCES := $(wildcard viewer/src/*) viewer/index.html viewer/vite.config.js viewer/package-lock.json
 
-.PHONY: demo test test-cpp test-asan test-portable test-python test-viewer install system system-node system-browser viewer \
+.PHONY: demo test test-cpp test-asan test-portable test-fuzz test-python test-viewer install system system-node system-browser viewer \
 	bench clean
 
 demo: install
 	$(VENV)/bin/bvhlab demo
 
-test: test-cpp test-asan test-portable test-python test-viewer
+test: test-cpp test-asan test-portable test-fuzz test-python test-viewer
 
 # apt-install the Debian packages named in $(1) that are missing.
 define apt_install
@@ -36,6 +37,9 @@ system:
 
 system-node:
 	$(call apt_install,$(if $(shell command -v npm),,nodejs npm))
+
+system-fuzz:
+	$(call apt_install,clang libfuzzer-14-dev)
 
 system-browser:
 	$(call apt_install,chromium)
@@ -75,6 +79,19 @@ test-portable: system
 	cmake -S . -B build/portable -G Ninja -DCMAKE_BUILD_TYPE=Release -DBVHLAB_WERROR=ON -DBVHLAB_NATIVE=OFF
 	cmake --build build/portable -j $(JOBS)
 	ctest --test-dir build/portable --output-on-failure -j $(JOBS)
+
+# Each fuzz target runs from its committed corpus (tests/fuzz/corpus) and adds what it finds
+# new to build/fuzz/corpus; a crash, a sanitizer report or a wrong answer fails the run.
+FUZZ_SECONDS ?= 60
+test-fuzz: system system-fuzz
+	cmake -S . -B build/fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
+	  -DBVHLAB_BUILD_TESTS=OFF -DBVHLAB_BUILD_FUZZ=ON -DBVHLAB_SANITIZE=address,undefined,fuzzer-no-link
+	cmake --build build/fuzz -j $(JOBS)
+	@for t in trace area; do mkdir -p build/fuzz/corpus/$$t; echo "fuzz_$$t for $(FUZZ_SECONDS) s"; \
+	  build/fuzz/tests/fuzz/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	    -artifact_prefix=build/fuzz/ build/fuzz/corpus/$$t tests/fuzz/corpus/$$t > build/fuzz/$$t.log 2>&1; \
+	  status=$$?; grep -E "^Done|new_units_added|ERROR|SUMMARY|runtime error" build/fuzz/$$t.log; \
+	  if [ $$status -ne 0 ]; then tail -40 build/fuzz/$$t.log; exit 1; fi; done
 
 test-python: install
 	$(PY) -m ruff check python bench tests

@@ -1,4 +1,5 @@
 #include "bvhlab/area.h"
+#include "bvhlab/mesh.h"
 
 #include <algorithm>
 #include <cmath>
@@ -108,6 +109,14 @@ DVec3 Frame::world(const DVec3& l) const { return origin + right * l.x + up * l.
 
 void InfluenceArea::finish_volume(std::array<DVec3, 8> corners, std::array<HalfSpace, 6> planes,
                                   std::array<DVec3, 6> edges, int edge_count) {
+    for (const DVec3& c : corners)
+        for (const double x : {c.x, c.y, c.z})
+            if (!(std::fabs(x) <= Mesh::kMaxCoordinate)) {  // NaN too
+                std::ostringstream s;
+                s << "the volume reaches coordinate " << x << ", beyond +-" << Mesh::kMaxCoordinate
+                  << ": its projections would overflow";
+                fail(s.str());
+            }
     corners_ = corners;
     planes_ = planes;
     edges_ = edges;
@@ -265,11 +274,14 @@ double InfluenceArea::window_share(const Polygon& hull) const {
     const Point2 window[4] = {{-half_w_, -half_h_}, {half_w_, -half_h_}, {half_w_, half_h_}, {-half_w_, half_h_}};
     if (std::all_of(std::begin(window), std::end(window), [&](const Point2& p) { return bvhlab::contains(hull, p); }))
         return 1;
-    // What rounding leaves outside [0, 1] is clamped; nothing else can be outside it.
-    return std::clamp(measure(clip_rect(hull, -half_w_, -half_h_, half_w_, half_h_)), 0.0, 1.0);
+    // What rounding leaves outside [0, 1] is clamped; nothing else can be outside it. Only a
+    // box flat to the last bit, which has no area, can measure NaN (found by the fuzzer).
+    const double m = measure(clip_rect(hull, -half_w_, -half_h_, half_w_, half_h_));
+    return std::isnan(m) ? 0.0 : std::clamp(m, 0.0, 1.0);
 }
 
 double PlaneArea::probability(const Aabb& box) const {
+    if (box.contains(bounds_)) return 1;  // every segment lies in the box (found by the fuzzer)
     // The box's extent along each axis of the OBB decides the common cases cheaply.
     const DVec3 c = (d3(box.lo) + d3(box.hi)) * 0.5 - frame_.origin, e = (d3(box.hi) - d3(box.lo)) * 0.5;
     const double x = dot(c, frame_.right), rx = dot(abs(frame_.right), e);
@@ -460,10 +472,15 @@ double PointArea::silhouette(const Aabb& box) const {
 }
 
 double PointArea::probability(const Aabb& box) const {
+    if (box.contains(bounds_)) return 1;  // every segment lies in the box (found by the fuzzer)
     const Placement where = place(box);
     if (where == Placement::outside) return 0;
-    if (where == Placement::inside && distribution_ != PointDistribution::angles)
-        return std::clamp(silhouette(box), 0.0, 1.0);
+    if (where == Placement::inside && distribution_ != PointDistribution::angles) {
+        const double p = silhouette(box);
+        if (!std::isnan(p)) return std::clamp(p, 0.0, 1.0);
+        // A box flat to the last bit, seen from on its plane: measured as a polygon instead
+        // (found by the fuzzer).
+    }
     return window_share(projected_polygon(box, false));
 }
 

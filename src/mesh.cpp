@@ -46,6 +46,11 @@ void validate_rays(std::span<const Ray> rays) {
         for (int k = 0; k < 3; ++k) {
             if (!std::isfinite(r.org[k])) fail(ray + "origin o" + kAxis[k] + " is " + str(r.org[k]));
             if (!std::isfinite(r.dir[k])) fail(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]));
+            // A subnormal component's reciprocal overflows, and the box test could then miss a
+            // box the ray meets far away.
+            if (r.dir[k] != 0.0f && std::fpclassify(r.dir[k]) == FP_SUBNORMAL)
+                fail(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]) +
+                     ", a subnormal float: give 0 or at least 1.2e-38 in magnitude");
         }
         if (r.dir.x == 0.0f && r.dir.y == 0.0f && r.dir.z == 0.0f) fail(ray + "direction is zero");
         if (!std::isfinite(r.tmin)) fail(ray + "tmin is " + str(r.tmin));

@@ -152,7 +152,7 @@ struct TriangleRay {
         const double scaled_t = eu * (sz * az) + ev * (sz * bz) + ew * (sz * cz);
         const double inv_det = 1.0 / det;
         const auto th = float(scaled_t * inv_det);
-        if (!(th >= tmin && th <= tmax)) return false;
+        if (!(th >= tmin && th <= tmax && th < kInf)) return false;
         t = th;
         u = float(ev * inv_det);
         v = float(ew * inv_det);

@@ -31,7 +31,8 @@ struct Mesh {
 };
 
 // Throws std::invalid_argument naming the first bad ray (index, field, value): a non-finite
-// origin or direction, a zero direction, a NaN or infinite tmin, a NaN tmax, tmin > tmax.
+// origin or direction, a subnormal direction component, a zero direction, a NaN or infinite
+// tmin, a NaN tmax, tmin > tmax.
 void validate_rays(std::span<const Ray> rays);
 
 }  // namespace bvhlab

@@ -144,11 +144,12 @@ TEST(Traverse, FlatBoxMetBehindTheOrigin) {
     }
 }
 
-// Directions of denormal components: their reciprocals overflow, and a box can be entered at
-// +inf, which the scalar test counts as a miss; the SIMD test must too (found by the fuzzer).
-TEST(Traverse, OverflowingReciprocalsAgreeAcrossWidths) {
+// Directions of tiny components: a box can be entered at +inf, which the scalar test counts as
+// a miss; the SIMD test must too (found by the fuzzer). Subnormal components are refused: their
+// reciprocals overflow.
+TEST(Traverse, TinyDirectionsAgreeAcrossWidths) {
     const auto soup = test::random_soup(9, 300);
-    const Ray ray{{2.9e-42f, 2.4e-38f, 3.8e-37f}, -1.0f, {7.4e-40f, 8.9e-41f, 2.9e-42f}, kInf};
+    const Ray ray{{2.9e-42f, 2.4e-38f, 3.8e-37f}, -1.0f, {7.4e-37f, 8.9e-38f, 2.9e-38f}, kInf};
     for (const int width : {2, 4, 8}) {
         BuildParams params;
         params.width = width;
@@ -161,6 +162,10 @@ TEST(Traverse, OverflowingReciprocalsAgreeAcrossWidths) {
         EXPECT_EQ(stats.triangle_tests, ref.triangle_tests) << "width " << width;
         EXPECT_EQ(hit.prim, brute_force_intersect(soup.mesh(), ray, Mode::closest).prim);
     }
+    const TriangleBvh bvh(soup.mesh());
+    const std::vector<Ray> subnormal{{{0, 0, 0}, 0, {1, 7.4e-40f, 0}, kInf}};
+    std::vector<Hit> hits(1);
+    EXPECT_THROW(bvh.intersect(subnormal, Mode::closest, hits), std::invalid_argument);
 }
 
 // Every triangle twice: each hit is a tie, which must go to the smaller index whatever the tree
