@@ -153,7 +153,8 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
         threads: int = typer.Option(None, help="threads per case (default: all cores)"),
         force: bool = typer.Option(False, "--force", help="replace an --out directory that holds other files")) -> None:
     """Run an experiment: build, trace and measure every case, and write the results."""
-    from .experiment import Experiment, check_output_directory
+    from .experiment import Experiment
+    from .rundir import check_output_directory
 
     try:
         check_output_directory(out, force)  # before any case runs

@@ -490,8 +490,8 @@ class ExperimentResult:
 
     def write(self, out: str | Path, plots: bool = True, viewer: bool = True, force: bool = False) -> list[Path]:
         """Writes results.csv, construction.parquet, rays.parquet (if any), report.md, the plots,
-        (with `viewer`) the web viewer's data in viewer/, and last `RUN_MANIFEST` (see
-        `check_run_directory`) into `out`; returns the paths written.
+        (with `viewer`) the web viewer's data in viewer/, and last run.json (see
+        `bvhlab.rundir`) into `out`; returns the paths written.
 
         The run owns `out`: everything is written into a temporary sibling directory, which
         then replaces `out` as a whole, so a run that is stopped half way leaves `out` as it
@@ -501,6 +501,7 @@ class ExperimentResult:
         import tempfile
 
         from .report import write_report
+        from .rundir import check_output_directory, write_run_manifest
         from .viewdata import write_viewer_data
 
         out = check_output_directory(out, force)
@@ -516,7 +517,7 @@ class ExperimentResult:
             if viewer and self.views:
                 written += write_viewer_data(self.name, self.views, self.meshes, tmp)
             written += write_report(self, tmp, plots=plots)
-            written.append(_write_run_manifest(self, tmp, written))
+            written.append(write_run_manifest(tmp, written, experiment=self.name, rows=len(self.results)))
             if out.exists():
                 old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
                 out.rename(old / out.name)
@@ -528,61 +529,6 @@ class ExperimentResult:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         return [out / p.relative_to(tmp) for p in written]
-
-
-RUN_MANIFEST = "run.json"
-
-
-def _write_run_manifest(result: ExperimentResult, directory: Path, files: list[Path]) -> Path:
-    import hashlib
-    import json
-
-    from . import __version__
-
-    entries = {}
-    for f in files:
-        data = f.read_bytes()
-        entries[f.relative_to(directory).as_posix()] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
-    path = directory / RUN_MANIFEST
-    path.write_text(json.dumps({"format": 1, "status": "complete", "bvhlab": __version__, "experiment": result.name,
-                                "rows": len(result.results), "files": entries}, indent=1))
-    return path
-
-
-def check_output_directory(out: str | Path, force: bool = False) -> Path:
-    """`out` as a path a run may write: not a file, and not a directory of other files
-    (unless `force`); raises naming the problem. Called before any case runs."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"{out}: exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / RUN_MANIFEST).exists() and not force:
-        raise FileExistsError(f"{out}: holds files that are not a bvhlab run; give another --out, or --force to "
-                              "replace them")
-    return out
-
-
-def check_run_directory(run_dir: str | Path) -> dict:
-    """The manifest of a complete run, checked: every file it lists is there with its size.
-    Raises naming what is missing or wrong."""
-    import json
-
-    run_dir = Path(run_dir)
-    path = run_dir / RUN_MANIFEST
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: missing, so {run_dir} is not a complete run (run `bvhlab run FILE --out "
-                                f"{run_dir}` again)")
-    try:
-        manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: not valid JSON: {e}") from e
-    if not isinstance(manifest, dict) or manifest.get("status") != "complete" or not isinstance(
-            manifest.get("files"), dict):
-        raise ValueError(f"{path}: not the manifest of a complete bvhlab run")
-    for name, entry in manifest["files"].items():
-        f = run_dir / name
-        if not f.is_file() or not isinstance(entry, dict) or f.stat().st_size != entry.get("bytes"):
-            raise ValueError(f"{f}: missing or not as the run wrote it (run the experiment again)")
-    return manifest
 
 
 class Experiment:

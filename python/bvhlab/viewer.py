@@ -27,7 +27,7 @@ def page_dir() -> Path:
 
 def load_manifest(run_dir: Path) -> dict:
     """The run's viewer manifest, checked."""
-    from .experiment import check_run_directory
+    from .rundir import check_run_directory
 
     path = Path(run_dir) / "viewer" / "manifest.json"
     if not Path(run_dir).is_dir():

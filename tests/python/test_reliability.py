@@ -8,6 +8,7 @@ import pytest
 from typer.testing import CliRunner
 
 import bvhlab
+import bvhlab.rundir
 from bvhlab.cli import app
 
 QUICKSTART = Path(__file__).resolve().parents[2] / "experiments" / "quickstart.toml"
@@ -191,7 +192,7 @@ def test_a_run_replaces_its_directory_as_a_whole(small_run, tmp_path):
     (out / "stale.png").write_text("from an earlier run")
     small_run.write(out, plots=False)
     assert not (out / "stale.png").exists()
-    manifest = bvhlab.experiment.check_run_directory(out)
+    manifest = bvhlab.rundir.check_run_directory(out)
     assert manifest["status"] == "complete" and "results.csv" in manifest["files"]
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
 
@@ -213,7 +214,7 @@ def test_a_file_cut_short_is_found(small_run, tmp_path):
     with open(out / "results.csv", "r+") as f:
         f.truncate(10)
     with pytest.raises(ValueError, match="results.csv: missing or not as the run wrote it"):
-        bvhlab.experiment.check_run_directory(out)
+        bvhlab.rundir.check_run_directory(out)
 
 
 def test_an_interrupted_write_leaves_the_directory_as_it_was(small_run, tmp_path, monkeypatch):
