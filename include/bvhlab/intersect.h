@@ -125,9 +125,9 @@ struct TriangleRay {
         static_assert(sizeof(Triangle) == sizeof(p));
         std::memcpy(p, &tri, sizeof(p));
         const float az = p[kz] - oz, bz = p[3 + kz] - oz, cz = p[6 + kz] - oz;
-        const float ax = (p[kx] - ox) - sx * az, ay = (p[ky] - oy) - sy * az;
-        const float bx = (p[3 + kx] - ox) - sx * bz, by = (p[3 + ky] - oy) - sy * bz;
-        const float cx = (p[6 + kx] - ox) - sx * cz, cy = (p[6 + ky] - oy) - sy * cz;
+        const float ax = shear(p[kx] - ox, sx, az), ay = shear(p[ky] - oy, sy, az);
+        const float bx = shear(p[3 + kx] - ox, sx, bz), by = shear(p[3 + ky] - oy, sy, bz);
+        const float cx = shear(p[6 + kx] - ox, sx, cz), cy = shear(p[6 + ky] - oy, sy, cz);
         const float fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
         if (sure(fu) && sure(fv) && sure(fw)) [[likely]] {
             if ((fu < 0 || fv < 0 || fw < 0) && (fu > 0 || fv > 0 || fw > 0)) return false;
@@ -158,6 +158,11 @@ struct TriangleRay {
         v = float(ew * inv_det);
         return true;
     }
+
+    // A vertex coordinate sheared into the ray's space: a - s z with one rounding (in double,
+    // where the product of two floats is exact), so that small triangles far from the origin
+    // keep their shape to float precision.
+    [[nodiscard]] static float shear(float a, float s, float z) { return float(double(a) - double(s) * z); }
 
     // A float edge function whose sign can be trusted: finite and nonzero.
     [[nodiscard]] static bool sure(float e) { return e != 0.0f && std::isfinite(e); }

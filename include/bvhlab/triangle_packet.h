@@ -44,10 +44,16 @@ struct PacketRay {
 
     [[nodiscard]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
         const auto row = [&](int vertex, int axis) { return load_lanes<4>(p.v[vertex][axis]); };
+        // TriangleRay::shear, lane by lane: a - s z in double, rounded once to float.
+        const auto shear = [](F a, F s, F z) {
+            using D = double __attribute__((vector_size(32)));
+            const D d = __builtin_convertvector(a, D) - __builtin_convertvector(s, D) * __builtin_convertvector(z, D);
+            return __builtin_convertvector(d, F);
+        };
         const F az = row(0, kz) - oz, bz = row(1, kz) - oz, cz = row(2, kz) - oz;
-        const F ax = (row(0, kx) - ox) - sx * az, ay = (row(0, ky) - oy) - sy * az;
-        const F bx = (row(1, kx) - ox) - sx * bz, by = (row(1, ky) - oy) - sy * bz;
-        const F cx = (row(2, kx) - ox) - sx * cz, cy = (row(2, ky) - oy) - sy * cz;
+        const F ax = shear(row(0, kx) - ox, sx, az), ay = shear(row(0, ky) - oy, sy, az);
+        const F bx = shear(row(1, kx) - ox, sx, bz), by = shear(row(1, ky) - oy, sy, bz);
+        const F cx = shear(row(2, kx) - ox, sx, cz), cy = shear(row(2, ky) - oy, sy, cz);
         const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
         const F inf = splat<4>(kInf), zero = splat<4>(0.0f);
         const auto finite = [&](F e) { return (e < inf) & (e > -inf); };
