@@ -159,10 +159,17 @@ struct TriangleRay {
         return true;
     }
 
-    // A vertex coordinate sheared into the ray's space: a - s z with one rounding (in double,
-    // where the product of two floats is exact), so that small triangles far from the origin
-    // keep their shape to float precision.
-    [[nodiscard]] static float shear(float a, float s, float z) { return float(double(a) - double(s) * z); }
+    // A vertex coordinate sheared into the ray's space, a - s z, rounded once, so that small
+    // triangles far from the origin keep their shape to float precision: a fused multiply-add
+    // where the target has one (TrianglePacket uses the same instruction), else in double,
+    // where the product of two floats is exact.
+    [[nodiscard]] static float shear(float a, float s, float z) {
+#if defined(__FMA__)
+        return std::fma(-s, z, a);
+#else
+        return float(double(a) - double(s) * z);
+#endif
+    }
 
     // A float edge function whose sign can be trusted: finite and nonzero.
     [[nodiscard]] static bool sure(float e) { return e != 0.0f && std::isfinite(e); }

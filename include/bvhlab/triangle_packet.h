@@ -44,11 +44,15 @@ struct PacketRay {
 
     [[nodiscard]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
         const auto row = [&](int vertex, int axis) { return load_lanes<4>(p.v[vertex][axis]); };
-        // TriangleRay::shear, lane by lane: a - s z in double, rounded once to float.
+        // TriangleRay::shear, lane by lane: a - s z rounded once.
         const auto shear = [](F a, F s, F z) {
+#if defined(__FMA__)
+            return F(_mm_fnmadd_ps(__m128(s), __m128(z), __m128(a)));
+#else
             using D = double __attribute__((vector_size(32)));
             const D d = __builtin_convertvector(a, D) - __builtin_convertvector(s, D) * __builtin_convertvector(z, D);
             return __builtin_convertvector(d, F);
+#endif
         };
         const F az = row(0, kz) - oz, bz = row(1, kz) - oz, cz = row(2, kz) - oz;
         const F ax = shear(row(0, kx) - ox, sx, az), ay = shear(row(0, ky) - oy, sy, az);
