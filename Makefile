@@ -3,7 +3,7 @@
 #   make test   installs what is missing, then runs the C++ tests, the C++ tests again under
 #               AddressSanitizer + UndefinedBehaviorSanitizer, again built for the baseline
 #               x86-64 instruction set (no AVX: the portable code paths), the libFuzzer targets
-#               for FUZZ_SECONDS each (clang, AddressSanitizer + UBSan), the Python tests, and
+#               for FUZZ_RUNS inputs each (clang, AddressSanitizer + UBSan), the Python tests, and
 #               the web viewer's browser test (headless Chromium)
 SHELL := /bin/bash
 VENV ?= .venv
@@ -81,14 +81,19 @@ test-portable: system
 	ctest --test-dir build/portable --output-on-failure -j $(JOBS)
 
 # Each fuzz target runs from its committed corpus (tests/fuzz/corpus) and adds what it finds
-# new to build/fuzz/corpus; a crash, a sanitizer report or a wrong answer fails the run.
-FUZZ_SECONDS ?= 60
+# new to build/fuzz/corpus; a crash, a sanitizer report or a wrong answer fails the run. With
+# a fixed seed and a fixed number of runs the sequence of inputs is the same on every machine
+# (FUZZ_SECONDS only caps the time; FUZZ_SEED=0 and a larger FUZZ_RUNS explore further).
+FUZZ_SECONDS ?= 120
+FUZZ_RUNS ?= 300000
+FUZZ_SEED ?= 1
 test-fuzz: system system-fuzz
 	cmake -S . -B build/fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
 	  -DBVHLAB_BUILD_TESTS=OFF -DBVHLAB_BUILD_FUZZ=ON -DBVHLAB_SANITIZE=address,undefined,fuzzer-no-link
 	cmake --build build/fuzz -j $(JOBS)
-	@for t in trace area; do mkdir -p build/fuzz/corpus/$$t; echo "fuzz_$$t for $(FUZZ_SECONDS) s"; \
-	  build/fuzz/tests/fuzz/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
+	@for t in trace area; do rm -rf build/fuzz/corpus/$$t; mkdir -p build/fuzz/corpus/$$t; \
+	  echo "fuzz_$$t: $(FUZZ_RUNS) runs, seed $(FUZZ_SEED)"; \
+	  build/fuzz/tests/fuzz/fuzz_$$t -seed=$(FUZZ_SEED) -runs=$(FUZZ_RUNS) -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
 	    -artifact_prefix=build/fuzz/ build/fuzz/corpus/$$t tests/fuzz/corpus/$$t > build/fuzz/$$t.log 2>&1; \
 	  status=$$?; grep -E "^Done|new_units_added|ERROR|SUMMARY|runtime error" build/fuzz/$$t.log; \
 	  if [ $$status -ne 0 ]; then tail -40 build/fuzz/$$t.log; exit 1; fi; done
