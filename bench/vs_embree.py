@@ -117,7 +117,7 @@ def pah_table(paths: list[Path], repeats: int, console: Console) -> Table:
 
 def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
     """(label, mesh, case, area): framing areas for the bunny and Sponza, and some of the
-    paper's cases (paper-suite.md; Sponza at the paper's scale)."""
+    paper's cases (experiments/paper.toml; Sponza at the paper's scale)."""
     cases = []
     for name in ("bunny", "sponza"):
         mesh = bvhlab.load_mesh(bvhlab.scene_path(name))

@@ -315,7 +315,7 @@ private:
         return best;
     }
 
-    // DESIGN.md section 3: the orientation loop of SPFH and LSPH, with the fallback.
+    // The orientation loop of SPFH and LSPH, with the fallback.
     Choice choose(const Binning& binning, std::uint32_t n, const Box4& box, const V4& spread, double p_father,
                   int depth) const {
         Choice choice;
@@ -509,6 +509,14 @@ private:
 };
 
 }  // namespace
+
+std::function<double(const Aabb&)> build_probability(const BuildParams& params, const InfluenceArea* area,
+                                                     const Aabb& root) {
+    const SahProbability sah{1.0 / std::max(double(Box4(root).half_area()), 1e-300)};
+    if (params.heuristic == Heuristic::pah)
+        return [pah = AreaProbability{area, params.sah_weight, sah}](const Aabb& b) { return pah(Box4(b)); };
+    return [sah](const Aabb& b) { return sah(Box4(b)); };
+}
 
 void BuildParams::validate() const {
     auto fail = [](const std::string& field, const std::string& why) {

@@ -66,14 +66,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     start = Clock::now();
     width_ = params.width;
     if (width_ > 2 && !bvh_.empty()) {
-        // The probability that built the tree (build.cpp): SA / SA_root, or the area's P,
-        // regularised towards SAH by sah_weight.
-        const double root_area = std::max(double(bvh_.nodes[0].bounds().half_area()), 1e-300);
-        const double w = params.heuristic == Heuristic::pah ? params.sah_weight : 1.0;
-        const std::function<double(const Aabb&)> probability = [&](const Aabb& b) {
-            const double sah = double(b.half_area()) / root_area;
-            return w >= 1.0 ? sah : (1 - w) * area->probability(b) + w * sah;
-        };
+        const auto probability = build_probability(params, area, bvh_.nodes[0].bounds());
         if (width_ == 4) {
             wide4_ = collapse<4>(bvh_, probability, params.costs, params.collapse, threads);
             pack_leaves(wide4_);

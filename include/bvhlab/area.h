@@ -1,5 +1,5 @@
 // Influence areas: declared ray distributions over a convex volume, and the exact probability
-// that one of their rays meets a box (DESIGN.md section 1).
+// that one of their rays meets a box.
 #pragma once
 
 #include <array>

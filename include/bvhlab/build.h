@@ -1,4 +1,4 @@
-// Top-down binned construction over primitive boxes (DESIGN.md section 3). The builder knows
+// Top-down binned construction over primitive boxes. The builder knows
 // boxes, not triangles, so it serves any primitive; what varies is plugged in: the cost (SAH,
 // or PAH under an influence area), the choice of split orientation (every axis, LSPH or SPFH),
 // the fallback, and the stop criteria. Parameter names are the paper's.
@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <span>
 #include <stdexcept>
 #include <string>
@@ -93,6 +94,11 @@ public:
     virtual void on_node(const NodeInfo&) {}
     virtual void on_finish(const Bvh&) {}
 };
+
+// The P(box) a build with these parameters weighs splits by (SA / SA(root), or the area's P
+// blended towards SAH by sah_weight); the collapse into a wide tree uses it too.
+[[nodiscard]] std::function<double(const Aabb&)> build_probability(const BuildParams& params,
+                                                                   const InfluenceArea* area, const Aabb& root);
 
 // Builds the binary tree over `boxes` (`width` is TriangleBvh's business); primitives go left or right by the centre of their box. PAH
 // and SPFH need the influence area. The result is the same for every thread count;

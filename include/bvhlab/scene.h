@@ -1,4 +1,4 @@
-// The specialised scene (DESIGN.md section 2): one local BVH per influence area over exactly
+// The specialised scene: one local BVH per influence area over exactly
 // the triangles its volume meets, one global BVH over all, a top-level index over the volumes,
 // and the exact rule that makes specialisation never change an answer.
 #pragma once

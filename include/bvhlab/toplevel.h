@@ -1,5 +1,5 @@
-// Top-level indices over influence volumes: which areas' volumes contain a point
-// (DESIGN.md section 2). Every kind answers exactly; they differ in what a lookup costs.
+// Top-level indices over influence volumes: which areas' volumes contain a point.
+// Every kind answers exactly; they differ in what a lookup costs.
 #pragma once
 
 #include <cstddef>

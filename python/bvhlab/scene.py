@@ -45,7 +45,7 @@ class SceneHits:
 
 
 def break_even_row(hits: SceneHits, area: int) -> dict:
-    """DESIGN.md section 2 for the rays of `hits` affine to `area` (traced with stats and
+    """The break-even reading for the rays of `hits` affine to `area` (traced with stats and
     compare_global): rays, h, h_star, lookup_cost, local_cost, fallback_cost (of the rays that
     fell back), global_cost, specialised_cost and verdict."""
     sel = hits.area == area
@@ -189,7 +189,7 @@ class Scene:
         return [np.asarray(f, dtype=np.int64) for f in found], np.asarray(cost, dtype=np.int64).reshape(-1, 2)
 
     def break_even(self, rays: np.ndarray, threads: int | None = None):
-        """Per area, from measured costs of the rays affine to it (DESIGN.md section 2): h
+        """Per area, from measured costs of the rays affine to it: h
         (share resolved locally), the lookup, local, fallback (of the rays that fell back) and
         global-only mean costs, the specialised cost L + C_loc + (1 - h) C_fb, the threshold
         h* = 1 - (C_glob - L - C_loc) / C_fb and the verdict ('specialise' when the specialised

@@ -9,7 +9,7 @@ PAIRS = [("pah", "facing"), ("pah", "longest"), ("sah", "facing"), ("sah", "long
 
 
 def paper_areas():
-    """Some of the paper's cases (paper-suite.md), as (scene, area)."""
+    """Some of the paper's cases (experiments/paper.toml), as (scene, area)."""
     return [
         ("upstream/MonkeyModel", bvhlab.PlaneArea((0, 0, 2), (0, 0, -1), size=(1.8, 1.8), depth=10)),
         ("upstream/MonkeyModel", bvhlab.PointArea((2, -1.2, 4), (-0.45, 0.3, -1), fov=(30, 30), near=2, far=10)),
