@@ -240,6 +240,11 @@ Polygon InfluenceArea::clipped_projection(const Aabb& box, double z_lo, double z
     return out;
 }
 
+Point2 PlaneArea::window_point(const Ray& ray) const {
+    const DVec3 l = frame_.local(d3(ray.org));
+    return {l.x, l.y};
+}
+
 PlaneArea::PlaneArea(Vec3 center, Vec3 direction, float width, float height, float depth, Vec3 up)
     : direction_(), depth_(depth) {
     check_positive(width, "width");
@@ -342,6 +347,13 @@ Vec3 PointArea::direction_at(const Vec3& p) const {
     const double n = norm(d);
     const DVec3 u = n > 0 ? d * (1 / n) : frame_.forward;
     return {float(u.x), float(u.y), float(u.z)};
+}
+
+Point2 PointArea::window_point(const Ray& ray) const {
+    const DVec3 d = d3(ray.dir);
+    const double z = dot(d, frame_.forward);
+    if (!(z > 0)) return {0, 0};  // not toward the window
+    return {dot(d, frame_.right) / z, dot(d, frame_.up) / z};
 }
 
 Polygon PointArea::projected_polygon(const Aabb& box, bool culled) const {

@@ -1,6 +1,8 @@
 #include "bvhlab/mesh.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -39,9 +41,28 @@ void Mesh::validate() const {
                      " vertices");
 }
 
+namespace {
+
+// A ray validate_rays accepts, by a test without branches on each field (most batches are
+// all good; the messages come from the full test of the first ray this one fails).
+bool plainly_valid(const Ray& r) {
+    const float largest = std::max({std::fabs(r.dir.x), std::fabs(r.dir.y), std::fabs(r.dir.z)});
+    const float smallest = largest * std::numeric_limits<float>::min();
+    bool ok = largest > 0 && largest <= kMaxDirection && std::isfinite(r.tmin) && r.tmin <= r.tmax;
+    for (int k = 0; k < 3; ++k) {
+        const float d = std::fabs(r.dir[k]);
+        ok &= std::fabs(r.org[k]) <= std::numeric_limits<float>::max();
+        ok &= d == 0.0f || (d >= std::numeric_limits<float>::min() && d >= smallest);
+    }
+    return ok;
+}
+
+}  // namespace
+
 void validate_rays(std::span<const Ray> rays) {
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const Ray& r = rays[i];
+        if (plainly_valid(r)) continue;
         const std::string ray = "ray " + std::to_string(i) + ": ";
         for (int k = 0; k < 3; ++k) {
             if (!std::isfinite(r.org[k])) fail(ray + "origin o" + kAxis[k] + " is " + str(r.org[k]));
@@ -53,6 +74,20 @@ void validate_rays(std::span<const Ray> rays) {
                      ", a subnormal float: give 0 or at least 1.2e-38 in magnitude");
         }
         if (r.dir.x == 0.0f && r.dir.y == 0.0f && r.dir.z == 0.0f) fail(ray + "direction is zero");
+        // The triangle test shears by the direction over its largest component (TriangleRay,
+        // intersect.h), and the box test divides by each component: both are exact to a relative
+        // rounding only while those quotients are normal floats. A component far smaller than
+        // the largest would shear as zero, and the triangle test would see another ray than the
+        // box test does.
+        const float largest = std::max({std::fabs(r.dir.x), std::fabs(r.dir.y), std::fabs(r.dir.z)});
+        if (largest > kMaxDirection)
+            fail(ray + "direction has a component of magnitude " + str(largest) + ", beyond " + str(kMaxDirection) +
+                 " (normalise the direction)");
+        for (int k = 0; k < 3; ++k)
+            if (r.dir[k] != 0.0f && std::fabs(r.dir[k]) < largest * std::numeric_limits<float>::min())
+                fail(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]) + ", too small against the largest component (" +
+                     str(largest) + ") for float: give 0 or at least " +
+                     str(largest * std::numeric_limits<float>::min()));
         if (!std::isfinite(r.tmin)) fail(ray + "tmin is " + str(r.tmin));
         if (std::isnan(r.tmax)) fail(ray + "tmax is nan");
         if (r.tmin > r.tmax) fail(ray + "tmin (" + str(r.tmin) + ") > tmax (" + str(r.tmax) + ")");

@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <numbers>
+#include <numeric>
 #include <stdexcept>
 #include <string>
 
@@ -104,74 +105,185 @@ Hit Scene::trace(const Ray& ray, SceneRayStats* stats) const {
 }
 
 template <Mode mode, class Counter>
-Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
-    s = {};
-    s.area = affine_area(ray, s.lookup);
-    // One piece [t0, t1] of the segment in one BVH (none: no local BVH), counted into `into`.
-    auto piece = [&](const TriangleBvh* bvh, float t0, float t1, TraversalStats& into) {
-        if (!bvh) return Hit{};
-        Ray r = ray;
-        r.tmin = t0;
-        r.tmax = t1;
-        Counter t;
-        const Hit h = bvh->intersect<mode>(r, t);
-        add(into, t);
-        return h;
-    };
-    auto global = [&](float t0, float t1) { return piece(global_.get(), t0, t1, s.fallback); };
-    if (s.area < 0) return global(ray.tmin, ray.tmax);
-    const TriangleBvh* local = locals_[std::size_t(s.area)].get();
-    auto local_hit = [&](float t0, float t1) { return piece(local, t0, t1, s.local); };
-    if (params_.compat_paper) {
-        const Hit h = local_hit(ray.tmin, ray.tmax);
-        if (h.found()) {
-            s.resolved_locally = true;
-            return h;
-        }
-        return global(ray.tmin, ray.tmax);
-    }
+Hit Scene::piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, TraversalStats& into) const {
+    if (!bvh) return {};
+    Ray r = ray;
+    r.tmin = t0;
+    r.tmax = t1;
+    Counter t;
+    const Hit h = bvh->intersect<mode>(r, t);
+    add(into, t);
+    return h;
+}
 
+Scene::Plan Scene::plan(const Ray& ray, std::size_t area) const {
     // While the ray is in the volume, and a little beyond (half the reach the local BVH was
     // given: far more than any rounding of t_in and t_out), the local BVH holds every
     // triangle the ray can meet.
     double t_in, t_out;
-    clip(*areas_[std::size_t(s.area)], ray, ray.tmin < 0, t_in, t_out);
+    clip(*areas_[area], ray, ray.tmin < 0, t_in, t_out);
     const double margin = 50 * tolerance_ / length(ray.dir);
+    Plan p;
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume.
-    const bool before = ray.tmin < 0 && ray.tmin < t_in - margin;
-    const double in = before ? t_in - margin : double(ray.tmin);
+    p.before = ray.tmin < 0 && ray.tmin < t_in - margin;
+    p.in = p.before ? t_in - margin : double(ray.tmin);
     const double out = std::min<double>(ray.tmax, t_out + margin);
-    Hit hit;
-    if (before) {  // the global BVH first, on the part before the volume
-        hit = global(ray.tmin, float(std::min<double>(in, ray.tmax)));
-        if (hit.found()) return hit;
-    }
-    const float a = float(std::max<double>(ray.tmin, in)), b = float(std::min<double>(ray.tmax, out));
-    if (a <= b) {
-        hit = local_hit(a, b);
-        if (hit.found()) {
-            s.resolved_locally = !before;
-            return hit;
-        }
-    }
-    const float rest = std::max(a, b);
+    p.a = float(std::max<double>(ray.tmin, p.in));
+    p.b = float(std::min<double>(ray.tmax, out));
+    return p;
+}
+
+template <Mode mode, class Counter>
+Hit Scene::after_local(const Ray& ray, const Plan& p, SceneRayStats& s) const {
+    const float rest = std::max(p.a, p.b);
     if (rest < ray.tmax) {
         // Nothing is left to trace when the rest of the segment misses the scene's bounds.
         s.local.box(1);
         const BoxRay box_ray(ray);
-        if (!global_->bvh().empty() && box_ray.enter(global_->bvh().nodes[0].box(), rest, ray.tmax) != kInf) {
-            hit = global(rest, ray.tmax);
+        if (!global_->bvh().empty() && box_ray.enter(global_->bvh().nodes[0].box(), rest, ray.tmax) != kInf)
+            return piece<mode, Counter>(global_.get(), ray, rest, ray.tmax, s.fallback);
+    }
+    s.resolved_locally = !p.before;
+    return {};
+}
+
+template <Mode mode, class Counter>
+Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
+    s = {};
+    s.area = affine_area(ray, s.lookup);
+    if (s.area < 0) return piece<mode, Counter>(global_.get(), ray, ray.tmin, ray.tmax, s.fallback);
+    const TriangleBvh* local = locals_[std::size_t(s.area)].get();
+    if (params_.compat_paper) {
+        const Hit h = piece<mode, Counter>(local, ray, ray.tmin, ray.tmax, s.local);
+        if (h.found()) {
+            s.resolved_locally = true;
+            return h;
+        }
+        return piece<mode, Counter>(global_.get(), ray, ray.tmin, ray.tmax, s.fallback);
+    }
+    const Plan p = plan(ray, std::size_t(s.area));
+    if (p.before) {  // the global BVH first, on the part before the volume
+        const Hit hit = piece<mode, Counter>(global_.get(), ray, ray.tmin, float(std::min<double>(p.in, ray.tmax)),
+                                             s.fallback);
+        if (hit.found()) return hit;
+    }
+    if (p.a <= p.b) {
+        const Hit hit = piece<mode, Counter>(local, ray, p.a, p.b, s.local);
+        if (hit.found()) {
+            s.resolved_locally = !p.before;
             return hit;
         }
     }
-    s.resolved_locally = !before;
-    return hit;
+    return after_local<mode, Counter>(ray, p, s);
 }
 
 template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
+
+std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std::vector<std::int32_t>& area) const {
+    const std::size_t n = rays.size();
+    area.resize(n);
+    // The affine area of each ray and a Morton key of where it crosses the area's window: a
+    // 2^bits by 2^bits grid over the window, fine enough for a few rays a cell.
+    std::vector<std::uint16_t> key(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) {
+            LookupStats lookup;
+            const std::int32_t a = affine_area(rays[i], lookup);
+            area[i] = a;
+            if (a < 0) continue;
+            const InfluenceArea& A = *areas_[std::size_t(a)];
+            const Point2 w = A.window_point(rays[i]);
+            const auto cell = [](double x, double half) {
+                const double f = (x / half + 1) * 128;
+                return f >= 0 && f < 256 ? std::uint32_t(f) : f >= 256 ? 255u : 0u;  // NaN: 0
+            };
+            std::uint32_t x = cell(w.x, A.half_width()), y = cell(w.y, A.half_height()), m = 0;
+            for (int b = 0; b < 8; ++b) m |= (x >> b & 1) << (2 * b) | (y >> b & 1) << (2 * b + 1);
+            key[i] = std::uint16_t(m);
+        }
+    });
+    // Grouped by area (rays of no area last, in the caller's order), each group in key order:
+    // a stable counting sort by key, low byte then high byte, then one by area.
+    std::vector<std::uint32_t> order(n), tmp(n);
+    std::iota(tmp.begin(), tmp.end(), 0u);
+    for (int shift = 0; shift <= 8; shift += 8) {
+        std::array<std::uint32_t, 257> start{};
+        for (std::size_t i = 0; i < n; ++i) ++start[(key[tmp[i]] >> shift & 255) + 1];
+        for (int b = 0; b < 256; ++b) start[b + 1] += start[b];
+        for (std::size_t i = 0; i < n; ++i) order[start[key[tmp[i]] >> shift & 255]++] = tmp[i];
+        std::swap(order, tmp);
+    }
+    std::vector<std::uint32_t> start(areas_.size() + 2, 0);
+    const auto group = [&](std::uint32_t i) { return area[i] < 0 ? areas_.size() : std::size_t(area[i]); };
+    for (std::size_t i = 0; i < n; ++i) ++start[group(std::uint32_t(i)) + 1];
+    for (std::size_t g = 0; g + 1 < start.size(); ++g) start[g + 1] += start[g];
+    for (std::size_t i = 0; i < n; ++i) {
+        // Rays of no area keep the caller's order (their key is 0 and the sort is stable).
+        const std::uint32_t r = tmp[i];
+        order[start[group(r)]++] = r;
+    }
+    return order;
+}
+
+template <Mode mode>
+void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const {
+    std::vector<std::int32_t> area;
+    const std::vector<std::uint32_t> order = coherent_order(rays, area);
+    const std::size_t n = rays.size();
+    // Packets: up to kPacketSize consecutive rays of the order with the same area.
+    std::vector<std::uint32_t> packets;
+    for (std::size_t i = 0; i < n;) {
+        packets.push_back(std::uint32_t(i));
+        const std::int32_t a = area[order[i]];
+        const std::size_t end = std::min(n, i + kPacketSize);
+        for (++i; i < end && area[order[i]] == a; ++i) {}
+    }
+    packets.push_back(std::uint32_t(n));
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, packets.size() - 1, 16), [&](const auto& r) {
+        for (std::size_t k = r.begin(); k < r.end(); ++k) {
+            const std::uint32_t first = packets[k], count = packets[k + 1] - first;
+            // The order scatters the caller's rays: ask for the next packet's rays and answers
+            // while this one is traced.
+            if (k + 2 < packets.size())
+                for (std::uint32_t j = packets[k + 1]; j < packets[k + 2]; ++j) {
+                    __builtin_prefetch(&rays[order[j]]);
+                    __builtin_prefetch(&hits[order[j]], 1);
+                }
+            const std::int32_t a = area[order[first]];
+            const TriangleBvh* local = a < 0 ? nullptr : locals_[std::size_t(a)].get();
+            SceneRayStats unused;
+            if (!local || params_.compat_paper) {
+                for (std::uint32_t j = first; j < first + count; ++j)
+                    hits[order[j]] = trace<mode, NoStats>(rays[order[j]], unused);
+                continue;
+            }
+            // Each ray's local part in one packet through the local BVH; a ray that reaches back
+            // before the volume is traced alone.
+            Ray lanes[kPacketSize];
+            Plan plans[kPacketSize];
+            unsigned in_packet = 0;
+            for (std::uint32_t l = 0; l < count; ++l) {
+                const Ray& ray = rays[order[first + l]];
+                plans[l] = plan(ray, std::size_t(a));
+                lanes[l] = ray;
+                lanes[l].tmin = plans[l].a;
+                lanes[l].tmax = plans[l].b;
+                if (plans[l].before) hits[order[first + l]] = trace<mode, NoStats>(ray, unused);
+                else if (plans[l].a <= plans[l].b) in_packet |= 1u << l;
+            }
+            Hit local_hits[kPacketSize];
+            local->intersect_packet<mode>(lanes, in_packet, local_hits);
+            for (std::uint32_t l = 0; l < count; ++l) {
+                if (plans[l].before) continue;
+                const std::uint32_t i = order[first + l];
+                hits[i] = local_hits[l].found() ? local_hits[l] : after_local<mode, NoStats>(rays[i], plans[l], unused);
+            }
+        }
+    });
+}
 
 void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats,
                   std::span<TraversalStats> global_stats, int threads) const {
@@ -179,6 +291,13 @@ void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std
         (!global_stats.empty() && global_stats.size() != rays.size()))
         throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
     validate_rays(rays);
+    if (stats.empty() && global_stats.empty() && mode != Mode::all) {
+        detail::run_with_threads(threads, [&] {
+            if (mode == Mode::closest) trace_coherent<Mode::closest>(rays, hits);
+            else trace_coherent<Mode::any>(rays, hits);
+        });
+        return;
+    }
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {

@@ -131,6 +131,58 @@ double TriangleBvh::sah_cost(const CostConstants& costs) const {
     return predicted_cost(costs, [&](const Aabb& b) { return double(b.half_area()) / root_area; });
 }
 
+template <Mode mode, int N>
+void TriangleBvh::intersect_packet(const WideBvh<N>& tree, const Ray* rays, unsigned lanes, Hit* hits) const {
+    while (lanes != 0) {
+        // The lanes of the first remaining ray's signature form one packet.
+        const unsigned signature = packet_signature(rays[std::countr_zero(lanes)]);
+        unsigned same = 0;
+        for (unsigned l = lanes; l != 0; l &= l - 1)
+            if (packet_signature(rays[std::countr_zero(l)]) == signature) same |= 1u << std::countr_zero(l);
+        lanes &= ~same;
+        if (std::popcount(same) == 1) {  // alone: the single-ray traversal
+            const int lane = std::countr_zero(same);
+            NoStats none;
+            hits[lane] = intersect<mode>(tree, rays[lane], none, nullptr);
+            continue;
+        }
+        RayPacket packet(rays, same);
+        Record<mode> records[kPacketSize];
+        std::optional<LeafRay> shear[kPacketSize];
+        traverse_packet<mode>(tree, packet, [&](std::uint32_t first, std::uint32_t count, unsigned met) {
+            unsigned done = 0;
+            for (; met != 0; met &= met - 1) {
+                const int lane = std::countr_zero(met);
+                if (!shear[lane]) shear[lane].emplace(rays[lane]);
+                NoStats none;
+                float tmax = packet.tmax[lane];
+                const bool stop = wide_leaf<mode>(*shear[lane], rays[lane].tmin, first, count, tmax, none, records[lane]);
+                packet.tmax[lane] = tmax;
+                if (stop) done |= 1u << lane;
+            }
+            return done;
+        });
+        for (unsigned l = same; l != 0; l &= l - 1) hits[std::countr_zero(l)] = records[std::countr_zero(l)].hit;
+    }
+}
+
+template <Mode mode>
+void TriangleBvh::intersect_packet(const Ray* rays, unsigned lanes, Hit* hits) const {
+    switch (width_) {
+        case 4: intersect_packet<mode>(wide4_, rays, lanes, hits); break;
+        case 8: intersect_packet<mode>(wide8_, rays, lanes, hits); break;
+        default:
+            for (; lanes != 0; lanes &= lanes - 1) {
+                const int lane = std::countr_zero(lanes);
+                NoStats none;
+                hits[lane] = intersect<mode>(rays[lane], none);
+            }
+    }
+}
+
+template void TriangleBvh::intersect_packet<Mode::closest>(const Ray*, unsigned, Hit*) const;
+template void TriangleBvh::intersect_packet<Mode::any>(const Ray*, unsigned, Hit*) const;
+
 namespace {
 
 template <Mode mode>

@@ -55,6 +55,9 @@ public:
     // The area of a window-coordinate polygon in the measure of the area's rays (1 for the
     // whole window).
     [[nodiscard]] virtual double measure(const Polygon& window_polygon) const = 0;
+    // Where a ray of the area crosses the window, in window coordinates: a plane area's ray by
+    // its origin, a point area's by its direction (for ordering rays; any ray gives a point).
+    [[nodiscard]] virtual Point2 window_point(const Ray& ray) const = 0;
 
     [[nodiscard]] const Frame& frame() const { return frame_; }
     [[nodiscard]] const std::array<DVec3, 8>& corners() const { return corners_; }
@@ -112,6 +115,7 @@ public:
     [[nodiscard]] Vec3 direction_at(const Vec3&) const override { return direction_; }
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
+    [[nodiscard]] Point2 window_point(const Ray& ray) const override;
     [[nodiscard]] double depth() const { return depth_; }
 
 private:
@@ -131,6 +135,7 @@ public:
     [[nodiscard]] Vec3 direction_at(const Vec3& p) const override;
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
+    [[nodiscard]] Point2 window_point(const Ray& ray) const override;
     [[nodiscard]] PointDistribution distribution() const { return distribution_; }
     [[nodiscard]] double near() const { return near_; }
     [[nodiscard]] double far() const { return far_; }

@@ -30,9 +30,13 @@ struct Mesh {
     }
 };
 
+// A direction's largest component may be at most this (2^126): its reciprocal is a normal float.
+inline constexpr float kMaxDirection = 0x1p126f;
+
 // Throws std::invalid_argument naming the first bad ray (index, field, value): a non-finite
-// origin or direction, a subnormal direction component, a zero direction, a NaN or infinite
-// tmin, a NaN tmax, tmin > tmax.
+// origin or direction, a subnormal direction component, a zero direction, a direction component
+// beyond kMaxDirection or below 2^-126 times the largest, a NaN or infinite tmin, a NaN tmax,
+// tmin > tmax.
 void validate_rays(std::span<const Ray> rays);
 
 }  // namespace bvhlab

@@ -69,8 +69,29 @@ public:
     [[nodiscard]] std::size_t area_count() const { return areas_.size(); }
 
 private:
+    // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
+    // when `before`, first the part up to `in` in the global BVH.
+    struct Plan {
+        double in;
+        float a, b;
+        bool before;
+    };
+    [[nodiscard]] Plan plan(const Ray& ray, std::size_t area) const;
     template <Mode mode, class Counter>
     [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats& stats) const;
+    // [t0, t1] of the ray in `bvh` (none: a miss), counted into `into`.
+    template <Mode mode, class Counter>
+    [[nodiscard]] Hit piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, TraversalStats& into) const;
+    // The rest of an affine ray after its local part found nothing.
+    template <Mode mode, class Counter>
+    [[nodiscard]] Hit after_local(const Ray& ray, const Plan& plan, SceneRayStats& stats) const;
+    // The batch's rays grouped by affine area, each group along a Morton curve of where its
+    // rays cross the area's window; `area` gets each ray's affine area.
+    [[nodiscard]] std::vector<std::uint32_t> coherent_order(std::span<const Ray> rays,
+                                                           std::vector<std::int32_t>& area) const;
+    // A batch in coherent order, in packets (closest and any modes, no counters).
+    template <Mode mode>
+    void trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const;
 
     std::vector<const InfluenceArea*> areas_;
     std::vector<std::unique_ptr<TriangleBvh>> locals_;

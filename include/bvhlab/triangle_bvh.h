@@ -10,6 +10,7 @@
 #include "bvhlab/build.h"
 #include "bvhlab/bvh.h"
 #include "bvhlab/mesh.h"
+#include "bvhlab/packet_traverse.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/traverse.h"
 #include "bvhlab/triangle_packet.h"
@@ -75,13 +76,20 @@ public:
     void intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<TraversalStats> stats = {},
                    std::span<std::uint32_t> hit_counts = {}, int threads = 0) const;
 
+    // Up to kPacketSize rays (`lanes`: which of rays[0..7] are given; validated by the
+    // caller) traced together where the tree is wide, each ray's answer the one intersect<mode>
+    // gives it: rays of one packet_signature share a packet. Closest and any modes.
+    template <Mode mode>
+    void intersect_packet(const Ray* rays, unsigned lanes, Hit* hits) const;
+
 private:
-    template <Mode mode, class Tree, class Stats>
-    [[nodiscard]] Hit intersect(const Tree& tree, const Ray& ray, Stats& stats, std::uint32_t* hit_count) const {
+    // What a query keeps of its hits: the nearest (ties to the smaller index), or the first.
+    template <Mode mode>
+    struct Record {
         Hit hit;
         std::uint32_t hits = 0;
         // A hit of face `prim`; true when the traversal may stop.
-        const auto record = [&](float t, float u, float v, std::int32_t prim, float& tmax) {
+        bool operator()(float t, float u, float v, std::int32_t prim, float& tmax) {
             if constexpr (mode == Mode::any) {
                 hit = {t, prim, u, v};
                 return true;
@@ -92,52 +100,68 @@ private:
                 if constexpr (mode == Mode::closest) tmax = t;
             }
             return false;
-        };
-        // Set up for triangles at the first leaf: most rays of a wide camera never reach one.
-        struct LeafRay {
-            TriangleRay scalar;
-            PacketRay packet;
-            explicit LeafRay(const Ray& r) : scalar(r), packet(scalar) {}
-        };
+        }
+    };
+    // A ray set up for triangles, made at its first leaf: most rays of a wide camera never reach one.
+    struct LeafRay {
+        TriangleRay scalar;
+        PacketRay packet;
+        explicit LeafRay(const Ray& r) : scalar(r), packet(scalar) {}
+    };
+
+    // A wide tree's leaf (packets [first, ...), count triangles) against one ray.
+    template <Mode mode, class Stats>
+    bool wide_leaf(const LeafRay& ray, float tmin, std::uint32_t first, std::uint32_t count, float& tmax,
+                   Stats& stats, Record<mode>& record) const {
+        stats.triangles(count);
+        const std::uint32_t end = first + (count + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
+        for (std::uint32_t k = first; k < end; ++k) {
+            const TrianglePacket& p = packets_[k];
+            const PacketRay::Result r = ray.packet.intersect(p, tmin, tmax);
+            for (unsigned lanes = r.hits; lanes != 0; lanes &= lanes - 1) {
+                const int lane = std::countr_zero(lanes);
+                // A hit of an earlier lane may have shortened the segment.
+                if (mode == Mode::closest && r.t[lane] > tmax) continue;
+                if (record(r.t[lane], r.u[lane], r.v[lane], p.prim[lane], tmax)) return true;
+            }
+            for (unsigned lanes = r.scalar; lanes != 0; lanes &= lanes - 1) {
+                const int lane = std::countr_zero(lanes);
+                float t, u, v;
+                if (!ray.scalar.intersect(p.triangle(lane), tmin, tmax, t, u, v)) continue;
+                if (record(t, u, v, p.prim[lane], tmax)) return true;
+            }
+        }
+        return false;
+    }
+
+    template <Mode mode, class Tree, class Stats>
+    [[nodiscard]] Hit intersect(const Tree& tree, const Ray& ray, Stats& stats, std::uint32_t* hit_count) const {
+        Record<mode> record;
         std::optional<LeafRay> shear;
         traverse<mode>(tree, ray, stats, [&](std::uint32_t first, std::uint32_t count, float& tmax) {
             if (!shear) shear.emplace(ray);
-            const TriangleRay& tri_ray = shear->scalar;
-            float t, u, v;
             if constexpr (std::is_same_v<Tree, Bvh>) {
                 for (std::uint32_t i = first, end = first + count; i < end; ++i) {
                     stats.triangle();
-                    if (!tri_ray.intersect(tris_[i], ray.tmin, tmax, t, u, v)) continue;
+                    float t, u, v;
+                    if (!shear->scalar.intersect(tris_[i], ray.tmin, tmax, t, u, v)) continue;
                     if (record(t, u, v, std::int32_t(bvh_.prim_ids[i]), tmax)) return true;
                 }
-            } else {  // a wide tree's leaf: packets of four
-                stats.triangles(count);
-                const std::uint32_t end = first + (count + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
-                for (std::uint32_t k = first; k < end; ++k) {
-                    const TrianglePacket& p = packets_[k];
-                    const PacketRay::Result r = shear->packet.intersect(p, ray.tmin, tmax);
-                    for (unsigned lanes = r.hits; lanes != 0; lanes &= lanes - 1) {
-                        const int lane = std::countr_zero(lanes);
-                        // A hit of an earlier lane may have shortened the segment.
-                        if (mode == Mode::closest && r.t[lane] > tmax) continue;
-                        if (record(r.t[lane], r.u[lane], r.v[lane], p.prim[lane], tmax)) return true;
-                    }
-                    for (unsigned lanes = r.scalar; lanes != 0; lanes &= lanes - 1) {
-                        const int lane = std::countr_zero(lanes);
-                        if (!tri_ray.intersect(p.triangle(lane), ray.tmin, tmax, t, u, v)) continue;
-                        if (record(t, u, v, p.prim[lane], tmax)) return true;
-                    }
-                }
+                return false;
+            } else {
+                return wide_leaf<mode>(*shear, ray.tmin, first, count, tmax, stats, record);
             }
-            return false;
         }, [&](std::uint32_t first, std::uint32_t) {
             // A wide leaf's first packet (asking for all of them measured slower: many leaves
             // met are culled before they are visited).
             if constexpr (!std::is_same_v<Tree, Bvh>) __builtin_prefetch(packets_.data() + first);
         });
-        if (hit_count) *hit_count = mode == Mode::all ? hits : std::uint32_t(hit.found());
-        return hit;
+        if (hit_count) *hit_count = mode == Mode::all ? record.hits : std::uint32_t(record.hit.found());
+        return record.hit;
     }
+
+    template <Mode mode, int N>
+    void intersect_packet(const WideBvh<N>& tree, const Ray* rays, unsigned lanes, Hit* hits) const;
 
     template <int N>
     void pack_leaves(WideBvh<N>& wide);

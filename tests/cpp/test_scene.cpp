@@ -41,6 +41,20 @@ TEST(Scene, AnswersExactlyAsTheGlobalBvhForEveryIndexKind) {
             local += stats[i].resolved_locally;
         }
         EXPECT_GT(local, 1000);
+        // Without counters the batch runs in coherent order, in packets: the same answers, in
+        // the caller's order, for any thread count.
+        for (const int threads : {1, 2}) {
+            std::vector<Hit> fast(rays.size()), any(rays.size());
+            scene.trace(rays, Mode::closest, fast, {}, {}, threads);
+            scene.trace(rays, Mode::any, any, {}, {}, threads);
+            for (std::size_t i = 0; i < rays.size(); ++i) {
+                ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
+                ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+                ASSERT_EQ(fast[i].u, reference[i].u) << "ray " << i;
+                ASSERT_EQ(fast[i].v, reference[i].v) << "ray " << i;
+                ASSERT_EQ(any[i].found(), reference[i].found()) << "ray " << i;
+            }
+        }
     }
 }
 

@@ -166,6 +166,15 @@ TEST(Traverse, TinyDirectionsAgreeAcrossWidths) {
     const std::vector<Ray> subnormal{{{0, 0, 0}, 0, {1, 7.4e-40f, 0}, kInf}};
     std::vector<Hit> hits(1);
     EXPECT_THROW(bvh.intersect(subnormal, Mode::closest, hits), std::invalid_argument);
+    // A component whose quotient by the largest underflows shears as zero in the triangle test
+    // but not in the box test (found by the fuzzer: a hit brute force sees and the tree misses).
+    const std::vector<Ray> far_apart{{{0, 0, 0}, 0, {7.1e-22f, 2.1e33f, 0}, kInf}};
+    EXPECT_THROW(bvh.intersect(far_apart, Mode::closest, hits), std::invalid_argument);
+    const std::vector<Ray> huge{{{0, 0, 0}, 0, {1e38f, 1, 0}, kInf}};
+    EXPECT_THROW(bvh.intersect(huge, Mode::closest, hits), std::invalid_argument);
+    const std::vector<Ray> fine{{{0, 0, 0}, 0, {1, 2e-38f, 0}, kInf}, {{0, 0, 0}, 0, {0x1p126f, 1, 0}, kInf}};
+    std::vector<Hit> two(2);
+    EXPECT_NO_THROW(bvh.intersect(fine, Mode::closest, two));
 }
 
 // Every triangle twice: each hit is a tie, which must go to the smaller index whatever the tree

@@ -1,0 +1,224 @@
+// Packet traversal of wide trees: up to eight rays that share a direction octant and the sign
+// of tmin walk one tree together. Interior nodes are tested once for the whole packet, with an
+// interval bound on the rays' slab distances (every child any ray's own test would meet is
+// met); a leaf is tested ray by ray with exactly BoxRay's arithmetic, and its triangles only
+// for the rays whose own test meets it. So each ray tests a superset of the leaves its
+// single-ray traversal visits, and gets the same answer (docs/packets.md).
+#pragma once
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+
+#include "bvhlab/geometry.h"
+#include "bvhlab/intersect.h"
+#include "bvhlab/lanes.h"
+#include "bvhlab/traverse.h"
+#include "bvhlab/wide_bvh.h"
+
+namespace bvhlab {
+
+inline constexpr int kPacketSize = 8;
+
+// Rays that may share a packet have the same signature: the sign bits of their direction
+// components and whether the segment starts behind the origin.
+[[nodiscard]] inline unsigned packet_signature(const Ray& ray) {
+    return unsigned(std::signbit(ray.dir.x)) | unsigned(std::signbit(ray.dir.y)) << 1 |
+           unsigned(std::signbit(ray.dir.z)) << 2 | unsigned(ray.tmin < 0) << 3;
+}
+
+// Up to kPacketSize rays of one signature, lane by lane as BoxRay holds them, with the bounds
+// of each quantity over the lanes for the packet's interval test.
+struct RayPacket {
+    using F = Lanes<kPacketSize>::F;
+    F org[3], inv_dir[3], inv_dir_far[3], tmin, tmax;
+    unsigned lanes = 0;  // the lanes that hold rays
+    bool behind = false;
+    int near_row[3];  // row of WideNode::bounds holding the near plane of axis k (shared octant)
+    float org_lo[3], org_hi[3], inv_lo[3], inv_hi[3], far_lo[3], far_hi[3];
+
+    // `rays[i]` for the lanes set in `lanes`, which must share one packet_signature.
+    RayPacket(const Ray* rays, unsigned lanes_in) : lanes(lanes_in) {
+        const int lead = std::countr_zero(lanes);
+        const BoxRay first(rays[lead]);
+        behind = first.behind;
+        for (int k = 0; k < 3; ++k) {
+            near_row[k] = 2 * k + int(std::signbit(first.inv_dir[k]));
+            org_lo[k] = org_hi[k] = first.org[k];
+            inv_lo[k] = inv_hi[k] = first.inv_dir[k];
+            far_lo[k] = far_hi[k] = first.inv_dir_far[k];
+        }
+        for (int lane = 0; lane < kPacketSize; ++lane) {
+            // Lanes without a ray repeat the first one (so the bounds stay tight) and stay inactive.
+            const Ray& r = rays[(lanes >> lane & 1) ? lane : lead];
+            const BoxRay b(r);
+            for (int k = 0; k < 3; ++k) {
+                org[k][lane] = b.org[k];
+                inv_dir[k][lane] = b.inv_dir[k];
+                inv_dir_far[k][lane] = b.inv_dir_far[k];
+                org_lo[k] = std::min(org_lo[k], b.org[k]);
+                org_hi[k] = std::max(org_hi[k], b.org[k]);
+                inv_lo[k] = std::min(inv_lo[k], b.inv_dir[k]);
+                inv_hi[k] = std::max(inv_hi[k], b.inv_dir[k]);
+                far_lo[k] = std::min(far_lo[k], b.inv_dir_far[k]);
+                far_hi[k] = std::max(far_hi[k], b.inv_dir_far[k]);
+            }
+            tmin[lane] = r.tmin;
+            tmax[lane] = r.tmax;
+        }
+    }
+
+    // The lanes whose segment [tmin, tmax] meets the box (lo, hi per axis): lane by lane the
+    // arithmetic of BoxRay::enter, so each bit is that test's answer.
+    [[nodiscard]] unsigned meet(const float lo[3], const float hi[3]) const {
+        F t0 = tmin, t1 = far(tmax);
+        for (int k = 0; k < 3; ++k) {
+            const bool negative = near_row[k] & 1;
+            const F near_plane = splat<kPacketSize>(negative ? hi[k] : lo[k]);
+            const F far_plane = splat<kPacketSize>(negative ? lo[k] : hi[k]);
+            const F tn = (near_plane - org[k]) * inv_dir[k];
+            const F tf = behind ? far((far_plane - org[k]) * inv_dir[k]) : (far_plane - org[k]) * inv_dir_far[k];
+            t0 = tn > t0 ? tn : t0;
+            t1 = tf < t1 ? tf : t1;
+        }
+        return lanes & mask_bits<kPacketSize>(t0 <= t1);
+    }
+
+    // BoxRay::far_distance, lane by lane.
+    [[nodiscard]] static F far(F t) {
+        return t > splat<kPacketSize>(0.0f) ? t * splat<kPacketSize>(BoxRay::kWiden)
+                                            : t * splat<kPacketSize>(BoxRay::kShrink);
+    }
+};
+
+namespace detail {
+
+// Bounds over the lanes of a product d * s with d in [d_lo, d_hi] and s in [s_lo, s_hi] (one
+// sign, possibly infinite), each a lower bound of every lane's rounded product (rounding is
+// monotone). A NaN corner (0 * inf) means some lane's product may be NaN, which BoxRay ignores:
+// the bound is then no bound (-inf below, +inf above).
+template <int N, bool lower>
+[[nodiscard]] inline typename Lanes<N>::F product_bound(typename Lanes<N>::F d_lo, typename Lanes<N>::F d_hi,
+                                                        float s_lo, float s_hi) {
+    using F = typename Lanes<N>::F;
+    const F a = d_lo * splat<N>(s_lo), b = d_lo * splat<N>(s_hi), c = d_hi * splat<N>(s_lo), d = d_hi * splat<N>(s_hi);
+    const auto nan = (a != a) | (b != b) | (c != c) | (d != d);
+    F m;
+    if constexpr (lower) {
+        m = a < b ? a : b;
+        m = c < m ? c : m;
+        m = d < m ? d : m;
+    } else {
+        m = a > b ? a : b;
+        m = c > m ? c : m;
+        m = d > m ? d : m;
+    }
+    return nan ? splat<N>(lower ? -kInf : kInf) : m;
+}
+
+// The packet's test of a node's N child boxes: child i is met when some lane's own BoxRay test
+// could meet it. `t_enter` is a lower bound on every lane's entry distance.
+template <int N>
+[[nodiscard]] inline unsigned packet_meet(const RayPacket& p, const WideNode<N>& node, float tmin, float tmax,
+                                          typename Lanes<N>::F& t_enter) {
+    using F = typename Lanes<N>::F;
+    F t0 = splat<N>(tmin), t1 = splat<N>(BoxRay::far_distance(tmax));
+    for (int k = 0; k < 3; ++k) {
+        const F near_plane = load_lanes<N>(node.bounds[p.near_row[k]]);
+        const F far_plane = load_lanes<N>(node.bounds[p.near_row[k] ^ 1]);
+        // (plane - origin) over the lanes: [plane - org_hi, plane - org_lo], rounded monotonically.
+        const F n_lo = near_plane - splat<N>(p.org_hi[k]), n_hi = near_plane - splat<N>(p.org_lo[k]);
+        const F f_lo = far_plane - splat<N>(p.org_hi[k]), f_hi = far_plane - splat<N>(p.org_lo[k]);
+        const F tn = product_bound<N, true>(n_lo, n_hi, p.inv_lo[k], p.inv_hi[k]);
+        F tf;
+        if (p.behind) {
+            const F raw = product_bound<N, false>(f_lo, f_hi, p.inv_lo[k], p.inv_hi[k]);
+            tf = raw > splat<N>(0.0f) ? raw * splat<N>(BoxRay::kWiden) : raw * splat<N>(BoxRay::kShrink);
+        } else {
+            tf = product_bound<N, false>(f_lo, f_hi, p.far_lo[k], p.far_hi[k]);
+        }
+        t0 = tn > t0 ? tn : t0;
+        t1 = tf < t1 ? tf : t1;
+    }
+    t_enter = t0;
+    return mask_bits<N>((t0 <= t1) & (t0 < splat<N>(kInf)));
+}
+
+}  // namespace detail
+
+// Walks `bvh` with the packet's active lanes. `leaf(first, count, lanes)` handles a leaf for
+// the lanes (bits) whose own box test meets it: it may lower those lanes' packet.tmax (closest
+// mode) and returns the lanes that are finished (any mode: they found a hit).
+template <Mode mode, int N, class Leaf>
+void traverse_packet(const WideBvh<N>& bvh, RayPacket& packet, Leaf&& leaf) {
+    static_assert(mode != Mode::all, "all-hits traversals are single rays (their counters are the cost model's)");
+    if (bvh.nodes.empty()) return;
+    const float root_lo[3] = {bvh.root.bounds().lo.x, bvh.root.bounds().lo.y, bvh.root.bounds().lo.z};
+    const float root_hi[3] = {bvh.root.bounds().hi.x, bvh.root.bounds().hi.y, bvh.root.bounds().hi.z};
+    unsigned active = packet.meet(root_lo, root_hi);
+    if (active == 0) return;
+    float tmin = kInf;
+    for (int lane = 0; lane < kPacketSize; ++lane)
+        if (packet.lanes >> lane & 1) tmin = std::min(tmin, packet.tmin[lane]);
+    // The farthest tmax of the active lanes: what the packet's interior tests and culling use.
+    const auto farthest = [&] {
+        float t = -kInf;
+        for (unsigned l = active; l != 0; l &= l - 1) t = std::max(t, packet.tmax[std::countr_zero(l)]);
+        return t;
+    };
+    float tmax = farthest();
+
+    struct Entry {
+        std::uint32_t first, count;  // as TraversalEntry
+        float t;                     // a lower bound on the lanes' entry distances
+        const WideNode<N>* parent;   // where a leaf's box is stored (slot `slot`)
+        int slot;
+    };
+    Entry stack[kTraversalStackSize * (N - 1)];
+    int size = 0;
+    Entry current{0, 0, tmin, nullptr, 0};
+    const WideNode<N>* nodes = bvh.nodes.data();
+    while (true) {
+        if (current.count > 0) {
+            const WideNode<N>& p = *current.parent;
+            const float lo[3] = {p.bounds[0][current.slot], p.bounds[2][current.slot], p.bounds[4][current.slot]};
+            const float hi[3] = {p.bounds[1][current.slot], p.bounds[3][current.slot], p.bounds[5][current.slot]};
+            const unsigned lanes = active & packet.meet(lo, hi);
+            if (lanes != 0) {
+                const unsigned done = leaf(current.first, current.count, lanes);
+                if constexpr (mode == Mode::any) {
+                    active &= ~done;
+                    if (active == 0) return;
+                }
+                if constexpr (mode == Mode::closest) tmax = farthest();
+            }
+        } else {
+            const WideNode<N>& node = nodes[current.first];
+            typename Lanes<N>::F t;
+            unsigned hit = detail::packet_meet<N>(packet, node, tmin, tmax, t);
+            const int base = size;
+            for (; hit != 0; hit &= hit - 1) {
+                const int i = std::countr_zero(hit);
+                stack[size++] = {node.first[i], node.count[i], t[i], &node, i};
+                if (node.count[i] == 0) __builtin_prefetch(nodes + node.first[i]);
+            }
+            if constexpr (mode == Mode::closest) {  // far to near, so that the nearest is popped first
+                for (int a = base + 1; a < size; ++a) {
+                    const Entry e = stack[a];
+                    int j = a;
+                    for (; j > base && stack[j - 1].t < e.t; --j) stack[j] = stack[j - 1];
+                    stack[j] = e;
+                }
+            }
+        }
+        const float cull = BoxRay::far_distance(tmax);
+        do {
+            if (size == 0) return;
+            --size;
+        } while (mode == Mode::closest && stack[size].t > cull);
+        current = stack[size];
+    }
+}
+
+}  // namespace bvhlab
