@@ -43,16 +43,19 @@ void Mesh::validate() const {
 
 namespace {
 
+// |d| >= 2^-126 |largest|, computed without a subnormal product (which costs a microcode
+// assist on every ray); an overflow to infinity still compares right.
+bool far_enough_apart(float d, float largest) { return d * 0x1p126f >= largest; }
+
 // A ray validate_rays accepts, by a test without branches on each field (most batches are
 // all good; the messages come from the full test of the first ray this one fails).
 bool plainly_valid(const Ray& r) {
     const float largest = std::max({std::fabs(r.dir.x), std::fabs(r.dir.y), std::fabs(r.dir.z)});
-    const float smallest = largest * std::numeric_limits<float>::min();
     bool ok = largest > 0 && largest <= kMaxDirection && std::isfinite(r.tmin) && r.tmin <= r.tmax;
     for (int k = 0; k < 3; ++k) {
         const float d = std::fabs(r.dir[k]);
         ok &= std::fabs(r.org[k]) <= std::numeric_limits<float>::max();
-        ok &= d == 0.0f || (d >= std::numeric_limits<float>::min() && d >= smallest);
+        ok &= d == 0.0f || (d >= std::numeric_limits<float>::min() && far_enough_apart(d, largest));
     }
     return ok;
 }
@@ -84,7 +87,7 @@ void validate_rays(std::span<const Ray> rays) {
             fail(ray + "direction has a component of magnitude " + str(largest) + ", beyond " + str(kMaxDirection) +
                  " (normalise the direction)");
         for (int k = 0; k < 3; ++k)
-            if (r.dir[k] != 0.0f && std::fabs(r.dir[k]) < largest * std::numeric_limits<float>::min())
+            if (r.dir[k] != 0.0f && !far_enough_apart(std::fabs(r.dir[k]), largest))
                 fail(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]) + ", too small against the largest component (" +
                      str(largest) + ") for float: give 0 or at least " +
                      str(largest * std::numeric_limits<float>::min()));

@@ -23,20 +23,6 @@ void add(TraversalStats& into, const TraversalStats& s) {
 }
 void add(TraversalStats&, const NoStats&) {}
 
-// Where the ray's line leaves the volume (t_out) and, when `entry` is asked for, where it
-// enters it (t_in).
-void clip(const InfluenceArea& area, const Ray& ray, bool entry, double& t_in, double& t_out) {
-    t_in = -kInf;
-    t_out = kInf;
-    for (const HalfSpace& h : area.planes()) {
-        const double nd = h.normal.x * ray.dir.x + h.normal.y * ray.dir.y + h.normal.z * ray.dir.z;
-        if (nd == 0 || (nd < 0 && !entry)) continue;
-        const double gap = h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
-        if (nd > 0) t_out = std::min(t_out, gap / nd);
-        else t_in = std::max(t_in, gap / nd);
-    }
-}
-
 }  // namespace
 
 Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, const SceneParams& params, int threads,
@@ -116,13 +102,35 @@ Hit Scene::piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, Tra
     return h;
 }
 
-Scene::Plan Scene::plan(const Ray& ray, std::size_t area) const {
+Scene::Slopes Scene::slopes(const Vec3& dir, std::size_t area) const {
+    Slopes s;
+    const auto& planes = areas_[area]->planes();
+    for (std::size_t k = 0; k < planes.size(); ++k) {
+        const DVec3& n = planes[k].normal;
+        s.along[k] = n.x * dir.x + n.y * dir.y + n.z * dir.z;
+        s.inverse[k] = 1 / s.along[k];
+    }
+    s.margin = 50 * tolerance_ / length(dir);
+    return s;
+}
+
+Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) const {
     // While the ray is in the volume, and a little beyond (half the reach the local BVH was
     // given: far more than any rounding of t_in and t_out), the local BVH holds every
     // triangle the ray can meet.
-    double t_in, t_out;
-    clip(*areas_[area], ray, ray.tmin < 0, t_in, t_out);
-    const double margin = 50 * tolerance_ / length(ray.dir);
+    // Where the ray's line leaves the volume (t_out) and, for a segment from behind the
+    // origin, where it enters it (t_in).
+    double t_in = -kInf, t_out = kInf;
+    const auto& planes = areas_[area]->planes();
+    for (std::size_t k = 0; k < planes.size(); ++k) {
+        const double nd = slopes.along[k];
+        if (nd == 0 || (nd < 0 && !(ray.tmin < 0))) continue;
+        const HalfSpace& h = planes[k];
+        const double gap = h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
+        if (nd > 0) t_out = std::min(t_out, gap * slopes.inverse[k]);
+        else t_in = std::max(t_in, gap * slopes.inverse[k]);
+    }
+    const double margin = slopes.margin;
     Plan p;
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume.
@@ -162,7 +170,7 @@ Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
         }
         return piece<mode, Counter>(global_.get(), ray, ray.tmin, ray.tmax, s.fallback);
     }
-    const Plan p = plan(ray, std::size_t(s.area));
+    const Plan p = plan(ray, std::size_t(s.area), slopes(ray.dir, std::size_t(s.area)));
     if (p.before) {  // the global BVH first, on the part before the volume
         const Hit hit = piece<mode, Counter>(global_.get(), ray, ray.tmin, float(std::min<double>(p.in, ray.tmax)),
                                              s.fallback);
@@ -233,31 +241,36 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
     std::vector<std::int32_t> area;
     const std::vector<std::uint32_t> order = coherent_order(rays, area);
     const std::size_t n = rays.size();
+    // The rays in that order, side by side (one pass of scattered reads, many in flight at once,
+    // rather than a cache miss at each ray as it is traced), and their answers likewise.
+    std::vector<Ray> sorted(n);
+    std::vector<std::int32_t> sorted_area(n);
+    std::vector<Hit> answers(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+        for (std::size_t j = r.begin(); j < r.end(); ++j) {
+            sorted[j] = rays[order[j]];
+            sorted_area[j] = area[order[j]];
+        }
+    });
     // Packets: up to kPacketSize consecutive rays of the order with the same area.
     std::vector<std::uint32_t> packets;
     for (std::size_t i = 0; i < n;) {
         packets.push_back(std::uint32_t(i));
-        const std::int32_t a = area[order[i]];
+        const std::int32_t a = sorted_area[i];
         const std::size_t end = std::min(n, i + kPacketSize);
-        for (++i; i < end && area[order[i]] == a; ++i) {}
+        for (++i; i < end && sorted_area[i] == a; ++i) {}
     }
     packets.push_back(std::uint32_t(n));
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, packets.size() - 1, 16), [&](const auto& r) {
         for (std::size_t k = r.begin(); k < r.end(); ++k) {
             const std::uint32_t first = packets[k], count = packets[k + 1] - first;
-            // The order scatters the caller's rays: ask for the next packet's rays and answers
-            // while this one is traced.
-            if (k + 2 < packets.size())
-                for (std::uint32_t j = packets[k + 1]; j < packets[k + 2]; ++j) {
-                    __builtin_prefetch(&rays[order[j]]);
-                    __builtin_prefetch(&hits[order[j]], 1);
-                }
-            const std::int32_t a = area[order[first]];
+            const Ray* ray = &sorted[first];
+            Hit* hit = &answers[first];
+            const std::int32_t a = sorted_area[first];
             const TriangleBvh* local = a < 0 ? nullptr : locals_[std::size_t(a)].get();
             SceneRayStats unused;
             if (!local || params_.compat_paper) {
-                for (std::uint32_t j = first; j < first + count; ++j)
-                    hits[order[j]] = trace<mode, NoStats>(rays[order[j]], unused);
+                for (std::uint32_t l = 0; l < count; ++l) hit[l] = trace<mode, NoStats>(ray[l], unused);
                 continue;
             }
             // Each ray's local part in one packet through the local BVH; a ray that reaches back
@@ -265,23 +278,27 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
             Ray lanes[kPacketSize];
             Plan plans[kPacketSize];
             unsigned in_packet = 0;
+            // A plane area's rays share their direction, and with it the slopes.
+            Slopes slope = slopes(ray[0].dir, std::size_t(a));
             for (std::uint32_t l = 0; l < count; ++l) {
-                const Ray& ray = rays[order[first + l]];
-                plans[l] = plan(ray, std::size_t(a));
-                lanes[l] = ray;
+                const Vec3 &d = ray[l].dir, &e = ray[l > 0 ? l - 1 : 0].dir;
+                if (d.x != e.x || d.y != e.y || d.z != e.z) slope = slopes(d, std::size_t(a));
+                plans[l] = plan(ray[l], std::size_t(a), slope);
+                lanes[l] = ray[l];
                 lanes[l].tmin = plans[l].a;
                 lanes[l].tmax = plans[l].b;
-                if (plans[l].before) hits[order[first + l]] = trace<mode, NoStats>(ray, unused);
+                if (plans[l].before) hit[l] = trace<mode, NoStats>(ray[l], unused);
                 else if (plans[l].a <= plans[l].b) in_packet |= 1u << l;
             }
             Hit local_hits[kPacketSize];
             local->intersect_packet<mode>(lanes, in_packet, local_hits);
-            for (std::uint32_t l = 0; l < count; ++l) {
-                if (plans[l].before) continue;
-                const std::uint32_t i = order[first + l];
-                hits[i] = local_hits[l].found() ? local_hits[l] : after_local<mode, NoStats>(rays[i], plans[l], unused);
-            }
+            for (std::uint32_t l = 0; l < count; ++l)
+                if (!plans[l].before)
+                    hit[l] = local_hits[l].found() ? local_hits[l] : after_local<mode, NoStats>(ray[l], plans[l], unused);
         }
+    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+        for (std::size_t j = r.begin(); j < r.end(); ++j) hits[order[j]] = answers[j];
     });
 }
 

@@ -76,7 +76,14 @@ private:
         float a, b;
         bool before;
     };
-    [[nodiscard]] Plan plan(const Ray& ray, std::size_t area) const;
+    // A direction against an area's planes: n . d, its reciprocal, and the margin beyond the
+    // volume in units of t.
+    struct Slopes {
+        double along[6], inverse[6];
+        double margin;
+    };
+    [[nodiscard]] Slopes slopes(const Vec3& dir, std::size_t area) const;
+    [[nodiscard]] Plan plan(const Ray& ray, std::size_t area, const Slopes& slopes) const;
     template <Mode mode, class Counter>
     [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats& stats) const;
     // [t0, t1] of the ray in `bvh` (none: a miss), counted into `into`.
