@@ -1,6 +1,7 @@
 // Times bvhlab against Embree 3 on one mesh and one ray set, in one process and one harness:
 // build (rtcCommitScene, medium quality, against the TriangleBvh constructor of the given
-// width) and single-ray closest-hit queries (rtcIntersect1 against TriangleBvh::intersect).
+// width) and single-ray closest-hit queries (rtcIntersect1 against TriangleBvh::intersect; also
+// Embree's coherent stream, rtcIntersect1M with the coherent flag, on the same rays).
 // Input: a binary file written by bench/vs_embree.py. Output: one JSON object on stdout.
 #include <embree3/rtcore.h>
 #include <tbb/blocked_range.h>
@@ -99,6 +100,30 @@ struct Embree {
         if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return {};
         return {rh.ray.tfar, std::int32_t(rh.hit.primID), rh.hit.u, rh.hit.v};
     }
+
+    // Embree's stream of single rays (rtcIntersect1M) flagged coherent, kStream rays a call.
+    static constexpr std::size_t kStream = 256;
+    void intersect_stream(const Ray* rays, std::size_t n, Hit* hits) const {
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+        RTCRayHit rh[kStream];
+        for (std::size_t i = 0; i < n; ++i) {
+            const Ray& r = rays[i];
+            RTCRayHit& x = rh[i] = {};
+            x.ray.org_x = r.org.x, x.ray.org_y = r.org.y, x.ray.org_z = r.org.z;
+            x.ray.dir_x = r.dir.x, x.ray.dir_y = r.dir.y, x.ray.dir_z = r.dir.z;
+            x.ray.tnear = r.tmin;
+            x.ray.tfar = r.tmax;
+            x.ray.mask = ~0u;
+            x.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+        }
+        rtcIntersect1M(scene, &context, rh, unsigned(n), sizeof(RTCRayHit));
+        for (std::size_t i = 0; i < n; ++i)
+            hits[i] = rh[i].hit.geomID == RTC_INVALID_GEOMETRY_ID
+                          ? Hit{}
+                          : Hit{rh[i].ray.tfar, std::int32_t(rh[i].hit.primID), rh[i].hit.u, rh[i].hit.v};
+    }
 };
 
 template <class Query>
@@ -148,7 +173,8 @@ int main(int argc, char** argv) {
     Embree embree(input, threads);
     embree.commit();
     // The two tracers take turns, so that a change in the machine's load hits both alike.
-    std::vector<double> ours_s, theirs_s;
+    std::vector<double> ours_s, theirs_s, stream_s;
+    std::vector<Hit> streamed(input.rays.size());
     arena.execute([&] {
         for (int i = 0; i < repeats; ++i) {
             ours_s.push_back(median_seconds(1, [&] {
@@ -160,12 +186,24 @@ int main(int argc, char** argv) {
             theirs_s.push_back(median_seconds(1, [&] {
                 trace_all(input.rays, theirs, [&](const Ray& r) { return embree.intersect(r); });
             }));
+            stream_s.push_back(median_seconds(1, [&] {
+                const std::size_t blocks = (input.rays.size() + Embree::kStream - 1) / Embree::kStream;
+                tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+                    for (std::size_t b = r.begin(); b < r.end(); ++b) {
+                        const std::size_t first = b * Embree::kStream;
+                        const std::size_t n = std::min(Embree::kStream, input.rays.size() - first);
+                        embree.intersect_stream(&input.rays[first], n, &streamed[first]);
+                    }
+                });
+            }));
         }
     });
     std::sort(ours_s.begin(), ours_s.end());
     std::sort(theirs_s.begin(), theirs_s.end());
+    std::sort(stream_s.begin(), stream_s.end());
     trace_bvhlab = ours_s[ours_s.size() / 2];
     trace_embree = theirs_s[theirs_s.size() / 2];
+    const double trace_stream = stream_s[stream_s.size() / 2];
 
     // Rays whose answers differ are settled by brute force: `wrong` counts bvhlab's errors.
     std::size_t differ = 0, wrong = 0, other_prim = 0, hits = 0;
@@ -185,8 +223,9 @@ int main(int argc, char** argv) {
     }
     std::printf(
         "{\"build_bvhlab_s\": %.6g, \"build_embree_s\": %.6g, \"trace_bvhlab_s\": %.6g, \"trace_embree_s\": %.6g, "
+        "\"trace_embree_stream_s\": %.6g, "
         "\"rays\": %zu, \"hits\": %zu, \"differ\": %zu, \"wrong\": %zu, \"tie_prims\": %zu, \"sah_cost\": %.6g, "
         "\"nodes\": %zu, \"width\": %d}\n",
-        build_bvhlab, build_embree, trace_bvhlab, trace_embree, ours.size(), hits, differ, wrong, other_prim,
+        build_bvhlab, build_embree, trace_bvhlab, trace_embree, trace_stream, ours.size(), hits, differ, wrong, other_prim,
         bvh.sah_cost(), bvh.traced_node_count(), bvh.width());
 }

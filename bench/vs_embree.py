@@ -15,11 +15,13 @@ bvhlab answers wrongly (rays whose hits differ from Embree's are settled by brut
 every triangle).
 
 The third table traces each area's own rays through a specialised Scene (one local PAH BVH
-for the area, the global SAH BVH for what is left; with the default octree index and with the
-list index) against bvhlab's global BVH alone (both
-timed through the Python API) and Embree (timed in the C++ harness, so without Python's
-overhead), with the share resolved locally and the number of answers that differ from the
-global BVH's (must be 0).
+for the area, the global SAH BVH for what is left) with segments cut to the volume and
+extended to infinity: Scene.trace gets the rays in the order they were sampled (its coherent
+ordering is part of the time), Embree the better of that order and a Morton order for
+rtcIntersect1 and the Morton order for its coherent stream (rtcIntersect1M, coherent flag,
+256 rays a call; timed in the C++ harness, without Python's overhead). Also the global BVH
+alone, the share resolved locally, and the answers that differ from the global BVH's, with
+and without counters (must be 0).
 
 The second table times PAH + SPFH builds against SAH builds over the same triangles (those that
 meet a plane and a point area framing each mesh), and gives both trees' predicted cost under
@@ -137,43 +139,66 @@ def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
     return cases
 
 
+def morton_order(rays: np.ndarray) -> np.ndarray:
+    """A Morton (Z-curve) order of a batch by origin and direction, each of the six coordinates
+    scaled to its range over the batch (the order Embree is also given: coherent rays)."""
+    cols = rays[:, :3].astype(np.float64), rays[:, 4:7].astype(np.float64)
+    key = np.zeros(len(rays), dtype=np.uint64)
+    q = []
+    for block in cols:
+        lo, hi = block.min(axis=0), block.max(axis=0)
+        span = np.where(hi > lo, hi - lo, 1.0)
+        q += [np.minimum(((block[:, k] - lo[k]) / span[k] * 1024).astype(np.uint64), 1023) for k in range(3)]
+    for bit in range(10):
+        for d, c in enumerate(q):
+            key |= ((c >> np.uint64(bit)) & np.uint64(1)) << np.uint64(6 * bit + d)
+    return np.argsort(key, kind="stable")
+
+
 def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
     import time
 
     table = Table(title=f"Specialised Scene on each area's own rays ({count} rays, median of {repeats})")
-    for col in ("mesh", "area", "threads", "Mrays/s scene", "Mrays/s scene (list)", "Mrays/s global",
-                "Mrays/s Embree", "scene/Embree", "scene/global", "list/global", "local %", "verdict", "differ"):
-        table.add_column(col, justify="left" if col in ("mesh", "area", "verdict") else "right")
+    for col in ("mesh", "area", "segment", "threads", "Mrays/s scene", "Mrays/s global", "Mrays/s Embree",
+                "Mrays/s stream", "scene/Embree", "scene/stream", "local %", "verdict", "differ"):
+        table.add_column(col, justify="left" if col in ("mesh", "area", "segment", "verdict") else "right")
     worst = 0
     with console.status("scenes") as status:
         for label, mesh, case, area in scene_cases():
-            rays = area.sample_rays(count, seed=1)
             scene = bvhlab.Scene(mesh, [area])
-            listed = bvhlab.Scene(mesh, [area], top_level="list")
-            glob = bvhlab.build_bvh(mesh)
-            verdict = scene.break_even(rays).verdict.iloc[0]
-            for threads in (1, os.cpu_count() or 1):
-                status.update(f"{label}: {case}, {threads} thread(s)")
+            glob = scene.global_bvh
+            sampled = area.sample_rays(count, seed=1)
+            infinite = sampled.copy()
+            infinite[:, 7] = np.inf
+            for segment, rays in (("volume", sampled), ("infinite", infinite)):
+                verdict = scene.break_even(rays).verdict.iloc[0]
+                coherent = np.ascontiguousarray(rays[morton_order(rays)])
+                for threads in (1, os.cpu_count() or 1):
+                    status.update(f"{label}: {case}, {segment} segments, {threads} thread(s)")
 
-                def rate(fn):
-                    times = []
-                    for _ in range(repeats):
-                        start = time.perf_counter()
-                        fn()
-                        times.append(time.perf_counter() - start)
-                    return len(rays) / float(np.median(times)) / 1e6
+                    def rate(fn):
+                        times = []
+                        for _ in range(repeats):
+                            start = time.perf_counter()
+                            fn()
+                            times.append(time.perf_counter() - start)
+                        return len(rays) / float(np.median(times)) / 1e6
 
-                ours = rate(lambda: scene.trace(rays, threads=threads))
-                flat = rate(lambda: listed.trace(rays, threads=threads))
-                alone = rate(lambda: glob.intersect(rays, threads=threads))
-                embree = run_case(mesh, rays, threads, repeats)
-                theirs = embree["rays"] / embree["trace_embree_s"] / 1e6
-                hits, ref = scene.trace(rays, stats=True), glob.intersect(rays)
-                differ = int(np.sum((hits.t != ref.t) | (hits.prim != ref.prim)))
-                worst = max(worst, differ)
-                table.add_row(label, case, str(threads), f"{ours:.2f}", f"{flat:.2f}", f"{alone:.2f}", f"{theirs:.2f}",
-                              f"{ours / theirs:.2f}x", f"{ours / alone:.2f}x", f"{flat / alone:.2f}x",
-                              f"{100 * hits.resolved_locally.mean():.1f}", verdict, str(differ))
+                    # bvhlab gets the rays in the order they were sampled; Embree the better of that
+                    # order and a Morton order for rtcIntersect1, and the Morton order for its stream.
+                    ours = rate(lambda: scene.trace(rays, threads=threads))
+                    alone = rate(lambda: glob.intersect(rays, threads=threads))
+                    as_sampled, in_order = run_case(mesh, rays, threads, repeats), run_case(mesh, coherent, threads, repeats)
+                    single = len(rays) / min(as_sampled["trace_embree_s"], in_order["trace_embree_s"]) / 1e6
+                    stream = len(rays) / in_order["trace_embree_stream_s"] / 1e6
+                    hits, ref = scene.trace(rays, stats=True), glob.intersect(rays)
+                    fast = scene.trace(rays, threads=threads)
+                    differ = int(np.sum((hits.t != ref.t) | (hits.prim != ref.prim) |
+                                        (fast.t != ref.t) | (fast.prim != ref.prim)))
+                    worst = max(worst, differ)
+                    table.add_row(label, case, segment, str(threads), f"{ours:.2f}", f"{alone:.2f}", f"{single:.2f}",
+                                  f"{stream:.2f}", f"{ours / single:.2f}x", f"{ours / stream:.2f}x",
+                                  f"{100 * hits.resolved_locally.mean():.1f}", verdict, str(differ))
     return table, worst
 
 
@@ -231,8 +256,7 @@ def main() -> int:
     args = parser.parse_args()
     paths = [Path(p) for p in args.meshes] or [bvhlab.scene_path(n) for n in ("suzanne", "bunny", "sponza")]
     console = Console(width=200)
-    if not EXE.exists():
-        console.print("building the benchmark executable ...")
+    with console.status("building the benchmark executable (an incremental build: it follows the sources)"):
         build_executable()
     worst = trace_table(paths, args, console) if "trace" not in args.skip else 0
     differ = 0
