@@ -25,6 +25,7 @@ add_library(bvhlab STATIC
   src/collapse.cpp
   src/mesh.cpp
   src/polygon.cpp
+  src/ray_order.cpp
   src/reference.cpp
   src/scene.cpp
   src/toplevel.cpp

@@ -4,12 +4,14 @@
 #include <tbb/parallel_for.h>
 
 #include <array>
+#include <bit>
 #include <cmath>
 #include <numbers>
 #include <numeric>
 #include <stdexcept>
 #include <string>
 
+#include "bvhlab/ray_order.h"
 #include "parallel.h"
 
 namespace bvhlab {
@@ -193,47 +195,34 @@ template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std::vector<std::int32_t>& area) const {
     const std::size_t n = rays.size();
     area.resize(n);
-    // The affine area of each ray and a Morton key of where it crosses the area's window: a
-    // 2^bits by 2^bits grid over the window, fine enough for a few rays a cell.
-    std::vector<std::uint16_t> key(n);
+    // The key of a ray: its affine area (rays of no area last), then a Morton key of where it
+    // crosses the area's window, on a 256 by 256 grid (fine enough for a few rays a cell).
+    // Rays of no area keep the caller's order.
+    const int area_bits = std::bit_width(areas_.size());
+    const int window_bits = area_bits + 16 <= 32 ? 16 : 0;
+    std::vector<std::uint32_t> key(n);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
             LookupStats lookup;
             const std::int32_t a = affine_area(rays[i], lookup);
             area[i] = a;
-            if (a < 0) continue;
+            if (a < 0) {
+                key[i] = std::uint32_t(areas_.size()) << window_bits;
+                continue;
+            }
             const InfluenceArea& A = *areas_[std::size_t(a)];
             const Point2 w = A.window_point(rays[i]);
             const auto cell = [](double x, double half) {
                 const double f = (x / half + 1) * 128;
                 return f >= 0 && f < 256 ? std::uint32_t(f) : f >= 256 ? 255u : 0u;  // NaN: 0
             };
-            std::uint32_t x = cell(w.x, A.half_width()), y = cell(w.y, A.half_height()), m = 0;
+            const std::uint32_t x = cell(w.x, A.half_width()), y = cell(w.y, A.half_height());
+            std::uint32_t m = 0;
             for (int b = 0; b < 8; ++b) m |= (x >> b & 1) << (2 * b) | (y >> b & 1) << (2 * b + 1);
-            key[i] = std::uint16_t(m);
+            key[i] = std::uint32_t(a) << window_bits | (window_bits ? m : 0);
         }
     });
-    // Grouped by area (rays of no area last, in the caller's order), each group in key order:
-    // a stable counting sort by key, low byte then high byte, then one by area.
-    std::vector<std::uint32_t> order(n), tmp(n);
-    std::iota(tmp.begin(), tmp.end(), 0u);
-    for (int shift = 0; shift <= 8; shift += 8) {
-        std::array<std::uint32_t, 257> start{};
-        for (std::size_t i = 0; i < n; ++i) ++start[(key[tmp[i]] >> shift & 255) + 1];
-        for (int b = 0; b < 256; ++b) start[b + 1] += start[b];
-        for (std::size_t i = 0; i < n; ++i) order[start[key[tmp[i]] >> shift & 255]++] = tmp[i];
-        std::swap(order, tmp);
-    }
-    std::vector<std::uint32_t> start(areas_.size() + 2, 0);
-    const auto group = [&](std::uint32_t i) { return area[i] < 0 ? areas_.size() : std::size_t(area[i]); };
-    for (std::size_t i = 0; i < n; ++i) ++start[group(std::uint32_t(i)) + 1];
-    for (std::size_t g = 0; g + 1 < start.size(); ++g) start[g + 1] += start[g];
-    for (std::size_t i = 0; i < n; ++i) {
-        // Rays of no area keep the caller's order (their key is 0 and the sort is stable).
-        const std::uint32_t r = tmp[i];
-        order[start[group(r)]++] = r;
-    }
-    return order;
+    return radix_order(key, area_bits + window_bits);
 }
 
 template <Mode mode>
@@ -303,12 +292,12 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
 }
 
 void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats,
-                  std::span<TraversalStats> global_stats, int threads) const {
+                  std::span<TraversalStats> global_stats, int threads, RayOrder order) const {
     if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
         (!global_stats.empty() && global_stats.size() != rays.size()))
         throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
     validate_rays(rays);
-    if (stats.empty() && global_stats.empty() && mode != Mode::all) {
+    if (order == RayOrder::coherent && stats.empty() && global_stats.empty() && mode != Mode::all) {
         detail::run_with_threads(threads, [&] {
             if (mode == Mode::closest) trace_coherent<Mode::closest>(rays, hits);
             else trace_coherent<Mode::any>(rays, hits);

@@ -134,16 +134,16 @@ double TriangleBvh::sah_cost(const CostConstants& costs) const {
 template <Mode mode, int N>
 void TriangleBvh::intersect_packet(const WideBvh<N>& tree, const Ray* rays, unsigned lanes, Hit* hits) const {
     while (lanes != 0) {
-        // The lanes of the first remaining ray's signature form one packet.
-        const unsigned signature = packet_signature(rays[std::countr_zero(lanes)]);
-        unsigned same = 0;
-        for (unsigned l = lanes; l != 0; l &= l - 1)
-            if (packet_signature(rays[std::countr_zero(l)]) == signature) same |= 1u << std::countr_zero(l);
+        // A run of consecutive lanes that may share a packet (in a coherent order, rays of one
+        // direction come together) forms one packet.
+        const int first = std::countr_zero(lanes);
+        unsigned same = 1u << first;
+        for (int l = first + 1; l < kPacketSize && (lanes >> l & 1) && same_packet(rays[l], rays[l - 1]); ++l)
+            same |= 1u << l;
         lanes &= ~same;
         if (std::popcount(same) == 1) {  // alone: the single-ray traversal
-            const int lane = std::countr_zero(same);
             NoStats none;
-            hits[lane] = intersect<mode>(tree, rays[lane], none, nullptr);
+            hits[first] = intersect<mode>(tree, rays[first], none, nullptr);
             continue;
         }
         RayPacket packet(rays, same);
@@ -202,15 +202,43 @@ void trace_batch(const TriangleBvh& accel, std::span<const Ray> rays, std::span<
     });
 }
 
+template <Mode mode>
+void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, std::span<Hit> hits) {
+    const std::vector<std::uint32_t> order = morton_order(rays);
+    const std::size_t n = rays.size();
+    std::vector<Ray> sorted(n);
+    std::vector<Hit> answers(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+        for (std::size_t j = r.begin(); j < r.end(); ++j) sorted[j] = rays[order[j]];
+    });
+    const std::size_t packets = (n + kPacketSize - 1) / kPacketSize;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, packets, 32), [&](const auto& r) {
+        for (std::size_t k = r.begin(); k < r.end(); ++k) {
+            const std::size_t first = k * kPacketSize, count = std::min<std::size_t>(kPacketSize, n - first);
+            accel.intersect_packet<mode>(&sorted[first], (1u << count) - 1, &answers[first]);
+        }
+    });
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+        for (std::size_t j = r.begin(); j < r.end(); ++j) hits[order[j]] = answers[j];
+    });
+}
+
 }  // namespace
 
 void TriangleBvh::intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits,
-                            std::span<TraversalStats> stats, std::span<std::uint32_t> hit_counts,
-                            int threads) const {
+                            std::span<TraversalStats> stats, std::span<std::uint32_t> hit_counts, int threads,
+                            RayOrder order) const {
     if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
         (!hit_counts.empty() && hit_counts.size() != rays.size()))
         throw std::invalid_argument("intersect: output arrays must be as long as the ray batch");
     validate_rays(rays);
+    if (order == RayOrder::coherent && stats.empty() && hit_counts.empty() && mode != Mode::all) {
+        detail::run_with_threads(threads, [&] {
+            if (mode == Mode::closest) trace_coherent<Mode::closest>(*this, rays, hits);
+            else trace_coherent<Mode::any>(*this, rays, hits);
+        });
+        return;
+    }
     detail::run_with_threads(threads, [&] {
         switch (mode) {
             case Mode::closest: trace_batch<Mode::closest>(*this, rays, hits, stats, hit_counts); break;

@@ -1,9 +1,10 @@
-// Packet traversal of wide trees: up to eight rays that share a direction octant and the sign
-// of tmin walk one tree together. Interior nodes are tested once for the whole packet, with an
-// interval bound on the rays' slab distances (every child any ray's own test would meet is
-// met); a leaf is tested ray by ray with exactly BoxRay's arithmetic, and its triangles only
-// for the rays whose own test meets it. So each ray tests a superset of the leaves its
-// single-ray traversal visits, and gets the same answer (docs/packets.md).
+// Packet traversal of wide trees: up to eight rays with one direction (a plane area's rays, a
+// plane wave, sun rays, an orthographic camera) and one sign of tmin walk one tree together.
+// Interior nodes are tested once for the whole packet, with an interval bound on the rays'
+// slab distances (every child any ray's own test would meet is met); a leaf is tested ray by
+// ray with exactly BoxRay's arithmetic, and its triangles only for the rays whose own test
+// meets it. So each ray tests a superset of the leaves its single-ray traversal visits, and
+// gets the same answer (docs/packets.md).
 #pragma once
 
 #include <algorithm>
@@ -21,48 +22,44 @@ namespace bvhlab {
 
 inline constexpr int kPacketSize = 8;
 
-// Rays that may share a packet have the same signature: the sign bits of their direction
-// components and whether the segment starts behind the origin.
-[[nodiscard]] inline unsigned packet_signature(const Ray& ray) {
-    return unsigned(std::signbit(ray.dir.x)) | unsigned(std::signbit(ray.dir.y)) << 1 |
-           unsigned(std::signbit(ray.dir.z)) << 2 | unsigned(ray.tmin < 0) << 3;
+// May the two rays share a packet? The same direction, to the bit (signs of zeros included),
+// and the same sign of tmin.
+[[nodiscard]] inline bool same_packet(const Ray& a, const Ray& b) {
+    for (int k = 0; k < 3; ++k)
+        if (a.dir[k] != b.dir[k] || std::signbit(a.dir[k]) != std::signbit(b.dir[k])) return false;
+    return (a.tmin < 0) == (b.tmin < 0);
 }
 
-// Up to kPacketSize rays of one signature, lane by lane as BoxRay holds them, with the bounds
-// of each quantity over the lanes for the packet's interval test.
+// Up to kPacketSize rays that may share a packet: BoxRay's per-ray data (one set of
+// reciprocals), the origins and segments lane by lane, and the origins' bounds over the lanes
+// for the packet's interval test.
 struct RayPacket {
     using F = Lanes<kPacketSize>::F;
-    F org[3], inv_dir[3], inv_dir_far[3], tmin, tmax;
+    F org[3], tmin, tmax;
+    float inv_dir[3], inv_dir_far[3];
     unsigned lanes = 0;  // the lanes that hold rays
     bool behind = false;
-    int near_row[3];  // row of WideNode::bounds holding the near plane of axis k (shared octant)
-    float org_lo[3], org_hi[3], inv_lo[3], inv_hi[3], far_lo[3], far_hi[3];
+    int near_row[3];  // row of WideNode::bounds holding the near plane of axis k
+    float org_lo[3], org_hi[3];
 
-    // `rays[i]` for the lanes set in `lanes`, which must share one packet_signature.
+    // `rays[i]` for the lanes set in `lanes`, which must pairwise pass same_packet.
     RayPacket(const Ray* rays, unsigned lanes_in) : lanes(lanes_in) {
         const int lead = std::countr_zero(lanes);
         const BoxRay first(rays[lead]);
         behind = first.behind;
         for (int k = 0; k < 3; ++k) {
+            inv_dir[k] = first.inv_dir[k];
+            inv_dir_far[k] = first.inv_dir_far[k];
             near_row[k] = 2 * k + int(std::signbit(first.inv_dir[k]));
             org_lo[k] = org_hi[k] = first.org[k];
-            inv_lo[k] = inv_hi[k] = first.inv_dir[k];
-            far_lo[k] = far_hi[k] = first.inv_dir_far[k];
         }
         for (int lane = 0; lane < kPacketSize; ++lane) {
             // Lanes without a ray repeat the first one (so the bounds stay tight) and stay inactive.
             const Ray& r = rays[(lanes >> lane & 1) ? lane : lead];
-            const BoxRay b(r);
             for (int k = 0; k < 3; ++k) {
-                org[k][lane] = b.org[k];
-                inv_dir[k][lane] = b.inv_dir[k];
-                inv_dir_far[k][lane] = b.inv_dir_far[k];
-                org_lo[k] = std::min(org_lo[k], b.org[k]);
-                org_hi[k] = std::max(org_hi[k], b.org[k]);
-                inv_lo[k] = std::min(inv_lo[k], b.inv_dir[k]);
-                inv_hi[k] = std::max(inv_hi[k], b.inv_dir[k]);
-                far_lo[k] = std::min(far_lo[k], b.inv_dir_far[k]);
-                far_hi[k] = std::max(far_hi[k], b.inv_dir_far[k]);
+                org[k][lane] = r.org[k];
+                org_lo[k] = std::min(org_lo[k], r.org[k]);
+                org_hi[k] = std::max(org_hi[k], r.org[k]);
             }
             tmin[lane] = r.tmin;
             tmax[lane] = r.tmax;
@@ -77,44 +74,36 @@ struct RayPacket {
             const bool negative = near_row[k] & 1;
             const F near_plane = splat<kPacketSize>(negative ? hi[k] : lo[k]);
             const F far_plane = splat<kPacketSize>(negative ? lo[k] : hi[k]);
-            const F tn = (near_plane - org[k]) * inv_dir[k];
-            const F tf = behind ? far((far_plane - org[k]) * inv_dir[k]) : (far_plane - org[k]) * inv_dir_far[k];
+            const F tn = (near_plane - org[k]) * splat<kPacketSize>(inv_dir[k]);
+            const F tf = behind ? far((far_plane - org[k]) * splat<kPacketSize>(inv_dir[k]))
+                                : (far_plane - org[k]) * splat<kPacketSize>(inv_dir_far[k]);
             t0 = tn > t0 ? tn : t0;
             t1 = tf < t1 ? tf : t1;
         }
         return lanes & mask_bits<kPacketSize>(t0 <= t1);
     }
 
-    // BoxRay::far_distance, lane by lane.
-    [[nodiscard]] static F far(F t) {
-        return t > splat<kPacketSize>(0.0f) ? t * splat<kPacketSize>(BoxRay::kWiden)
-                                            : t * splat<kPacketSize>(BoxRay::kShrink);
+    // BoxRay::far_distance, lane by lane (N = 4 or 8 lanes).
+    template <class V>
+    [[nodiscard]] static V far(V t) {
+        constexpr int n = sizeof(V) / sizeof(float);
+        return t > splat<n>(0.0f) ? t * splat<n>(BoxRay::kWiden) : t * splat<n>(BoxRay::kShrink);
     }
 };
 
 namespace detail {
 
-// Bounds over the lanes of a product d * s with d in [d_lo, d_hi] and s in [s_lo, s_hi] (one
-// sign, possibly infinite), each a lower bound of every lane's rounded product (rounding is
-// monotone). A NaN corner (0 * inf) means some lane's product may be NaN, which BoxRay ignores:
-// the bound is then no bound (-inf below, +inf above).
+// Bounds over the lanes of d * s, d in [d_lo, d_hi] and s one reciprocal (possibly infinite):
+// each bounds every lane's rounded product, since rounding is monotone. A NaN (0 * inf) means
+// some lane's product may be NaN, which BoxRay ignores: the bound is then no bound (-inf below,
+// +inf above).
 template <int N, bool lower>
 [[nodiscard]] inline typename Lanes<N>::F product_bound(typename Lanes<N>::F d_lo, typename Lanes<N>::F d_hi,
-                                                        float s_lo, float s_hi) {
+                                                        float s) {
     using F = typename Lanes<N>::F;
-    const F a = d_lo * splat<N>(s_lo), b = d_lo * splat<N>(s_hi), c = d_hi * splat<N>(s_lo), d = d_hi * splat<N>(s_hi);
-    const auto nan = (a != a) | (b != b) | (c != c) | (d != d);
-    F m;
-    if constexpr (lower) {
-        m = a < b ? a : b;
-        m = c < m ? c : m;
-        m = d < m ? d : m;
-    } else {
-        m = a > b ? a : b;
-        m = c > m ? c : m;
-        m = d > m ? d : m;
-    }
-    return nan ? splat<N>(lower ? -kInf : kInf) : m;
+    const F a = d_lo * splat<N>(s), b = d_hi * splat<N>(s);
+    const F m = lower ? (a < b ? a : b) : (a > b ? a : b);
+    return (a == a) & (b == b) ? m : splat<N>(lower ? -kInf : kInf);
 }
 
 // The packet's test of a node's N child boxes: child i is met when some lane's own BoxRay test
@@ -130,14 +119,9 @@ template <int N>
         // (plane - origin) over the lanes: [plane - org_hi, plane - org_lo], rounded monotonically.
         const F n_lo = near_plane - splat<N>(p.org_hi[k]), n_hi = near_plane - splat<N>(p.org_lo[k]);
         const F f_lo = far_plane - splat<N>(p.org_hi[k]), f_hi = far_plane - splat<N>(p.org_lo[k]);
-        const F tn = product_bound<N, true>(n_lo, n_hi, p.inv_lo[k], p.inv_hi[k]);
-        F tf;
-        if (p.behind) {
-            const F raw = product_bound<N, false>(f_lo, f_hi, p.inv_lo[k], p.inv_hi[k]);
-            tf = raw > splat<N>(0.0f) ? raw * splat<N>(BoxRay::kWiden) : raw * splat<N>(BoxRay::kShrink);
-        } else {
-            tf = product_bound<N, false>(f_lo, f_hi, p.far_lo[k], p.far_hi[k]);
-        }
+        const F tn = product_bound<N, true>(n_lo, n_hi, p.inv_dir[k]);
+        const F tf = p.behind ? RayPacket::far(product_bound<N, false>(f_lo, f_hi, p.inv_dir[k]))
+                              : product_bound<N, false>(f_lo, f_hi, p.inv_dir_far[k]);
         t0 = tn > t0 ? tn : t0;
         t1 = tf < t1 ? tf : t1;
     }

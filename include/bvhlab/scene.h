@@ -55,8 +55,12 @@ public:
     // are those of traversals that never stop early (the cost model's, and the paper's "real
     // cost"). `stats` and `global_stats` (the global BVH alone on each ray) are filled when
     // not empty.
+    // Without counters, closest and any queries are traced in coherent order (RayOrder::coherent,
+    // the default): grouped by affine area, each group along a Morton curve of its window, in
+    // packets through the local BVHs.
     void trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats = {},
-               std::span<TraversalStats> global_stats = {}, int threads = 0) const;
+               std::span<TraversalStats> global_stats = {}, int threads = 0,
+               RayOrder order = RayOrder::coherent) const;
 
     // The first area (in order) the ray is affine to: origin in the volume, direction within
     // the tolerance of the area's direction there; -1 if none.

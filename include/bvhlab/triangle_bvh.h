@@ -11,6 +11,7 @@
 #include "bvhlab/bvh.h"
 #include "bvhlab/mesh.h"
 #include "bvhlab/packet_traverse.h"
+#include "bvhlab/ray_order.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/traverse.h"
 #include "bvhlab/triangle_packet.h"
@@ -72,13 +73,17 @@ public:
     }
 
     // A batch, in parallel (threads <= 0: all cores). Rays are validated first. `stats` and
-    // `hit_counts` are filled when not empty; each must then be as long as `rays`.
+    // `hit_counts` are filled when not empty; each must then be as long as `rays`. With
+    // RayOrder::coherent, closest and any queries without counters are traced in a Morton
+    // order, in packets (ray_order.h); the answers are the same, in the caller's order.
     void intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<TraversalStats> stats = {},
-                   std::span<std::uint32_t> hit_counts = {}, int threads = 0) const;
+                   std::span<std::uint32_t> hit_counts = {}, int threads = 0,
+                   RayOrder order = RayOrder::caller) const;
 
     // Up to kPacketSize rays (`lanes`: which of rays[0..7] are given; validated by the
-    // caller) traced together where the tree is wide, each ray's answer the one intersect<mode>
-    // gives it: rays of one packet_signature share a packet. Closest and any modes.
+    // caller), each ray's answer the one intersect<mode> gives it. Where the tree is wide, rays
+    // that may share a packet (same_packet: one direction) are traced together, the others one
+    // by one. Closest and any modes.
     template <Mode mode>
     void intersect_packet(const Ray* rays, unsigned lanes, Hit* hits) const;
 

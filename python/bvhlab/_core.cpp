@@ -49,6 +49,12 @@ Mode as_mode(const std::string& mode) {
     throw std::invalid_argument("unknown mode '" + mode + "' (expected 'closest', 'any' or 'all')");
 }
 
+RayOrder as_order(const std::string& order) {
+    if (order == "caller") return RayOrder::caller;
+    if (order == "coherent") return RayOrder::coherent;
+    throw std::invalid_argument("unknown order '" + order + "' (expected 'caller' or 'coherent')");
+}
+
 template <class Array>
 void check_rows(const Array& out, std::size_t n, const char* what) {
     if (out.shape(0) != n) throw std::invalid_argument(std::string(what) + " must have one row per ray");
@@ -306,9 +312,10 @@ NB_MODULE(_core, m) {
             "intersect",
             [](const TriangleBvh& b, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
                std::optional<Out<std::uint32_t, -1, 4>> stats, std::optional<Out<std::uint32_t, -1>> counts,
-               int threads) {
+               int threads, const std::string& order) {
                 const auto r = as_rays(rays);
                 check_rows(hits, r.size(), "hits");
+                const RayOrder ro = as_order(order);
                 std::span<TraversalStats> s;
                 std::span<std::uint32_t> c;
                 if (stats) {
@@ -321,9 +328,10 @@ NB_MODULE(_core, m) {
                 }
                 const Mode md = as_mode(mode);
                 nb::gil_scoped_release release;
-                b.intersect(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, c, threads);
+                b.intersect(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, c, threads, ro);
             },
-            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "counts"_a.none(), "threads"_a = 0)
+            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "counts"_a.none(), "threads"_a = 0,
+            "order"_a = "caller")
         .def(
             "brute_force_all_hits_stats",
             [](const TriangleBvh& b, const In<float, -1, 8>& rays, Out<std::uint32_t, -1, 4> stats) {
@@ -385,10 +393,11 @@ NB_MODULE(_core, m) {
             "trace",
             [](const Scene& scene, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
                std::optional<Out<std::int32_t, -1, 12>> stats, std::optional<Out<std::uint32_t, -1, 4>> global_stats,
-               int threads) {
+               int threads, const std::string& order) {
                 const auto r = as_rays(rays);
                 check_rows(hits, r.size(), "hits");
                 const Mode md = as_mode(mode);
+                const RayOrder ro = as_order(order);
                 std::vector<SceneRayStats> s(stats ? r.size() : 0);
                 std::span<TraversalStats> g;
                 if (stats) check_rows(*stats, r.size(), "stats");
@@ -398,7 +407,7 @@ NB_MODULE(_core, m) {
                 }
                 {
                     nb::gil_scoped_release release;
-                    scene.trace(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, g, threads);
+                    scene.trace(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, g, threads, ro);
                 }
                 for (std::size_t i = 0; i < s.size(); ++i) {
                     const SceneRayStats& x = s[i];
@@ -412,7 +421,8 @@ NB_MODULE(_core, m) {
                     std::copy(row, row + 12, stats->data() + 12 * i);
                 }
             },
-            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "global_stats"_a.none(), "threads"_a)
+            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "global_stats"_a.none(), "threads"_a,
+            "order"_a = "coherent")
         .def(
             "lookup",
             [](const Scene& scene, const In<float, -1, 3>& points) {

@@ -42,6 +42,12 @@ def answers(raw: np.ndarray) -> dict[str, np.ndarray]:
 
 
 MAX_THREADS = 4096  # the core's limit (src/parallel.h)
+ORDERS = ("caller", "coherent")
+
+
+def check_order(order: object) -> None:
+    if order not in ORDERS:
+        raise ValueError(f"unknown order {order!r} (expected 'caller' or 'coherent')")
 
 
 def _threads(threads: int | None) -> int:
@@ -203,8 +209,13 @@ class Bvh:
         return out
 
     def intersect(self, rays: np.ndarray, mode: str = "closest", stats: bool = False,
-                  threads: int | None = None) -> Hits:
+                  threads: int | None = None, order: str = "caller") -> Hits:
         """Traces a (n, 8) float32 batch in parallel.
+
+        With order="coherent", closest and any queries without stats are traced in a Morton
+        order of the rays' origins and directions, in packets of eight through the wide trees
+        (faster for rays that travel together: cameras, plane waves, shadow rays to a light);
+        the answers are the same, in the caller's order.
 
         >>> hits = bvh.intersect(rays, mode="closest", stats=True)  # doctest: +SKIP
         >>> hits.t, hits.prim, hits.cost                             # doctest: +SKIP
@@ -212,11 +223,12 @@ class Bvh:
         rays = check_rays(rays)
         if mode not in MODES:
             raise ValueError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)})")
+        check_order(order)
         n = rays.shape[0]
         raw = np.empty((n, 4), dtype=np.float32)
         counters = np.empty((n, 4), dtype=np.uint32) if stats else None
         counts = np.empty(n, dtype=np.uint32) if mode == "all" else None
-        self._core.intersect(rays, mode, raw, counters, counts, _threads(threads))
+        self._core.intersect(rays, mode, raw, counters, counts, _threads(threads), order)
         hits = Hits(**answers(raw), hit_count=counts)
         if counters is not None:
             hits.box_tests, hits.triangle_tests, hits.interior_visits, hits.leaf_visits = (

@@ -7,7 +7,7 @@ import numpy as np
 
 from . import _core
 from .area import InfluenceArea
-from .bvh import Bvh, _threads, answers, make_build_params
+from .bvh import Bvh, _threads, answers, check_order, make_build_params
 from .mesh import Mesh, MeshError
 from .rays import check_rays
 
@@ -136,18 +136,24 @@ class Scene:
             raise MeshError(f"{mesh.name}: {e}") from e
 
     def trace(self, rays: np.ndarray, mode: str = "closest", stats: bool = False, threads: int | None = None,
-              compare_global: bool = False) -> SceneHits:
+              compare_global: bool = False, order: str = "coherent") -> SceneHits:
         """Traces a (n, 8) float32 batch; the answers are the global BVH's, ray by ray. Mode
         "all" answers the nearest hit too, with the counters of traversals that never stop
-        early (the paper's "real cost")."""
+        early (the paper's "real cost").
+
+        Closest and any queries without stats or compare_global are traced in coherent order
+        (the default): grouped by the area each ray is affine to, each group along a Morton
+        curve of where its rays cross the area's window, in packets of eight through the local
+        BVHs. order="caller" traces ray by ray in the given order (as the counters always are)."""
         rays = check_rays(rays)
         if mode not in ("closest", "any", "all"):
             raise ValueError(f"unknown mode '{mode}' (expected 'closest', 'any' or 'all')")
+        check_order(order)
         n = len(rays)
         raw = np.empty((n, 4), dtype=np.float32)
         counters = np.empty((n, 12), dtype=np.int32) if stats else None
         glob = np.empty((n, 4), dtype=np.uint32) if compare_global else None
-        self._core.trace(rays, mode, raw, counters, glob, _threads(threads))
+        self._core.trace(rays, mode, raw, counters, glob, _threads(threads), order)
         out = answers(raw)
         lc, lt = self._local_params.c_box, self._local_params.c_tri
         gc, gt = self._global_params.c_box, self._global_params.c_tri

@@ -1,6 +1,7 @@
 // Packet traversal gives every ray the answer of its single-ray traversal, to the bit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
 #include <vector>
 
@@ -104,6 +105,59 @@ TEST(Packet, OriginsOnSlabPlanesAndAxisRays) {
         params.width = width;
         const TriangleBvh bvh(soup.mesh(), params, 1);
         expect_packets_match(bvh, rays, "grid");
+    }
+}
+
+}  // namespace
+}  // namespace bvhlab
+
+namespace bvhlab {
+namespace {
+
+TEST(RayOrder, RadixOrderIsAStableSort) {
+    std::mt19937 rng(9);
+    std::vector<std::uint32_t> keys(5000);
+    for (auto& k : keys) k = rng() % 70000;
+    const auto order = radix_order(keys, 17);
+    ASSERT_EQ(order.size(), keys.size());
+    for (std::size_t i = 1; i < order.size(); ++i) {
+        ASSERT_LE(keys[order[i - 1]], keys[order[i]]);
+        if (keys[order[i - 1]] == keys[order[i]]) {
+            ASSERT_LT(order[i - 1], order[i]);
+        }
+    }
+}
+
+TEST(RayOrder, CoherentBatchesAnswerAsTheCallersOrder) {
+    const auto soup = test::random_soup(11, 2000);
+    auto rays = test::random_rays(12, 3000);
+    const auto camera = coherent_rays(13, 300, true, false);
+    rays.insert(rays.end(), camera.begin(), camera.end());
+    const auto morton = morton_order(rays);
+    std::vector<std::uint32_t> sorted = morton;
+    std::sort(sorted.begin(), sorted.end());
+    for (std::size_t i = 0; i < sorted.size(); ++i) ASSERT_EQ(sorted[i], i);  // a permutation
+    for (const int width : {2, 4, 8}) {
+        BuildParams params;
+        params.width = width;
+        const TriangleBvh bvh(soup.mesh(), params, 1);
+        for (const Mode mode : {Mode::closest, Mode::any}) {
+            for (const int threads : {1, 2}) {
+                std::vector<Hit> want(rays.size()), got(rays.size());
+                bvh.intersect(rays, mode, want, {}, {}, threads, RayOrder::caller);
+                bvh.intersect(rays, mode, got, {}, {}, threads, RayOrder::coherent);
+                for (std::size_t i = 0; i < rays.size(); ++i) {
+                    if (mode == Mode::any) {
+                        ASSERT_EQ(got[i].found(), want[i].found()) << "ray " << i;
+                        continue;
+                    }
+                    ASSERT_EQ(got[i].prim, want[i].prim) << "width " << width << " ray " << i;
+                    ASSERT_EQ(got[i].t, want[i].t) << "ray " << i;
+                    ASSERT_EQ(got[i].u, want[i].u) << "ray " << i;
+                    ASSERT_EQ(got[i].v, want[i].v) << "ray " << i;
+                }
+            }
+        }
     }
 }
 

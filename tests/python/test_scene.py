@@ -60,6 +60,14 @@ def test_scene_answers_exactly_as_the_global_bvh(kind, seed):
     np.testing.assert_array_equal(hits.prim, reference.prim)  # ties go to the smaller index everywhere
     anyhit = scene.trace(rays, mode="any")
     np.testing.assert_array_equal(anyhit.hit, reference.hit)
+    # Without stats the batch runs in coherent order, in packets; ray by ray in the caller's
+    # order on request: the same answers, in the caller's order, for any thread count.
+    for order, threads in (("coherent", 1), ("coherent", 2), ("caller", 2)):
+        fast = scene.trace(rays, threads=threads, order=order)
+        np.testing.assert_array_equal(fast.t, reference.t)
+        np.testing.assert_array_equal(fast.prim, reference.prim)
+        np.testing.assert_array_equal(fast.u, reference.u)
+        np.testing.assert_array_equal(scene.trace(rays, mode="any", order=order).hit, reference.hit)
     allhits = scene.trace(rays, mode="all", stats=True)
     np.testing.assert_array_equal(allhits.t, reference.t)
     assert np.all(allhits.local_box_tests >= hits.local_box_tests)
@@ -178,3 +186,20 @@ def test_bad_scenes():
         bvhlab.Scene(mesh, []).trace(rays, mode="nearest")
     with pytest.raises(TypeError, match="areas\\[0\\] must be a PlaneArea"):
         bvhlab.Scene(mesh, ["plane"])
+
+
+def test_coherent_order_answers_as_the_callers_order():
+    mesh, areas, rng = random_scene(7)
+    rays = ray_mix(areas, rng, 3.0)
+    for width in bvhlab.WIDTHS:
+        bvh = bvhlab.build_bvh(mesh, width=width)
+        want, got = bvh.intersect(rays), bvh.intersect(rays, order="coherent")
+        np.testing.assert_array_equal(got.t, want.t)
+        np.testing.assert_array_equal(got.prim, want.prim)
+        np.testing.assert_array_equal(got.v, want.v)
+        # Any hit will do: which one is found may differ, that one is found may not.
+        np.testing.assert_array_equal(bvh.intersect(rays, mode="any", order="coherent").hit, want.hit)
+    with pytest.raises(ValueError, match="unknown order 'sorted'"):
+        bvh.intersect(rays, order="sorted")
+    with pytest.raises(ValueError, match="unknown order"):
+        bvhlab.Scene(mesh, areas).trace(rays, order=None)
