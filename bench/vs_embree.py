@@ -188,7 +188,8 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                     # order and a Morton order for rtcIntersect1, and the Morton order for its stream.
                     ours = rate(lambda: scene.trace(rays, threads=threads))
                     alone = rate(lambda: glob.intersect(rays, threads=threads))
-                    as_sampled, in_order = run_case(mesh, rays, threads, repeats), run_case(mesh, coherent, threads, repeats)
+                    as_sampled = run_case(mesh, rays, threads, repeats)
+                    in_order = run_case(mesh, coherent, threads, repeats)
                     single = len(rays) / min(as_sampled["trace_embree_s"], in_order["trace_embree_s"]) / 1e6
                     stream = len(rays) / in_order["trace_embree_stream_s"] / 1e6
                     hits, ref = scene.trace(rays, stats=True), glob.intersect(rays)

@@ -103,7 +103,7 @@ template <int N, bool lower>
     using F = typename Lanes<N>::F;
     const F a = d_lo * splat<N>(s), b = d_hi * splat<N>(s);
     const F m = lower ? (a < b ? a : b) : (a > b ? a : b);
-    return (a == a) & (b == b) ? m : splat<N>(lower ? -kInf : kInf);
+    return ((a == a) & (b == b)) ? m : splat<N>(lower ? -kInf : kInf);
 }
 
 // The packet's test of a node's N child boxes: child i is met when some lane's own BoxRay test
