@@ -3,6 +3,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <array>
@@ -13,24 +14,40 @@ namespace bvhlab {
 std::vector<std::uint32_t> radix_order(std::span<const std::uint32_t> keys, int bits) {
     const std::size_t n = keys.size();
     const int passes = (bits + 7) / 8;
-    // (key, index) pairs, so that each pass reads and writes side by side; every pass's counts
-    // in one read of the keys.
+    // (key, index) pairs, so that each pass reads and writes side by side. Each pass counts the
+    // digits of every chunk, then each chunk writes its items from its own offsets: chunks in
+    // order and items in order within a chunk, so the sort is stable for any number of chunks.
+    const auto most = std::size_t(4 * tbb::this_task_arena::max_concurrency());
+    const std::size_t chunks = std::clamp<std::size_t>(n / 32768, 1, most);
+    const std::size_t size = (n + chunks - 1) / chunks;
+    const auto chunk_range = [&](std::size_t c) {
+        return tbb::blocked_range<std::size_t>(c * size, std::min(n, (c + 1) * size));
+    };
     std::vector<std::uint64_t> items(n), next(passes > 0 ? n : 0);
-    std::vector<std::array<std::uint32_t, 256>> start(std::size_t(passes), std::array<std::uint32_t, 256>{});
-    for (std::size_t i = 0; i < n; ++i) {
-        items[i] = std::uint64_t(keys[i]) << 32 | i;
-        for (int p = 0; p < passes; ++p) ++start[std::size_t(p)][keys[i] >> (8 * p) & 255];
-    }
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) items[i] = std::uint64_t(keys[i]) << 32 | i;
+    });
+    std::vector<std::array<std::uint32_t, 256>> offset(chunks);
     for (int p = 0; p < passes; ++p) {
-        std::array<std::uint32_t, 256>& offset = start[std::size_t(p)];
-        std::uint32_t sum = 0;
-        for (std::uint32_t& c : offset) sum += std::exchange(c, sum);
         const int shift = 32 + 8 * p;
-        for (const std::uint64_t item : items) next[offset[item >> shift & 255]++] = item;
+        tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
+            offset[c].fill(0);
+            const auto r = chunk_range(c);
+            for (std::size_t i = r.begin(); i < r.end(); ++i) ++offset[c][items[i] >> shift & 255];
+        });
+        std::uint32_t sum = 0;
+        for (int digit = 0; digit < 256; ++digit)
+            for (std::size_t c = 0; c < chunks; ++c) sum += std::exchange(offset[c][std::size_t(digit)], sum);
+        tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
+            const auto r = chunk_range(c);
+            for (std::size_t i = r.begin(); i < r.end(); ++i) next[offset[c][items[i] >> shift & 255]++] = items[i];
+        });
         std::swap(items, next);
     }
     std::vector<std::uint32_t> order(n);
-    for (std::size_t i = 0; i < n; ++i) order[i] = std::uint32_t(items[i]);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) order[i] = std::uint32_t(items[i]);
+    });
     return order;
 }
 

@@ -116,7 +116,7 @@ namespace {
 
 TEST(RayOrder, RadixOrderIsAStableSort) {
     std::mt19937 rng(9);
-    std::vector<std::uint32_t> keys(5000);
+    std::vector<std::uint32_t> keys(200000);  // several chunks
     for (auto& k : keys) k = rng() % 70000;
     const auto order = radix_order(keys, 17);
     ASSERT_EQ(order.size(), keys.size());
