@@ -47,9 +47,9 @@ namespace {
 // assist on every ray); an overflow to infinity still compares right.
 bool far_enough_apart(float d, float largest) { return d * 0x1p126f >= largest; }
 
-// A ray validate_rays accepts, by a test without branches on each field (most batches are
-// all good; the messages come from the full test of the first ray this one fails).
-bool plainly_valid(const Ray& r) {
+}  // namespace
+
+bool valid_ray(const Ray& r) {
     const float largest = std::max({std::fabs(r.dir.x), std::fabs(r.dir.y), std::fabs(r.dir.z)});
     bool ok = largest > 0 && largest <= kMaxDirection && std::isfinite(r.tmin) && r.tmin <= r.tmax;
     for (int k = 0; k < 3; ++k) {
@@ -60,12 +60,10 @@ bool plainly_valid(const Ray& r) {
     return ok;
 }
 
-}  // namespace
-
 void validate_rays(std::span<const Ray> rays) {
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const Ray& r = rays[i];
-        if (plainly_valid(r)) continue;
+        if (valid_ray(r)) continue;
         const std::string ray = "ray " + std::to_string(i) + ": ";
         for (int k = 0; k < 3; ++k) {
             if (!std::isfinite(r.org[k])) fail(ray + "origin o" + kAxis[k] + " is " + str(r.org[k]));

@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 
 #include <array>
+#include <atomic>
 #include <bit>
 #include <cmath>
 #include <numbers>
@@ -200,11 +201,18 @@ std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std:
     // Rays of no area keep the caller's order.
     const int area_bits = std::bit_width(areas_.size());
     const int window_bits = area_bits + 16 <= 32 ? 16 : 0;
+    std::array<std::uint16_t, 256> spread{};  // the bits of a byte, one apart
+    for (std::uint32_t q = 0; q < 256; ++q)
+        for (int b = 0; b < 8; ++b) spread[q] |= std::uint16_t((q >> b & 1) << (2 * b));
     std::vector<std::uint32_t> key(n);
+    std::atomic<bool> all_valid = true;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
+        bool valid = true;
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
+            // The rays are checked here, in the pass that reads them anyway.
+            valid &= valid_ray(rays[i]);
             LookupStats lookup;
-            const std::int32_t a = affine_area(rays[i], lookup);
+            const std::int32_t a = valid ? affine_area(rays[i], lookup) : -1;
             area[i] = a;
             if (a < 0) {
                 key[i] = std::uint32_t(areas_.size()) << window_bits;
@@ -216,12 +224,12 @@ std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std:
                 const double f = (x / half + 1) * 128;
                 return f >= 0 && f < 256 ? std::uint32_t(f) : f >= 256 ? 255u : 0u;  // NaN: 0
             };
-            const std::uint32_t x = cell(w.x, A.half_width()), y = cell(w.y, A.half_height());
-            std::uint32_t m = 0;
-            for (int b = 0; b < 8; ++b) m |= (x >> b & 1) << (2 * b) | (y >> b & 1) << (2 * b + 1);
+            const std::uint32_t m = spread[cell(w.x, A.half_width())] | spread[cell(w.y, A.half_height())] << 1;
             key[i] = std::uint32_t(a) << window_bits | (window_bits ? m : 0);
         }
+        if (!valid) all_valid = false;
     });
+    if (!all_valid) validate_rays(rays);  // throws, naming the first bad ray
     return radix_order(key, area_bits + window_bits);
 }
 
@@ -296,14 +304,14 @@ void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std
     if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
         (!global_stats.empty() && global_stats.size() != rays.size()))
         throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
-    validate_rays(rays);
     if (order == RayOrder::coherent && stats.empty() && global_stats.empty() && mode != Mode::all) {
         detail::run_with_threads(threads, [&] {
             if (mode == Mode::closest) trace_coherent<Mode::closest>(rays, hits);
             else trace_coherent<Mode::any>(rays, hits);
         });
-        return;
+        return;  // the rays were validated as they were ordered
     }
+    validate_rays(rays);
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {

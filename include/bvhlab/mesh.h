@@ -38,5 +38,8 @@ inline constexpr float kMaxDirection = 0x1p126f;
 // beyond kMaxDirection or below 2^-126 times the largest, a NaN or infinite tmin, a NaN tmax,
 // tmin > tmax.
 void validate_rays(std::span<const Ray> rays);
+// Would validate_rays accept this ray? A test without branches on each field, for passes that
+// look at every ray anyway (validate_rays then names the first bad one).
+[[nodiscard]] bool valid_ray(const Ray& ray);
 
 }  // namespace bvhlab
