@@ -63,6 +63,16 @@ def test_ray_values_are_checked():
     rays[0, 7] = np.nan
     with pytest.raises(ValueError, match="ray 0: tmax is nan"):
         bvh.intersect(rays)
+    # Components too far apart for float (the triangle test's shear would underflow), or too
+    # large for a normal reciprocal; coherent batches check as they sort.
+    for order in ("caller", "coherent"):
+        rays = good_rays()
+        rays[1, 4:7] = (1e-30, 1e10, 0)
+        with pytest.raises(ValueError, match="ray 1: direction dx is 1e-30, too small against the largest"):
+            bvh.intersect(rays, order=order)
+        rays[1, 4:7] = (1e38, 1, 0)
+        with pytest.raises(ValueError, match="ray 1: direction has a component of magnitude 1e\\+38"):
+            bvh.intersect(rays, order=order)
 
 
 def test_ray_layout_is_checked():
