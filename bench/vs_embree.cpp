@@ -86,9 +86,7 @@ struct Embree {
     }
     void commit() { rtcCommitScene(scene); }
 
-    Hit intersect(const Ray& r) const {
-        RTCIntersectContext context;
-        rtcInitIntersectContext(&context);
+    static RTCRayHit to_embree(const Ray& r) {
         RTCRayHit rh{};
         rh.ray.org_x = r.org.x, rh.ray.org_y = r.org.y, rh.ray.org_z = r.org.z;
         rh.ray.dir_x = r.dir.x, rh.ray.dir_y = r.dir.y, rh.ray.dir_z = r.dir.z;
@@ -96,9 +94,19 @@ struct Embree {
         rh.ray.tfar = r.tmax;
         rh.ray.mask = ~0u;
         rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-        rtcIntersect1(scene, &context, &rh);
+        return rh;
+    }
+    static Hit from_embree(const RTCRayHit& rh) {
         if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return {};
         return {rh.ray.tfar, std::int32_t(rh.hit.primID), rh.hit.u, rh.hit.v};
+    }
+
+    Hit intersect(const Ray& r) const {
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        RTCRayHit rh = to_embree(r);
+        rtcIntersect1(scene, &context, &rh);
+        return from_embree(rh);
     }
 
     // Embree's stream of single rays (rtcIntersect1M) flagged coherent, kStream rays a call.
@@ -108,21 +116,9 @@ struct Embree {
         rtcInitIntersectContext(&context);
         context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
         RTCRayHit rh[kStream];
-        for (std::size_t i = 0; i < n; ++i) {
-            const Ray& r = rays[i];
-            RTCRayHit& x = rh[i] = {};
-            x.ray.org_x = r.org.x, x.ray.org_y = r.org.y, x.ray.org_z = r.org.z;
-            x.ray.dir_x = r.dir.x, x.ray.dir_y = r.dir.y, x.ray.dir_z = r.dir.z;
-            x.ray.tnear = r.tmin;
-            x.ray.tfar = r.tmax;
-            x.ray.mask = ~0u;
-            x.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-        }
+        for (std::size_t i = 0; i < n; ++i) rh[i] = to_embree(rays[i]);
         rtcIntersect1M(scene, &context, rh, unsigned(n), sizeof(RTCRayHit));
-        for (std::size_t i = 0; i < n; ++i)
-            hits[i] = rh[i].hit.geomID == RTC_INVALID_GEOMETRY_ID
-                          ? Hit{}
-                          : Hit{rh[i].ray.tfar, std::int32_t(rh[i].hit.primID), rh[i].hit.u, rh[i].hit.v};
+        for (std::size_t i = 0; i < n; ++i) hits[i] = from_embree(rh[i]);
     }
 };
 

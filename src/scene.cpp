@@ -68,6 +68,18 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     index_ = make_index(params.index, areas_, index_params);
 }
 
+namespace {
+
+double length_of(const Vec3& d) { return std::sqrt(double(d.x) * d.x + double(d.y) * d.y + double(d.z) * d.z); }
+
+}  // namespace
+
+bool Scene::affine_to(const Ray& ray, std::uint32_t area, double length) const {
+    const Vec3 v = areas_[area]->direction_at(ray.org);
+    const double c = double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z;
+    return params_.compat_paper ? std::fabs(c) > 0.99 * length : c >= cos_tolerance_ * length;
+}
+
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     // Room for every area: on the stack for the usual few.
     std::array<std::uint32_t, 32> inline_room;
@@ -75,13 +87,18 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     std::uint32_t* candidates = heap_room.empty() ? inline_room.data() : heap_room.data();
     const std::size_t count = index_->lookup(ray.org, candidates, lookup);
     if (count == 0) return -1;
-    const double len = std::sqrt(double(ray.dir.x) * ray.dir.x + double(ray.dir.y) * ray.dir.y +
-                                 double(ray.dir.z) * ray.dir.z);
-    for (std::size_t k = 0; k < count; ++k) {
-        const std::uint32_t i = candidates[k];
-        const Vec3 v = areas_[i]->direction_at(ray.org);
-        const double c = double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z;
-        if (params_.compat_paper ? std::fabs(c) > 0.99 * len : c >= cos_tolerance_ * len) return std::int32_t(i);
+    const double len = length_of(ray.dir);
+    for (std::size_t k = 0; k < count; ++k)
+        if (affine_to(ray, candidates[k], len)) return std::int32_t(candidates[k]);
+    return -1;
+}
+
+std::int32_t Scene::affine_area_directly(const Ray& ray) const {
+    double len = -1;
+    for (std::uint32_t i = 0; i < areas_.size(); ++i) {
+        if (!areas_[i]->contains(ray.org, tolerance_)) continue;
+        if (len < 0) len = length_of(ray.dir);
+        if (affine_to(ray, i, len)) return std::int32_t(i);
     }
     return -1;
 }
@@ -206,13 +223,16 @@ std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std:
         for (int b = 0; b < 8; ++b) spread[q] |= std::uint16_t((q >> b & 1) << (2 * b));
     std::vector<std::uint32_t> key(n);
     std::atomic<bool> all_valid = true;
+    // For a few areas, testing each volume in turn is cheaper than any index's lookup (whose
+    // answer it is: the areas whose volume holds the origin within the tolerance).
+    const bool direct = areas_.size() <= kDirectAreas;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         bool valid = true;
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
             // The rays are checked here, in the pass that reads them anyway.
             valid &= valid_ray(rays[i]);
             LookupStats lookup;
-            const std::int32_t a = valid ? affine_area(rays[i], lookup) : -1;
+            const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(rays[i]) : affine_area(rays[i], lookup);
             area[i] = a;
             if (a < 0) {
                 key[i] = std::uint32_t(areas_.size()) << window_bits;

@@ -187,21 +187,9 @@ void traverse_packet(const WideBvh<N>& bvh, RayPacket& packet, Leaf&& leaf) {
                 stack[size++] = {node.first[i], node.count[i], t[i], &node, i};
                 if (node.count[i] == 0) __builtin_prefetch(nodes + node.first[i]);
             }
-            if constexpr (mode == Mode::closest) {  // far to near, so that the nearest is popped first
-                for (int a = base + 1; a < size; ++a) {
-                    const Entry e = stack[a];
-                    int j = a;
-                    for (; j > base && stack[j - 1].t < e.t; --j) stack[j] = stack[j - 1];
-                    stack[j] = e;
-                }
-            }
+            if constexpr (mode == Mode::closest) detail::sort_far_to_near(stack, base, size);
         }
-        const float cull = BoxRay::far_distance(tmax);
-        do {
-            if (size == 0) return;
-            --size;
-        } while (mode == Mode::closest && stack[size].t > cull);
-        current = stack[size];
+        if (!detail::pop_nearer<mode>(stack, size, tmax, current)) return;
     }
 }
 

@@ -73,6 +73,11 @@ public:
     [[nodiscard]] std::size_t area_count() const { return areas_.size(); }
 
 private:
+    // Batches without counters find the affine area of each ray by testing every volume when
+    // the scene has at most this many areas, and through the index otherwise.
+    static constexpr std::size_t kDirectAreas = 4;
+    [[nodiscard]] bool affine_to(const Ray& ray, std::uint32_t area, double length) const;
+    [[nodiscard]] std::int32_t affine_area_directly(const Ray& ray) const;
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {

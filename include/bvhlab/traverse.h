@@ -38,6 +38,31 @@ struct TraversalEntry {
 
 namespace detail {
 
+// Sorts stack[base, size) far to near by entry distance `t`, in place (an insertion sort: a
+// node's few children), so that the nearest is popped first.
+template <class Entry>
+inline void sort_far_to_near(Entry* stack, int base, int size) {
+    for (int a = base + 1; a < size; ++a) {
+        const Entry e = stack[a];
+        int j = a;
+        for (; j > base && stack[j - 1].t < e.t; --j) stack[j] = stack[j - 1];
+        stack[j] = e;
+    }
+}
+
+// Pops into `current` the next entry that can still hold a nearer hit than tmax (or a tie:
+// see BoxRay::enter), dropping those beyond it in closest mode; false when none is left.
+template <Mode mode, class Entry>
+[[nodiscard]] inline bool pop_nearer(const Entry* stack, int& size, float tmax, Entry& current) {
+    const float cull = BoxRay::far_distance(tmax);
+    do {
+        if (size == 0) return false;
+        --size;
+    } while (mode == Mode::closest && stack[size].t > cull);
+    current = stack[size];
+    return true;
+}
+
 // The loop. A node intersector `nodes` has kMaxChildren; meet(node, tmin, tmax, met) returns
 // the children of an interior node whose boxes the segment meets, as bits, and entry(met, i)
 // the i-th of them; children(node) counts a node's children (for the counters); prefetch(e)
@@ -86,25 +111,12 @@ void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, St
                     stack[size++] = nodes.entry(met, i);
                     nodes.prefetch(stack[size - 1]);
                 }
-                if constexpr (mode == Mode::closest) {
-                    for (int a = base + 1; a < size; ++a) {
-                        const TraversalEntry e = stack[a];
-                        int j = a;
-                        for (; j > base && stack[j - 1].t < e.t; --j) stack[j] = stack[j - 1];
-                        stack[j] = e;
-                    }
-                }
+                if constexpr (mode == Mode::closest) sort_far_to_near(stack, base, size);
                 current = stack[--size];
                 continue;
             }
         }
-        // Pop the next subtree that can still hold a nearer hit (or a tie: see BoxRay::enter).
-        const float cull = BoxRay::far_distance(tmax);
-        do {
-            if (size == 0) return;
-            --size;
-        } while (mode == Mode::closest && stack[size].t > cull);
-        current = stack[size];
+        if (!pop_nearer<mode>(stack, size, tmax, current)) return;
     }
 }
 

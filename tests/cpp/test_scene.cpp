@@ -58,6 +58,40 @@ TEST(Scene, AnswersExactlyAsTheGlobalBvhForEveryIndexKind) {
     }
 }
 
+// More areas than a batch tests one by one: the coherent pass asks the index.
+TEST(Scene, ManyAreasAnswerExactlyInCoherentOrder) {
+    const auto soup = test::random_soup(32, 2000);
+    std::vector<PlaneArea> planes;
+    std::vector<PointArea> points;
+    for (int i = 0; i < 4; ++i) {
+        planes.emplace_back(Vec3{5, 5, -1.0f + float(i)}, Vec3{0.1f * float(i), 0.2f, 1}, 5, 4, 12);
+        points.emplace_back(Vec3{4, 6, 2.0f + float(i)}, Vec3{0.3f, -0.2f, 1}, 60, 50, 0.5f, 9);
+    }
+    std::vector<const InfluenceArea*> areas;
+    for (int i = 0; i < 4; ++i) areas.insert(areas.end(), {&planes[std::size_t(i)], &points[std::size_t(i)]});
+    std::mt19937 rng(8);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<Ray> rays = test::random_rays(9, 2000);
+    for (int i = 0; i < 4000; ++i) {
+        const InfluenceArea& a = *areas[std::size_t(i) % areas.size()];
+        const DVec3 o = a.frame().world({0.4 * u(rng), 0.4 * u(rng), 0.6});
+        const Vec3 p{float(o.x), float(o.y), float(o.z)};
+        rays.push_back({p, i % 3 ? 0.0f : -1.0f, a.direction_at(p), i % 5 ? kInf : 4.0f});
+    }
+    for (const IndexKind kind : {IndexKind::octree, IndexKind::kdtree}) {
+        SceneParams params;
+        params.index = kind;
+        const Scene scene(soup.mesh(), areas, params, 2);
+        std::vector<Hit> fast(rays.size()), reference(rays.size());
+        scene.trace(rays, Mode::closest, fast);
+        scene.global().intersect(rays, Mode::closest, reference);
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
+            ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+        }
+    }
+}
+
 TEST(TopLevelIndex, CellsCoverTheVolumesAndListWhatLookupsFind) {
     const PlaneArea plane({5, 5, -1}, {0.1f, 0.2f, 1}, 5, 4, 12);
     const PointArea point({4, 6, 2}, {0.3f, -0.2f, 1}, 70, 50, 0.5f, 9);
