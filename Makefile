@@ -81,9 +81,12 @@ test-portable: system
 	ctest --test-dir build/portable --output-on-failure -j $(JOBS)
 
 # Each fuzz target runs from its committed corpus (tests/fuzz/corpus) and adds what it finds
-# new to build/fuzz/corpus; a crash, a sanitizer report or a wrong answer fails the run. With
-# a fixed seed and a fixed number of runs the sequence of inputs is the same on every machine
-# (FUZZ_SECONDS only caps the time; FUZZ_SEED=0 and a larger FUZZ_RUNS explore further).
+# new to build/fuzz/corpus; a crash, a sanitizer report or a wrong answer fails the run (the
+# input is saved under build/fuzz/). The seed and the number of runs are fixed, but the inputs
+# a fuzzer tries next follow the coverage it sees, which differs between machines (the code is
+# built for each one's instruction set) and a little from run to run, so each run explores a
+# path of its own (FUZZ_SECONDS only caps the time; FUZZ_SEED=0 and a larger FUZZ_RUNS explore
+# further).
 FUZZ_SECONDS ?= 120
 FUZZ_RUNS ?= 300000
 FUZZ_SEED ?= 1
