@@ -57,6 +57,10 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         std::vector<std::uint32_t> faces;
         for (std::size_t f = 0; f < mesh.faces.size(); ++f)
             if (a.meets(mesh.triangle(f), reach)) faces.push_back(std::uint32_t(f));
+        bool all = faces.size() == mesh.faces.size();
+        for (std::size_t f = 0; all && f < mesh.faces.size(); ++f)
+            for (const std::uint32_t v : mesh.faces[f]) all = all && a.contains(mesh.vertices[v]);
+        holds_all_.push_back(all);
         // An area whose volume meets no triangle has no local BVH: its rays go on to the global one.
         BuildObserver* observer = local_observers.empty() ? nullptr : local_observers[i];
         locals_.push_back(faces.empty() ? nullptr
@@ -159,13 +163,16 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     const double out = std::min<double>(ray.tmax, t_out + margin);
     p.a = float(std::max<double>(ray.tmin, p.in));
     p.b = float(std::min<double>(ray.tmax, out));
+    p.nothing_beyond = holds_all_[area];
     return p;
 }
 
 template <Mode mode, class Counter>
 Hit Scene::after_local(const Ray& ray, const Plan& p, SceneRayStats& s) const {
     const float rest = std::max(p.a, p.b);
-    if (rest < ray.tmax) {
+    // A hit in the volume lies within the local part (the margin dwarfs any rounding of where
+    // the ray leaves the volume, or of the hit's t).
+    if (rest < ray.tmax && !p.nothing_beyond) {
         // Nothing is left to trace when the rest of the segment misses the scene's bounds.
         s.local.box(1);
         const BoxRay box_ray(ray);

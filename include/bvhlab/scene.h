@@ -84,6 +84,7 @@ private:
         double in;
         float a, b;
         bool before;
+        bool nothing_beyond;  // the volume holds every triangle: past it there is nothing to hit
     };
     // A direction against an area's planes: n . d, its reciprocal, and the margin beyond the
     // volume in units of t.
@@ -114,6 +115,9 @@ private:
     std::unique_ptr<TriangleBvh> global_;
     std::unique_ptr<TopLevelIndex> index_;
     SceneParams params_;
+    // Per area: every triangle of the mesh lies in its closed volume. A ray leaves a convex
+    // volume once, so what is left of it past the volume can hit nothing.
+    std::vector<char> holds_all_;
     double cos_tolerance_;
     double scale_;      // the scene's diagonal plus its largest coordinate
     double tolerance_;  // how near a volume a ray's origin counts as in it

@@ -92,6 +92,54 @@ TEST(Scene, ManyAreasAnswerExactlyInCoherentOrder) {
     }
 }
 
+// A volume that holds every triangle: what is left of a ray past it is never traced, though
+// the scene's box reaches beyond the volume, and the answers stay the global BVH's (segments to
+// infinity, from behind the origin, tilted rays).
+TEST(Scene, NothingBeyondAVolumeThatHoldsTheMesh) {
+    // Triangles in a ball of radius 4 around (5, 5, 5), framed by an oblique plane area as the
+    // benchmark frames its meshes: the ball's bounding box has corners outside the volume.
+    std::mt19937 rng(10);
+    std::uniform_real_distribution<float> u(-1, 1);
+    test::Soup soup;
+    while (soup.faces.size() < 2000) {
+        const Vec3 c{u(rng), u(rng), u(rng)};
+        if (length(c) > 0.85f) continue;
+        const auto base = std::uint32_t(soup.vertices.size());
+        for (int k = 0; k < 3; ++k)
+            soup.vertices.push_back(Vec3{5, 5, 5} + (c + Vec3{0.1f * u(rng), 0.1f * u(rng), 0.1f * u(rng)}) * 4.0f);
+        soup.faces.push_back({base, base + 1, base + 2});
+    }
+    const Vec3 d = Vec3{-0.48f, -0.6f, -0.64f};
+    const PlaneArea plane(Vec3{5, 5, 5} - d * 4.4f, d, 8, 8, 8.8f);
+    const InfluenceArea* areas[] = {&plane};
+    std::vector<Ray> rays;
+    for (int i = 0; i < 6000; ++i) {
+        const DVec3 o = plane.frame().world({4 * u(rng), 4 * u(rng), 0.0});
+        const Vec3 p{float(o.x), float(o.y), float(o.z)};
+        Vec3 dir = d;
+        if (i % 7 == 3) dir = dir + Vec3{0.02f * u(rng), 0.02f * u(rng), 0};  // within the affinity
+        rays.push_back({p, i % 5 == 1 ? -3.0f : 0.0f, dir, kInf});
+    }
+    const Scene scene(soup.mesh(), areas, {}, 2);
+    std::vector<Hit> fast(rays.size()), counted(rays.size()), reference(rays.size()), any(rays.size());
+    std::vector<SceneRayStats> stats(rays.size());
+    scene.trace(rays, Mode::closest, fast);
+    scene.trace(rays, Mode::closest, counted, stats);
+    scene.trace(rays, Mode::any, any);
+    scene.global().intersect(rays, Mode::closest, reference);
+    int misses = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
+        ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+        ASSERT_EQ(counted[i].prim, reference[i].prim) << "ray " << i;
+        ASSERT_EQ(any[i].found(), reference[i].found()) << "ray " << i;
+        if (stats[i].area < 0 || reference[i].found() || rays[i].tmin < 0) continue;
+        ++misses;
+        ASSERT_EQ(stats[i].fallback.box_tests, 0u) << "ray " << i << " was traced past the volume";
+    }
+    EXPECT_GT(misses, 1000);
+}
+
 TEST(TopLevelIndex, CellsCoverTheVolumesAndListWhatLookupsFind) {
     const PlaneArea plane({5, 5, -1}, {0.1f, 0.2f, 1}, 5, 4, 12);
     const PointArea point({4, 6, 2}, {0.3f, -0.2f, 1}, 70, 50, 0.5f, 9);
