@@ -139,22 +139,6 @@ def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
     return cases
 
 
-def morton_order(rays: np.ndarray) -> np.ndarray:
-    """A Morton (Z-curve) order of a batch by origin and direction, each of the six coordinates
-    scaled to its range over the batch (the order Embree is also given: coherent rays)."""
-    cols = rays[:, :3].astype(np.float64), rays[:, 4:7].astype(np.float64)
-    key = np.zeros(len(rays), dtype=np.uint64)
-    q = []
-    for block in cols:
-        lo, hi = block.min(axis=0), block.max(axis=0)
-        span = np.where(hi > lo, hi - lo, 1.0)
-        q += [np.minimum(((block[:, k] - lo[k]) / span[k] * 1024).astype(np.uint64), 1023) for k in range(3)]
-    for bit in range(10):
-        for d, c in enumerate(q):
-            key |= ((c >> np.uint64(bit)) & np.uint64(1)) << np.uint64(6 * bit + d)
-    return np.argsort(key, kind="stable")
-
-
 def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
     import time
 
@@ -172,7 +156,7 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
             infinite[:, 7] = np.inf
             for segment, rays in (("volume", sampled), ("infinite", infinite)):
                 verdict = scene.break_even(rays).verdict.iloc[0]
-                coherent = np.ascontiguousarray(rays[morton_order(rays)])
+                coherent = np.ascontiguousarray(rays[R.morton_order(rays)])
                 for threads in (1, os.cpu_count() or 1):
                     status.update(f"{label}: {case}, {segment} segments, {threads} thread(s)")
 

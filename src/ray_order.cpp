@@ -1,7 +1,5 @@
 #include "bvhlab/ray_order.h"
 
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
 #include <tbb/task_arena.h>
 
@@ -96,14 +94,9 @@ std::vector<std::uint32_t> morton_order(std::span<const Ray> rays) {
     if (count == 0) return radix_order(keys, 0);
     const int per = std::min(8, 24 / count);
     const std::uint32_t cells = 1u << per;
-    // spread[d][q]: the bits of q, `count` apart from bit d on (a lookup instead of a loop).
-    std::vector<std::uint32_t> spread(std::size_t(count) * cells, 0);
+    const BitSpread spread(per, count);
     double scale[6];
-    for (int d = 0; d < count; ++d) {
-        scale[d] = cells / (double(range.hi[dims[d]]) - range.lo[dims[d]]);
-        for (std::uint32_t q = 0; q < cells; ++q)
-            for (int b = 0; b < per; ++b) spread[std::size_t(d) * cells + q] |= (q >> b & 1u) << (b * count + d);
-    }
+    for (int d = 0; d < count; ++d) scale[d] = cells / (double(range.hi[dims[d]]) - range.lo[dims[d]]);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 4096), [&](const auto& r) {
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
             const Ray& ray = rays[i];
@@ -111,7 +104,7 @@ std::vector<std::uint32_t> morton_order(std::span<const Ray> rays) {
             std::uint32_t key = 0;
             for (int d = 0; d < count; ++d) {
                 const double f = (double(x[dims[d]]) - range.lo[dims[d]]) * scale[d];
-                key |= spread[std::size_t(d) * cells + std::uint32_t(std::clamp(f, 0.0, double(cells - 1)))];
+                key |= spread(std::uint32_t(std::clamp(f, 0.0, double(cells - 1)))) << d;
             }
             keys[i] = key;
         }

@@ -8,7 +8,6 @@
 #include <bit>
 #include <cmath>
 #include <numbers>
-#include <numeric>
 #include <stdexcept>
 #include <string>
 
@@ -163,16 +162,15 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     const double out = std::min<double>(ray.tmax, t_out + margin);
     p.a = float(std::max<double>(ray.tmin, p.in));
     p.b = float(std::min<double>(ray.tmax, out));
-    p.nothing_beyond = holds_all_[area];
     return p;
 }
 
 template <Mode mode, class Counter>
-Hit Scene::after_local(const Ray& ray, const Plan& p, SceneRayStats& s) const {
+Hit Scene::after_local(const Ray& ray, std::size_t area, const Plan& p, SceneRayStats& s) const {
     const float rest = std::max(p.a, p.b);
     // A hit in the volume lies within the local part (the margin dwarfs any rounding of where
     // the ray leaves the volume, or of the hit's t).
-    if (rest < ray.tmax && !p.nothing_beyond) {
+    if (rest < ray.tmax && !holds_all_[area]) {
         // Nothing is left to trace when the rest of the segment misses the scene's bounds.
         s.local.box(1);
         const BoxRay box_ray(ray);
@@ -210,7 +208,7 @@ Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
             return hit;
         }
     }
-    return after_local<mode, Counter>(ray, p, s);
+    return after_local<mode, Counter>(ray, std::size_t(s.area), p, s);
 }
 
 template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
@@ -225,9 +223,7 @@ std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std:
     // Rays of no area keep the caller's order.
     const int area_bits = std::bit_width(areas_.size());
     const int window_bits = area_bits + 16 <= 32 ? 16 : 0;
-    std::array<std::uint16_t, 256> spread{};  // the bits of a byte, one apart
-    for (std::uint32_t q = 0; q < 256; ++q)
-        for (int b = 0; b < 8; ++b) spread[q] |= std::uint16_t((q >> b & 1) << (2 * b));
+    const BitSpread spread(8, 2);
     std::vector<std::uint32_t> key(n);
     std::atomic<bool> all_valid = true;
     // For a few areas, testing each volume in turn is cheaper than any index's lookup (whose
@@ -251,7 +247,7 @@ std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std:
                 const double f = (x / half + 1) * 128;
                 return f >= 0 && f < 256 ? std::uint32_t(f) : f >= 256 ? 255u : 0u;  // NaN: 0
             };
-            const std::uint32_t m = spread[cell(w.x, A.half_width())] | spread[cell(w.y, A.half_height())] << 1;
+            const std::uint32_t m = spread(cell(w.x, A.half_width())) | spread(cell(w.y, A.half_height())) << 1;
             key[i] = std::uint32_t(a) << window_bits | (window_bits ? m : 0);
         }
         if (!valid) all_valid = false;
@@ -267,15 +263,10 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
     const std::size_t n = rays.size();
     // The rays in that order, side by side (one pass of scattered reads, many in flight at once,
     // rather than a cache miss at each ray as it is traced), and their answers likewise.
-    std::vector<Ray> sorted(n);
-    std::vector<std::int32_t> sorted_area(n);
+    const std::span<const std::uint32_t> permutation(order);
+    const std::vector<Ray> sorted = gather(rays, permutation);
+    const std::vector<std::int32_t> sorted_area = gather(std::span<const std::int32_t>(area), permutation);
     std::vector<Hit> answers(n);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) {
-            sorted[j] = rays[order[j]];
-            sorted_area[j] = area[order[j]];
-        }
-    });
     // Packets: up to kPacketSize consecutive rays of the order with the same area.
     std::vector<std::uint32_t> packets;
     for (std::size_t i = 0; i < n;) {
@@ -316,14 +307,14 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
             }
             Hit local_hits[kPacketSize];
             local->intersect_packet<mode>(lanes, in_packet, local_hits);
-            for (std::uint32_t l = 0; l < count; ++l)
-                if (!plans[l].before)
-                    hit[l] = local_hits[l].found() ? local_hits[l] : after_local<mode, NoStats>(ray[l], plans[l], unused);
+            for (std::uint32_t l = 0; l < count; ++l) {
+                if (plans[l].before) continue;
+                hit[l] = local_hits[l].found() ? local_hits[l]
+                                               : after_local<mode, NoStats>(ray[l], std::size_t(a), plans[l], unused);
+            }
         }
     });
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) hits[order[j]] = answers[j];
-    });
+    scatter(std::span<const Hit>(answers), permutation, hits);
 }
 
 void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats,

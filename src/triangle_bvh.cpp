@@ -206,11 +206,8 @@ template <Mode mode>
 void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, std::span<Hit> hits) {
     const std::vector<std::uint32_t> order = morton_order(rays);
     const std::size_t n = rays.size();
-    std::vector<Ray> sorted(n);
+    const std::vector<Ray> sorted = gather(rays, std::span<const std::uint32_t>(order));
     std::vector<Hit> answers(n);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) sorted[j] = rays[order[j]];
-    });
     const std::size_t packets = (n + kPacketSize - 1) / kPacketSize;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, packets, 32), [&](const auto& r) {
         for (std::size_t k = r.begin(); k < r.end(); ++k) {
@@ -218,9 +215,7 @@ void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, std::sp
             accel.intersect_packet<mode>(&sorted[first], (1u << count) - 1, &answers[first]);
         }
     });
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) hits[order[j]] = answers[j];
-    });
+    scatter(std::span<const Hit>(answers), std::span<const std::uint32_t>(order), hits);
 }
 
 }  // namespace

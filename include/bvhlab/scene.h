@@ -84,7 +84,6 @@ private:
         double in;
         float a, b;
         bool before;
-        bool nothing_beyond;  // the volume holds every triangle: past it there is nothing to hit
     };
     // A direction against an area's planes: n . d, its reciprocal, and the margin beyond the
     // volume in units of t.
@@ -99,9 +98,9 @@ private:
     // [t0, t1] of the ray in `bvh` (none: a miss), counted into `into`.
     template <Mode mode, class Counter>
     [[nodiscard]] Hit piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, TraversalStats& into) const;
-    // The rest of an affine ray after its local part found nothing.
+    // The rest of a ray affine to `area` after its local part found nothing.
     template <Mode mode, class Counter>
-    [[nodiscard]] Hit after_local(const Ray& ray, const Plan& plan, SceneRayStats& stats) const;
+    [[nodiscard]] Hit after_local(const Ray& ray, std::size_t area, const Plan& plan, SceneRayStats& stats) const;
     // The batch's rays grouped by affine area, each group along a Morton curve of where its
     // rays cross the area's window; `area` gets each ray's affine area.
     [[nodiscard]] std::vector<std::uint32_t> coherent_order(std::span<const Ray> rays,

@@ -457,6 +457,17 @@ NB_MODULE(_core, m) {
         .def_prop_ro("tolerance", &Scene::tolerance);
 
     m.def(
+        "morton_order",
+        [](const In<float, -1, 8>& rays, Out<std::uint32_t, -1> order) {
+            const auto r = as_rays(rays);
+            check_rows(order, r.size(), "order");
+            nb::gil_scoped_release release;
+            const std::vector<std::uint32_t> o = morton_order(r);
+            std::copy(o.begin(), o.end(), order.data());
+        },
+        "rays"_a, "order"_a, "The Morton order of a batch by origin and direction (ray_order.h).");
+
+    m.def(
         "brute_force_intersect",
         [](const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces, const In<float, -1, 8>& rays,
            const std::string& mode, Out<float, -1, 4> hits, Out<std::uint32_t, -1> counts) {

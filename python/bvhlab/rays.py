@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _core
+
 COLUMNS = ("ox", "oy", "oz", "tmin", "dx", "dy", "dz", "tmax")
 
 
@@ -20,6 +22,16 @@ def check_rays(rays: object) -> np.ndarray:
     if rays.ndim != 2 or rays.shape[1] != 8:
         raise ValueError(f"rays must have shape (n, 8) ({' '.join(COLUMNS)}), got {rays.shape}")
     return np.ascontiguousarray(rays)
+
+
+def morton_order(rays: np.ndarray) -> np.ndarray:
+    """The permutation that puts a batch in a Morton (Z-curve) order of its origins and
+    directions, each coordinate scaled to its range over the batch: the order
+    `Bvh.intersect(order="coherent")` traces in (docs/packets.md)."""
+    rays = check_rays(rays)
+    order = np.empty(len(rays), dtype=np.uint32)
+    _core.morton_order(rays, order)
+    return order
 
 
 def make_rays(origins, directions, tmin=0.0, tmax=np.inf) -> np.ndarray:

@@ -199,6 +199,8 @@ def test_coherent_order_answers_as_the_callers_order():
         np.testing.assert_array_equal(got.v, want.v)
         # Any hit will do: which one is found may differ, that one is found may not.
         np.testing.assert_array_equal(bvh.intersect(rays, mode="any", order="coherent").hit, want.hit)
+    order = bvhlab.rays.morton_order(rays)
+    np.testing.assert_array_equal(np.sort(order), np.arange(len(rays)))  # a permutation
     with pytest.raises(ValueError, match="unknown order 'sorted'"):
         bvh.intersect(rays, order="sorted")
     with pytest.raises(ValueError, match="unknown order"):
