@@ -19,6 +19,7 @@ set(BVHLAB_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,unde
 find_package(TBB REQUIRED)
 
 add_library(bvhlab STATIC
+  src/archive.cpp
   src/area.cpp
   src/build.cpp
   src/bvh.cpp
@@ -27,6 +28,7 @@ add_library(bvhlab STATIC
   src/polygon.cpp
   src/ray_order.cpp
   src/reference.cpp
+  src/save.cpp
   src/scene.cpp
   src/toplevel.cpp
   src/triangle_bvh.cpp

@@ -94,7 +94,7 @@ test-fuzz: system system-fuzz
 	cmake -S . -B build/fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_COMPILER=clang++ \
 	  -DBVHLAB_BUILD_TESTS=OFF -DBVHLAB_BUILD_FUZZ=ON -DBVHLAB_SANITIZE=address,undefined,fuzzer-no-link
 	cmake --build build/fuzz -j $(JOBS)
-	@for t in trace area; do rm -rf build/fuzz/corpus/$$t; mkdir -p build/fuzz/corpus/$$t; \
+	@for t in trace area load; do rm -rf build/fuzz/corpus/$$t; mkdir -p build/fuzz/corpus/$$t; \
 	  echo "fuzz_$$t: $(FUZZ_RUNS) runs, seed $(FUZZ_SEED)"; \
 	  build/fuzz/tests/fuzz/fuzz_$$t -seed=$(FUZZ_SEED) -runs=$(FUZZ_RUNS) -max_total_time=$(FUZZ_SECONDS) -print_final_stats=1 \
 	    -artifact_prefix=build/fuzz/ build/fuzz/corpus/$$t tests/fuzz/corpus/$$t > build/fuzz/$$t.log 2>&1; \

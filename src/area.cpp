@@ -19,7 +19,7 @@ DVec3 cross(DVec3 a, DVec3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x *
 double norm(DVec3 a) { return std::sqrt(dot(a, a)); }
 DVec3 abs(DVec3 a) { return {std::fabs(a.x), std::fabs(a.y), std::fabs(a.z)}; }
 
-[[noreturn]] void fail(const std::string& what) { throw std::invalid_argument(what); }
+[[noreturn]] void fail(const std::string& what) { throw AreaError(what); }
 
 std::string str(const Vec3& v) {
     std::ostringstream s;

@@ -520,7 +520,7 @@ std::function<double(const Aabb&)> build_probability(const BuildParams& params, 
 
 void BuildParams::validate() const {
     auto fail = [](const std::string& field, const std::string& why) {
-        throw std::invalid_argument("build parameter '" + field + "' " + why);
+        throw ParameterError("build parameter '" + field + "' " + why);
     };
     auto positive_int = [&](const char* field, int v, int lo, int hi) {
         if (v < lo || v > hi)
@@ -551,8 +551,8 @@ Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const Influenc
           BuildObserver* observer) {
     params.validate();
     if ((params.heuristic == Heuristic::pah || params.orientation == Orientation::facing) && !area)
-        throw std::invalid_argument("build: PAH and SPFH (orientation 'facing') need an influence area");
-    if (boxes.size() >= (std::size_t(1) << 31)) throw std::invalid_argument("build: too many primitives");
+        throw ParameterError("build: PAH and SPFH (orientation 'facing') need an influence area");
+    if (boxes.size() >= (std::size_t(1) << 31)) throw MeshError("build: too many primitives");
     Bvh bvh;
     if (boxes.empty()) {
         if (observer) observer->on_finish(bvh);

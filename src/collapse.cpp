@@ -188,10 +188,10 @@ private:
 
 void CollapseParams::validate() const {
     if (!(node_cost >= 0) || std::isinf(node_cost))
-        throw std::invalid_argument("build parameter 'collapse_node_cost' must be finite and >= 0, got " +
+        throw ParameterError("build parameter 'collapse_node_cost' must be finite and >= 0, got " +
                                     std::to_string(node_cost));
     if (max_leaf_size < 1)
-        throw std::invalid_argument("build parameter 'collapse_leaf_size' must be >= 1, got " +
+        throw ParameterError("build parameter 'collapse_leaf_size' must be >= 1, got " +
                                     std::to_string(max_leaf_size));
 }
 

@@ -1,16 +1,18 @@
 #include "bvhlab/mesh.h"
 
+#include "bvhlab/errors.h"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
-#include <stdexcept>
 #include <string>
 
 namespace bvhlab {
 namespace {
 
-[[noreturn]] void fail(const std::string& what) { throw std::invalid_argument(what); }
+[[noreturn]] void fail(const std::string& what) { throw MeshError(what); }
+[[noreturn]] void refuse(const std::string& what) { throw RayError(what); }
 
 std::string str(float v) {
     std::ostringstream s;
@@ -66,15 +68,15 @@ void validate_rays(std::span<const Ray> rays) {
         if (valid_ray(r)) continue;
         const std::string ray = "ray " + std::to_string(i) + ": ";
         for (int k = 0; k < 3; ++k) {
-            if (!std::isfinite(r.org[k])) fail(ray + "origin o" + kAxis[k] + " is " + str(r.org[k]));
-            if (!std::isfinite(r.dir[k])) fail(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]));
+            if (!std::isfinite(r.org[k])) refuse(ray + "origin o" + kAxis[k] + " is " + str(r.org[k]));
+            if (!std::isfinite(r.dir[k])) refuse(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]));
             // A subnormal component's reciprocal overflows, and the box test could then miss a
             // box the ray meets far away.
             if (r.dir[k] != 0.0f && std::fpclassify(r.dir[k]) == FP_SUBNORMAL)
-                fail(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]) +
+                refuse(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]) +
                      ", a subnormal float: give 0 or at least 1.2e-38 in magnitude");
         }
-        if (r.dir.x == 0.0f && r.dir.y == 0.0f && r.dir.z == 0.0f) fail(ray + "direction is zero");
+        if (r.dir.x == 0.0f && r.dir.y == 0.0f && r.dir.z == 0.0f) refuse(ray + "direction is zero");
         // The triangle test shears by the direction over its largest component (TriangleRay,
         // intersect.h), and the box test divides by each component: both are exact to a relative
         // rounding only while those quotients are normal floats. A component far smaller than
@@ -82,16 +84,16 @@ void validate_rays(std::span<const Ray> rays) {
         // box test does.
         const float largest = std::max({std::fabs(r.dir.x), std::fabs(r.dir.y), std::fabs(r.dir.z)});
         if (largest > kMaxDirection)
-            fail(ray + "direction has a component of magnitude " + str(largest) + ", beyond " + str(kMaxDirection) +
+            refuse(ray + "direction has a component of magnitude " + str(largest) + ", beyond " + str(kMaxDirection) +
                  " (normalise the direction)");
         for (int k = 0; k < 3; ++k)
             if (r.dir[k] != 0.0f && !far_enough_apart(std::fabs(r.dir[k]), largest))
-                fail(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]) + ", too small against the largest component (" +
+                refuse(ray + "direction d" + kAxis[k] + " is " + str(r.dir[k]) + ", too small against the largest component (" +
                      str(largest) + ") for float: give 0 or at least " +
                      str(largest * std::numeric_limits<float>::min()));
-        if (!std::isfinite(r.tmin)) fail(ray + "tmin is " + str(r.tmin));
-        if (std::isnan(r.tmax)) fail(ray + "tmax is nan");
-        if (r.tmin > r.tmax) fail(ray + "tmin (" + str(r.tmin) + ") > tmax (" + str(r.tmax) + ")");
+        if (!std::isfinite(r.tmin)) refuse(ray + "tmin is " + str(r.tmin));
+        if (std::isnan(r.tmax)) refuse(ray + "tmax is nan");
+        if (r.tmin > r.tmax) refuse(ray + "tmin (" + str(r.tmin) + ") > tmax (" + str(r.tmax) + ")");
     }
 }
 

@@ -34,7 +34,7 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     if (!local_observers.empty() && local_observers.size() != areas.size())
         throw std::invalid_argument("Scene: give one local observer per area, or none");
     if (!(params.affinity_deg >= 0 && params.affinity_deg <= 180))
-        throw std::invalid_argument("scene parameter 'affinity_deg' must be in [0, 180], got " +
+        throw ParameterError("scene parameter 'affinity_deg' must be in [0, 180], got " +
                                     std::to_string(params.affinity_deg));
     cos_tolerance_ = std::cos(params.affinity_deg * std::numbers::pi / 180);
     global_ = std::make_unique<TriangleBvh>(mesh, params.global, threads);
@@ -52,7 +52,7 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         const InfluenceArea& a = *areas_[i];
         if (bounds.empty() || !a.meets(bounds))
-            throw std::invalid_argument("area " + std::to_string(i) + " lies outside the scene's bounds");
+            throw AreaError("area " + std::to_string(i) + " lies outside the scene's bounds");
         std::vector<std::uint32_t> faces;
         for (std::size_t f = 0; f < mesh.faces.size(); ++f)
             if (a.meets(mesh.triangle(f), reach)) faces.push_back(std::uint32_t(f));

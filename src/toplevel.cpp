@@ -165,7 +165,7 @@ private:
             return;
         }
         if (nodes_.size() + 8 > kMaxNodes)
-            throw std::invalid_argument("top-level index: an octree of max_depth " + std::to_string(max_depth) +
+            throw ParameterError("top-level index: an octree of max_depth " + std::to_string(max_depth) +
                                         " over these volumes needs more than " + std::to_string(kMaxNodes) +
                                         " nodes; give a smaller max_depth");
         const Vec3 c = nodes_[index].center;
@@ -400,16 +400,16 @@ IndexKind parse_index_kind(const std::string& name) {
     if (name == "octree") return IndexKind::octree;
     if (name == "grid") return IndexKind::grid;
     if (name == "kdtree") return IndexKind::kdtree;
-    throw std::invalid_argument("unknown top-level index '" + name + "' (expected 'list', 'octree', 'grid' or 'kdtree')");
+    throw ParameterError("unknown top-level index '" + name + "' (expected 'list', 'octree', 'grid' or 'kdtree')");
 }
 
 std::unique_ptr<TopLevelIndex> make_index(IndexKind kind, std::span<const InfluenceArea* const> areas,
                                           const IndexParams& params) {
     if (params.max_depth < 0 || params.max_depth > 12)
-        throw std::invalid_argument("top-level parameter 'max_depth' must be in [0, 12], got " +
+        throw ParameterError("top-level parameter 'max_depth' must be in [0, 12], got " +
                                     std::to_string(params.max_depth));
     if (params.resolution < 1 || params.resolution > 256)
-        throw std::invalid_argument("top-level parameter 'resolution' must be in [1, 256], got " +
+        throw ParameterError("top-level parameter 'resolution' must be in [1, 256], got " +
                                     std::to_string(params.resolution));
     switch (kind) {
         case IndexKind::list: return std::make_unique<ListIndex>(areas, params.tolerance);

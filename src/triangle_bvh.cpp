@@ -21,7 +21,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     const std::span<const std::uint32_t> subset = all ? std::span<const std::uint32_t>{} : *selection;
     for (std::size_t i = 0; i < subset.size(); ++i)
         if (subset[i] >= mesh.faces.size())
-            throw std::invalid_argument("triangle subset entry " + std::to_string(i) + " is " +
+            throw MeshError("triangle subset entry " + std::to_string(i) + " is " +
                                         std::to_string(subset[i]) + ", out of range for " +
                                         std::to_string(mesh.faces.size()) + " faces");
     const std::size_t m = all ? mesh.faces.size() : subset.size();

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "bvhlab/errors.h"
 #include "bvhlab/geometry.h"
 #include "bvhlab/intersect.h"
 #include "bvhlab/polygon.h"

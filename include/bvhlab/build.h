@@ -14,6 +14,7 @@
 
 #include "bvhlab/area.h"
 #include "bvhlab/bvh.h"
+#include "bvhlab/errors.h"
 #include "bvhlab/geometry.h"
 #include "bvhlab/wide_bvh.h"
 
@@ -69,7 +70,7 @@ struct BuildParams {
     static constexpr int kDefaultWidth = 4;
 #endif
 
-    // Throws std::invalid_argument naming the offending field and value.
+    // Throws ParameterError naming the offending field and value.
     void validate() const;
 };
 

@@ -6,6 +6,7 @@
 #include <span>
 #include <vector>
 
+#include "bvhlab/errors.h"
 #include "bvhlab/geometry.h"
 #include "bvhlab/intersect.h"
 
@@ -20,7 +21,7 @@ struct Mesh {
     // Coordinates beyond this make the cost model's box areas overflow float.
     static constexpr float kMaxCoordinate = 1e18f;
 
-    // Throws std::invalid_argument naming the first problem: no faces, a non-finite vertex
+    // Throws MeshError naming the first problem: no faces, a non-finite vertex
     // coordinate or one beyond kMaxCoordinate (vertex index, axis, value), an index out of
     // range (face, corner, value).
     void validate() const;
@@ -33,7 +34,7 @@ struct Mesh {
 // A direction's largest component may be at most this (2^126): its reciprocal is a normal float.
 inline constexpr float kMaxDirection = 0x1p126f;
 
-// Throws std::invalid_argument naming the first bad ray (index, field, value): a non-finite
+// Throws RayError naming the first bad ray (index, field, value): a non-finite
 // origin or direction, a subnormal direction component, a zero direction, a direction component
 // beyond kMaxDirection or below 2^-126 times the largest, a NaN or infinite tmin, a NaN tmax,
 // tmin > tmax.

@@ -8,6 +8,7 @@
 #include <span>
 #include <vector>
 
+#include "bvhlab/archive.h"
 #include "bvhlab/area.h"
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
@@ -41,7 +42,7 @@ struct SceneRayStats {
 
 class Scene {
 public:
-    // `areas` must outlive the scene. Throws std::invalid_argument for an area whose volume
+    // `areas` must outlive the scene. Throws AreaError for an area whose volume
     // misses the mesh's bounds. An area whose volume meets no triangle gets no local BVH.
     // `local_observers`, when given, has one entry (or nullptr) per area and watches the build
     // of that area's local BVH.
@@ -72,7 +73,18 @@ public:
     [[nodiscard]] const TopLevelIndex& index() const { return *index_; }
     [[nodiscard]] std::size_t area_count() const { return areas_.size(); }
 
+    // The scene as a file (ArchiveKind::scene; src/save.cpp): its trees, its parameters and a
+    // fingerprint of each area (its volume's planes). load takes the same areas as the
+    // constructor did (which must outlive the scene) and refuses others by number; the index
+    // over the volumes is made again. The build parameters are not kept. Throws ArchiveError.
+    [[nodiscard]] std::string save() const;
+    [[nodiscard]] static std::unique_ptr<Scene> load(std::string_view file, std::span<const InfluenceArea* const> areas,
+                                                     const std::string& source = "bytes");
+    void save(ArchiveWriter& out) const;
+    [[nodiscard]] static std::unique_ptr<Scene> load(ArchiveReader& in, std::span<const InfluenceArea* const> areas);
+
 private:
+    Scene() = default;  // for load
     // Batches without counters find the affine area of each ray by testing every volume when
     // the scene has at most this many areas, and through the index otherwise.
     static constexpr std::size_t kDirectAreas = 4;
@@ -117,9 +129,9 @@ private:
     // Per area: every triangle of the mesh lies in its closed volume. A ray leaves a convex
     // volume once, so what is left of it past the volume can hit nothing.
     std::vector<char> holds_all_;
-    double cos_tolerance_;
-    double scale_;      // the scene's diagonal plus its largest coordinate
-    double tolerance_;  // how near a volume a ray's origin counts as in it
+    double cos_tolerance_ = 1;
+    double scale_ = 1;      // the scene's diagonal plus its largest coordinate
+    double tolerance_ = 0;  // how near a volume a ray's origin counts as in it
 
 public:
     [[nodiscard]] double tolerance() const { return tolerance_; }

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "bvhlab/area.h"
+#include "bvhlab/errors.h"
 #include "bvhlab/geometry.h"
 
 namespace bvhlab {

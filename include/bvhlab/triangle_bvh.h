@@ -7,6 +7,7 @@
 #include <span>
 #include <vector>
 
+#include "bvhlab/archive.h"
 #include "bvhlab/build.h"
 #include "bvhlab/bvh.h"
 #include "bvhlab/mesh.h"
@@ -87,7 +88,20 @@ public:
     template <Mode mode>
     void intersect_packet(const Ray* rays, unsigned lanes, Hit* hits) const;
 
+    // The tree as a file (ArchiveKind::triangle_bvh; src/save.cpp), and a tree read back from
+    // one: it answers every query as the saved tree did. The build parameters are not kept.
+    // load checks the file (ArchiveReader) and the tree's structure, and throws ArchiveError.
+    [[nodiscard]] std::string save() const;
+    [[nodiscard]] static TriangleBvh load(std::string_view file, const std::string& source = "bytes");
+    // The same, as one part of a larger file.
+    void save(ArchiveWriter& out) const;
+    [[nodiscard]] static TriangleBvh load(ArchiveReader& in);
+
 private:
+    TriangleBvh() = default;  // for load
+    // Throws through `in` unless every index of the loaded tree stays inside its arrays.
+    void check_structure(const ArchiveReader& in) const;
+
     // What a query keeps of its hits: the nearest (ties to the smaller index), or the first.
     template <Mode mode>
     struct Record {

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "bvhlab/bvh.h"
+#include "bvhlab/errors.h"
 #include "bvhlab/geometry.h"
 
 namespace bvhlab {
@@ -47,7 +48,7 @@ struct CollapseParams {
     double node_cost = 8.0;  // a wide node's visit, in units of C_box (measured best for 4 and 8)
     int max_leaf_size = 8;   // leaves the collapse makes hold at most this many primitives
 
-    // Throws std::invalid_argument naming the offending field (as BuildParams knows it:
+    // Throws ParameterError naming the offending field (as BuildParams knows it:
     // collapse_node_cost, collapse_leaf_size) and value.
     void validate() const;
 };
