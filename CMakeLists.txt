@@ -1,5 +1,7 @@
 cmake_minimum_required(VERSION 3.24)
-project(bvhlab VERSION 0.1.0 LANGUAGES CXX)
+# The one place the version is written: version.h, the package's find_package version and the
+# Python package's version (pyproject.toml reads it from this line) all come from here.
+project(bvhlab VERSION 0.2.0 LANGUAGES CXX)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -10,7 +12,9 @@ endif()
 
 option(BVHLAB_NATIVE "Compile for the instruction set of this machine (-march=native)" ON)
 option(BVHLAB_WERROR "Treat warnings as errors" OFF)
-option(BVHLAB_BUILD_TESTS "Build the GoogleTest suite" ${PROJECT_IS_TOP_LEVEL})
+option(BVHLAB_SHARED "Build libbvhlab as a shared library (default: static)" OFF)
+option(BVHLAB_BUILD_TESTS "Build the GoogleTest suite (off when bvhlab is another project's dependency)"
+       ${PROJECT_IS_TOP_LEVEL})
 option(BVHLAB_BUILD_BENCH "Build the benchmark against Embree 3" OFF)
 option(BVHLAB_BUILD_FUZZ "Build the libFuzzer targets (clang; with BVHLAB_SANITIZE=address,undefined,fuzzer-no-link)" OFF)
 option(BVHLAB_NODE_TIMINGS "Time every node of every build (NodeInfo::seconds); costs nothing when off" OFF)
@@ -18,7 +22,12 @@ set(BVHLAB_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,unde
 
 find_package(TBB REQUIRED)
 
-add_library(bvhlab STATIC
+if(BVHLAB_SHARED)
+  set(BVHLAB_LIBRARY_TYPE SHARED)
+else()
+  set(BVHLAB_LIBRARY_TYPE STATIC)
+endif()
+add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
   src/archive.cpp
   src/area.cpp
   src/build.cpp
@@ -34,9 +43,12 @@ add_library(bvhlab STATIC
   src/triangle_bvh.cpp
   src/wide_bvh.cpp)
 add_library(bvhlab::bvhlab ALIAS bvhlab)
+configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/bvhlab/version.h @ONLY)
 target_include_directories(bvhlab PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
   $<INSTALL_INTERFACE:include>)
+set_target_properties(bvhlab PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
 target_link_libraries(bvhlab PUBLIC TBB::tbb)
 target_compile_features(bvhlab PUBLIC cxx_std_20)
 set_target_properties(bvhlab PROPERTIES POSITION_INDEPENDENT_CODE ON)
@@ -57,8 +69,13 @@ if(BVHLAB_SANITIZE)
 endif()
 
 if(BVHLAB_BUILD_TESTS)
-  enable_testing()
-  add_subdirectory(tests/cpp)
+  find_package(GTest QUIET)
+  if(GTest_FOUND)
+    enable_testing()
+    add_subdirectory(tests/cpp)
+  else()
+    message(WARNING "GoogleTest not found: the C++ tests are not built (install libgtest-dev, or -DBVHLAB_BUILD_TESTS=OFF)")
+  endif()
 endif()
 
 if(BVHLAB_BUILD_BENCH)
@@ -84,8 +101,10 @@ if(SKBUILD)
 else()
   include(GNUInstallDirs)
   include(CMakePackageConfigHelpers)
-  install(TARGETS bvhlab EXPORT bvhlabTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+  install(TARGETS bvhlab EXPORT bvhlabTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+    LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
   install(DIRECTORY include/bvhlab DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/include/bvhlab/version.h DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/bvhlab)
   install(EXPORT bvhlabTargets NAMESPACE bvhlab:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhlab)
   configure_package_config_file(cmake/bvhlabConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/bvhlabConfig.cmake
     INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/bvhlab)

@@ -64,9 +64,23 @@ test-cpp: system
 	ctest --test-dir build/cpp --output-on-failure -j $(JOBS)
 	@echo "installed package: find_package(bvhlab) from another project"
 	cmake --install build/cpp --prefix build/prefix > /dev/null
-	cmake -S tests/consumer -B build/consumer -G Ninja -DCMAKE_PREFIX_PATH=$(CURDIR)/build/prefix > /dev/null
-	cmake --build build/consumer > /dev/null
-	build/consumer/consumer | grep -q "hit triangle 1 at t = 1" && echo "consumer: ok"
+	$(call consumer,build/prefix,build/consumer)
+	@echo "the README's install commands, as a shared library, with GoogleTest out of reach"
+	cmake -S . -B build/shared -G Ninja -DBVHLAB_SHARED=ON -DCMAKE_DISABLE_FIND_PACKAGE_GTest=ON > /dev/null
+	cmake --build build/shared -j $(JOBS) > /dev/null
+	cmake --install build/shared --prefix build/prefix-shared > /dev/null
+	ls build/prefix-shared/lib*/libbvhlab.so* > /dev/null
+	$(call consumer,build/prefix-shared,build/consumer-shared)
+
+# Builds tests/consumer against the package installed under $(1), in $(2), and runs it.
+define consumer
+	cmake -S tests/consumer -B $(2) -G Ninja -DCMAKE_PREFIX_PATH=$(CURDIR)/$(1) > /dev/null
+	cmake --build $(2) > /dev/null
+	$(2)/consumer | grep -q "hit triangle 1 at t = 1"
+	$(2)/consumer_spheres | grep -q ", 0 differ"
+	$(2)/consumer_version | grep -qx "bvhlab $$(sed -n 's/^project(bvhlab VERSION \([0-9.]*\).*/\1/p' CMakeLists.txt)"
+	@echo "consumer of $(1): ok"
+endef
 
 test-asan: system
 	cmake -S . -B build/asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBVHLAB_WERROR=ON \

@@ -26,7 +26,7 @@ const char* archive_kind_name(ArchiveKind kind) {
     switch (kind) {
         case ArchiveKind::triangle_bvh: return "BVH";
         case ArchiveKind::scene: return "scene";
-        case ArchiveKind::python: return "bvhlab Python";
+        case ArchiveKind::python: return "saved";
     }
     return "unknown";
 }

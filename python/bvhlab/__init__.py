@@ -6,12 +6,22 @@
 >>> hits = bvh.intersect(bvhlab.rays.camera_for(mesh.bounds, (64, 48)))
 """
 
-from . import rays
+from . import _core, rays
 from .area import InfluenceArea, PlaneArea, PointArea
-from .bvh import DEFAULT_WIDTH, WIDTHS, Bvh, Hits, brute_force_all_hits_stats, brute_force_intersect, build_bvh
+from .bvh import (
+    DEFAULT_WIDTH,
+    WIDTHS,
+    Bvh,
+    Hits,
+    brute_force_all_hits_stats,
+    brute_force_intersect,
+    build_bvh,
+    load_bvh,
+)
+from .errors import AreaError, MeshError, ParameterError, RayError, SavedFileError
 from .experiment import Experiment, ExperimentError, ExperimentResult
-from .mesh import Mesh, MeshError, load_mesh, scene_path
-from .scene import Scene, SceneHits
+from .mesh import Mesh, load_mesh, scene_path
+from .scene import Scene, SceneHits, load_scene
 
 __all__ = [
     "DEFAULT_WIDTH",
@@ -28,11 +38,17 @@ __all__ = [
     "Hits",
     "Mesh",
     "MeshError",
+    "AreaError",
+    "ParameterError",
+    "RayError",
+    "SavedFileError",
     "brute_force_all_hits_stats",
     "brute_force_intersect",
     "build_bvh",
+    "load_bvh",
     "load_mesh",
+    "load_scene",
     "rays",
     "scene_path",
 ]
-__version__ = "0.1.0"
+__version__ = _core.VERSION

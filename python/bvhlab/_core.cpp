@@ -7,6 +7,7 @@
 #include <nanobind/stl/vector.h>
 #include <nanobind/stl/array.h>
 #include <nanobind/stl/tuple.h>
+#include <nanobind/stl/unique_ptr.h>
 
 #include <cstring>
 #include <optional>
@@ -14,13 +15,16 @@
 #include <stdexcept>
 #include <string>
 
+#include "bvhlab/archive.h"
 #include "bvhlab/area.h"
+#include "bvhlab/errors.h"
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
 #include "bvhlab/reference.h"
 #include "bvhlab/scene.h"
 #include "bvhlab/toplevel.h"
 #include "bvhlab/triangle_bvh.h"
+#include "bvhlab/version.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -71,6 +75,8 @@ Aabb box_of(const In<float, 3>& lo, const In<float, 3>& hi) {
 }
 
 Vec3 vec(const std::array<float, 3>& a) { return {a[0], a[1], a[2]}; }
+
+nb::bytes as_bytes(const std::string& s) { return nb::bytes(s.data(), s.size()); }
 
 // Keeps what the builder reports of each node, for Python's DataFrame.
 struct Construction final : BuildObserver {
@@ -191,6 +197,14 @@ void bind_areas(nb::module_& m) {
 
 NB_MODULE(_core, m) {
     m.doc() = "bvhlab C++ core";
+    // One Python class per kind of bad input (errors.h), each a ValueError.
+    nb::exception<MeshError>(m, "MeshError", PyExc_ValueError);
+    nb::exception<RayError>(m, "RayError", PyExc_ValueError);
+    nb::exception<ParameterError>(m, "ParameterError", PyExc_ValueError);
+    nb::exception<AreaError>(m, "AreaError", PyExc_ValueError);
+    nb::exception<ArchiveError>(m, "SavedFileError", PyExc_ValueError);
+    m.attr("VERSION") = BVHLAB_VERSION;
+    m.attr("FILE_FORMAT_VERSION") = kArchiveVersion;
     bind_areas(m);
 
     nb::enum_<Heuristic>(m, "Heuristic").value("sah", Heuristic::sah).value("pah", Heuristic::pah);
@@ -252,7 +266,31 @@ NB_MODULE(_core, m) {
                     std::copy(row, row + 20, out.data() + 20 * i);
                 }
             },
-            "out"_a);
+            "out"_a)
+        .def(
+            "restore",
+            [](Construction& c, const In<double, -1, 20>& rows) {
+                c.nodes.resize(rows.shape(0));
+                for (std::size_t i = 0; i < c.nodes.size(); ++i) {
+                    const double* r = rows.data() + 20 * i;
+                    NodeInfo& n = c.nodes[i];
+                    n.index = std::uint32_t(r[0]);
+                    n.depth = int(r[1]);
+                    n.leaf = r[2] != 0;
+                    n.count = std::uint32_t(r[3]);
+                    n.bounds = {{float(r[4]), float(r[5]), float(r[6])}, {float(r[7]), float(r[8]), float(r[9])}};
+                    n.strategy = SplitStrategy(std::uint8_t(r[10]));
+                    n.orientations_tried = int(r[11]);
+                    n.axis = int(r[12]);
+                    n.bin = int(r[13]);
+                    n.split_cost = r[14];
+                    n.p_father = r[15];
+                    n.p_left = r[16];
+                    n.p_right = r[17];
+                    n.seconds = r[18];
+                }
+            },
+            "rows"_a, "The records of a saved build, as copy wrote them.");
 
     nb::class_<TriangleBvh>(m, "TriangleBvh")
         .def(
@@ -267,6 +305,15 @@ NB_MODULE(_core, m) {
                 new (self) TriangleBvh(mesh, params, threads, area, record, faces_subset);
             },
             "vertices"_a, "faces"_a, "params"_a, "threads"_a, "area"_a.none(), "record"_a.none(), "subset"_a.none())
+        .def("save", [](const TriangleBvh& b) { return as_bytes(b.save()); })
+        .def_static(
+            "load",
+            [](const nb::bytes& data, const std::string& source) {
+                const std::string_view file(data.c_str(), data.size());
+                nb::gil_scoped_release release;
+                return TriangleBvh::load(file, source);
+            },
+            "data"_a, "source"_a)
         .def(
             "pah_cost",
             [](const TriangleBvh& b, const InfluenceArea& area, float c_box, float c_tri, bool binary) {
@@ -366,6 +413,15 @@ NB_MODULE(_core, m) {
             },
             "vertices"_a, "faces"_a, "areas"_a, "local"_a, "global_"_a, "index"_a, "max_depth"_a, "resolution"_a,
             "affinity_deg"_a, "compat_paper"_a, "threads"_a, "records"_a)
+        .def("save", [](const Scene& s) { return as_bytes(s.save()); })
+        .def_static(
+            "load",
+            [](const nb::bytes& data, const std::vector<const InfluenceArea*>& areas, const std::string& source) {
+                const std::string_view file(data.c_str(), data.size());
+                nb::gil_scoped_release release;
+                return Scene::load(file, areas, source);
+            },
+            "data"_a, "areas"_a, "source"_a)
         .def(
             "local",
             [](const Scene& s, std::size_t i) {
@@ -455,6 +511,29 @@ NB_MODULE(_core, m) {
                      })
         .def_prop_ro("global_memory_bytes", [](const Scene& s) { return s.global().memory_bytes(); })
         .def_prop_ro("tolerance", &Scene::tolerance);
+
+    m.def(
+        "write_file",
+        [](const std::string& header, const std::vector<nb::bytes>& parts) {
+            ArchiveWriter out(ArchiveKind::python);
+            out.string(header);
+            out.value(std::uint64_t(parts.size()));
+            for (const nb::bytes& p : parts) out.string({p.c_str(), p.size()});
+            return as_bytes(out.finish());
+        },
+        "header"_a, "parts"_a, "A saved file of the Python package: its header (JSON) and its parts.");
+    m.def(
+        "read_file",
+        [](const nb::bytes& data, const std::string& source) {
+            ArchiveReader in({data.c_str(), data.size()}, ArchiveKind::python, source);
+            std::string header = in.string("header");
+            const auto count = in.value<std::uint64_t>("part count");
+            std::vector<nb::bytes> parts;
+            for (std::uint64_t i = 0; i < count; ++i) parts.push_back(as_bytes(in.string("part")));
+            in.finish();
+            return std::make_tuple(header, parts);
+        },
+        "data"_a, "source"_a, "The header and parts of a file write_file made; SavedFileError if it is not one.");
 
     m.def(
         "morton_order",

@@ -59,6 +59,16 @@ class InfluenceArea:
 
     _core: _core.InfluenceArea
     kind: str
+    _fields: tuple[str, ...]
+
+    def spec(self) -> dict:
+        """The area as plain values: {"kind": ..., and the constructor's arguments}, the form an
+        experiment file's `area` table takes; `area_from_spec` makes the same area again."""
+        return {"kind": self.kind, **{k: (list(v) if isinstance(v, tuple) else v)
+                                      for k in self._fields for v in [getattr(self, k)]}}
+
+    def __reduce__(self):
+        return area_from_spec, (self.spec(),)
 
     @property
     def corners(self) -> np.ndarray:
@@ -137,6 +147,7 @@ class PlaneArea(InfluenceArea):
     """
 
     kind = "plane"
+    _fields = ("center", "direction", "size", "depth", "up")
 
     def __init__(self, center, direction, size=(1.0, 1.0), depth: float = 1.0, up=(0.0, 1.0, 0.0)):
         size = np.asarray(size, dtype=np.float64).reshape(-1)
@@ -179,6 +190,7 @@ class PointArea(InfluenceArea):
     """
 
     kind = "point"
+    _fields = ("eye", "direction", "fov", "near", "far", "up", "distribution")
 
     def __init__(self, eye, direction, fov=(60.0, 45.0), near: float = 0.1, far: float = 100.0,
                  up=(0.0, 1.0, 0.0), distribution: str = "image"):
@@ -234,3 +246,9 @@ class PointArea(InfluenceArea):
         rays = make_rays(origins, dirs)
         rays[:, 7] = tmax
         return rays
+
+
+def area_from_spec(spec: dict) -> InfluenceArea:
+    """The area an `InfluenceArea.spec()` (or an experiment file's checked `area` table) describes."""
+    args = {k: v for k, v in spec.items() if k != "kind"}
+    return PlaneArea(**args) if spec["kind"] == "plane" else PointArea(**args)

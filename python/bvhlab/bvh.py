@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from . import _core
-from .mesh import Mesh, MeshError
+from . import _core, saved
+from .area import area_from_spec
+from .errors import MeshError, ParameterError, SavedFileError
+from .mesh import Mesh
 from .rays import check_rays
 
 MODES = ("closest", "any", "all")
@@ -47,7 +50,7 @@ ORDERS = ("caller", "coherent")
 
 def check_order(order: object) -> None:
     if order not in ORDERS:
-        raise ValueError(f"unknown order {order!r} (expected 'caller' or 'coherent')")
+        raise ParameterError(f"unknown order {order!r} (expected 'caller' or 'coherent')")
 
 
 def _threads(threads: int | None) -> int:
@@ -92,6 +95,12 @@ class Hits:
         fields = parts[0].arrays().keys()
         return cls(**{k: np.concatenate([getattr(p, k) for p in parts]) for k in fields})
 
+    def to_frame(self):
+        """The arrays as a pandas DataFrame, a row per ray (with a `hit` column)."""
+        import pandas as pd
+
+        return pd.DataFrame(self.arrays() | {"hit": self.hit})
+
     def __len__(self) -> int:
         return len(self.t)
 
@@ -107,6 +116,21 @@ class Bvh:
         self.mesh = mesh
         self.build_seconds = build_seconds
         self.heuristic, self.orientation, self.area = heuristic, orientation, area
+
+    def save(self, path) -> Path:
+        """Writes the tree, its mesh, parameters and per-node records to one file (a versioned,
+        checksummed format); `bvhlab.load_bvh(path)` reads it back without building."""
+        return saved.write(path, self.to_bytes())
+
+    def to_bytes(self) -> bytes:
+        """What `save` writes (and what pickling a Bvh stores)."""
+        area = self.area.spec() if self.area is not None else None
+        header = dict(heuristic=self.heuristic, orientation=self.orientation, area=area,
+                      params=build_params_dict(self._params), build_seconds=self.build_seconds)
+        return saved.encode("bvh", header, self.mesh, [saved.record_array(self._record)], self._core.save())
+
+    def __reduce__(self):
+        return bvh_from_bytes, (self.to_bytes(),)
 
     @property
     def width(self) -> int:
@@ -164,7 +188,7 @@ class Bvh:
         traces, whose measured all-hits cost this predicts) or "binary" (the tree the builder
         made; the same for width 2)."""
         if tree not in ("traced", "binary"):
-            raise ValueError(f"unknown tree '{tree}' (expected 'traced' or 'binary')")
+            raise ParameterError(f"unknown tree '{tree}' (expected 'traced' or 'binary')")
         binary = tree == "binary"
         if area is None:
             return self._core.sah_cost(self._params.c_box, self._params.c_tri, binary)
@@ -222,7 +246,7 @@ class Bvh:
         """
         rays = check_rays(rays)
         if mode not in MODES:
-            raise ValueError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)})")
+            raise ParameterError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)})")
         check_order(order)
         n = rays.shape[0]
         raw = np.empty((n, 4), dtype=np.float32)
@@ -238,14 +262,39 @@ class Bvh:
         return hits
 
 
+def build_params_dict(params: _core.BuildParams) -> dict:
+    """The parameters of a build by name, as make_build_params takes them."""
+    return {name: getattr(params, name) for name in BUILD_PARAMETERS}
+
+
+def bvh_from_bytes(data: bytes, source: str = "bytes") -> Bvh:
+    """The Bvh that `Bvh.to_bytes` gave (SavedFileError naming `source` if it is not one)."""
+    head, mesh, (rows,), core = saved.decode(data, "bvh", source)
+    area = area_from_spec(head["area"]) if head["area"] is not None else None
+    params, heuristic, orientation = make_build_params(head["heuristic"], head["orientation"], area,
+                                                       **head["params"])
+    tree = _core.TriangleBvh.load(core, source)
+    if tree.triangle_count > mesh.triangle_count:
+        raise SavedFileError(f"{source}: corrupt file: the tree holds more triangles than its mesh")
+    return Bvh(tree, params, mesh, float(head["build_seconds"]), heuristic, orientation, area,
+               saved.restore_record(rows))
+
+
+def load_bvh(path) -> Bvh:
+    """The Bvh that `Bvh.save(path)` wrote: the same tree, mesh, parameters and records, so it
+    answers every query as the saved one did. A file that is not one, is corrupt, holds a
+    scene or comes from a newer format raises bvhlab.SavedFileError saying which."""
+    return bvh_from_bytes(saved.read(path), str(path))
+
+
 def make_build_params(heuristic: str = "sah", orientation: str | None = None, area=None, **params):
     """Checked core build parameters: (BuildParams, heuristic, orientation). Unknown names,
     wrong types and bad values raise errors that name the parameter."""
     if heuristic not in HEURISTICS:
-        raise ValueError(f"unknown heuristic '{heuristic}' (available: {', '.join(HEURISTICS)})")
+        raise ParameterError(f"unknown heuristic '{heuristic}' (available: {', '.join(HEURISTICS)})")
     orientation = orientation or "all"
     if orientation not in ORIENTATIONS:
-        raise ValueError(f"unknown orientation '{orientation}' (available: {', '.join(ORIENTATIONS)})")
+        raise ParameterError(f"unknown orientation '{orientation}' (available: {', '.join(ORIENTATIONS)})")
     if area is not None and not hasattr(area, "_core"):
         raise TypeError(f"area must be a bvhlab.PlaneArea or PointArea, got {type(area).__name__}")
     core_params = _core.BuildParams()
@@ -255,7 +304,7 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
         if key not in BUILD_PARAMETERS:
             raise TypeError(f"unknown build parameter '{key}' (known: {', '.join(BUILD_PARAMETERS)})")
         if key == "width" and (isinstance(value, bool) or value not in WIDTHS):
-            raise ValueError(f"build parameter 'width' must be one of {', '.join(map(str, WIDTHS))}, got {value!r}")
+            raise ParameterError(f"build parameter 'width' must be one of {', '.join(map(str, WIDTHS))}, got {value!r}")
         try:
             setattr(core_params, key, value)
         except TypeError as e:
@@ -298,7 +347,8 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
         raise TypeError(f"mesh must be a bvhlab.Mesh (see bvhlab.load_mesh), got {type(mesh).__name__}")
     core_params, heuristic, orientation = make_build_params(heuristic, orientation, area, **params)
     if (heuristic == "pah" or orientation == "facing") and area is None:
-        raise ValueError(f"heuristic '{heuristic}' with orientation '{orientation}' needs an influence area (area=...)")
+        raise ParameterError(f"heuristic '{heuristic}' with orientation '{orientation}' needs an influence area "
+                             "(area=...)")
     subset = None
     if triangles is not None:
         subset = np.asarray(triangles)
@@ -313,9 +363,7 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     try:
         core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads,
                                  area._core if area is not None else None, record, subset)
-    except ValueError as e:
-        if "parameter" in str(e):
-            raise ValueError(str(e)) from e
+    except MeshError as e:
         raise MeshError(f"{mesh.name}: {e}") from e
     return Bvh(core, core_params, mesh, time.perf_counter() - start, heuristic, orientation, area, record)
 

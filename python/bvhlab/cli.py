@@ -15,6 +15,7 @@ from rich.table import Table
 
 from . import rays as R
 from .bvh import Bvh, Hits, build_bvh
+from .errors import RayError
 from .mesh import load_mesh, scene_path
 from .render import shade, write_png
 
@@ -90,29 +91,79 @@ def info(mesh: Path = typer.Argument(..., help="mesh file (OBJ, PLY, STL, OFF, g
     console.print(_summary(m, bvh))
 
 
+HIT_FILE_SUFFIXES = (".npz", ".parquet")
+
+
+def _write_hits(hits, out: Path) -> None:
+    """OUT.npz (one array per field) or OUT.parquet (a column per field)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix.lower() == ".parquet":
+        hits.to_frame().to_parquet(out, index=False)
+    else:
+        np.savez(out, **hits.arrays())
+
+
+def _area_rays(area_ref: str, count: int, seed: int, jitter_deg: float):
+    """The area FILE.toml:NAME names (an experiment file's [areas.NAME]) and its rays."""
+    from .area import area_from_spec
+    from .experiment import read_area
+
+    file, sep, name = area_ref.rpartition(":")
+    if not sep or not file or not name:
+        raise ValueError(f"--area {area_ref!r}: expected FILE.toml:NAME (an area of an experiment file)")
+    area = area_from_spec(read_area(file, name))
+    return area, area.sample_rays(count, seed=seed, jitter_deg=jitter_deg)
+
+
 @app.command()
 def trace(mesh: Path = typer.Argument(..., help="mesh file"),
-          rays: Path = typer.Option(..., "--rays", help="(n, 8) float32 .npy: ox oy oz tmin dx dy dz tmax"),
-          out: Path = typer.Option(..., "--out", help="output .npz with t, prim, u, v (and counters with --stats)"),
+          rays: Path = typer.Option(None, "--rays", help="rays: (n, 8) .npy (ox oy oz tmin dx dy dz tmax, any "
+                                                         "float dtype) or .parquet with those columns"),
+          area: str = typer.Option(None, "--area", help="trace an area's own rays instead: FILE.toml:NAME, "
+                                                        "the area NAME of an experiment file"),
+          count: int = typer.Option(100_000, min=1, help="with --area: how many rays"),
+          seed: int = typer.Option(0, help="with --area: the rays' seed"),
+          jitter_deg: float = typer.Option(0.0, "--jitter-deg", min=0, max=90,
+                                           help="with --area: tilt each ray by up to this angle"),
+          specialise: bool = typer.Option(True, "--specialise/--global", help="with --area: trace through a "
+                                          "scene specialised to the area (the same answers)"),
+          out: Path = typer.Option(..., "--out", help="hits: .npz (t, prim, u, v and counters with --stats) "
+                                                      "or .parquet (a column each)"),
           mode: str = typer.Option("closest", help="closest, any or all"),
           stats: bool = typer.Option(False, "--stats", help="also write per-ray traversal counters and cost"),
           threads: int = typer.Option(None, help="threads (default: all cores)")) -> None:
-    """Trace the rays of RAYS.npy through MESH and write the hits to OUT.npz."""
+    """Trace rays through MESH (the rays of a file, or an influence area's own) and write the hits."""
+    source = str(rays) if rays is not None else str(area)
     try:
-        batch = np.load(rays, allow_pickle=False)
-        if not isinstance(batch, np.ndarray):
-            raise ValueError(f"{rays}: expected a single .npy array")
+        if (rays is None) == (area is None):
+            raise ValueError("give the rays: --rays FILE (.npy or .parquet) or --area FILE.toml:NAME, not both")
+        if out.suffix.lower() not in HIT_FILE_SUFFIXES:
+            raise ValueError(f"--out {out}: expected a .npz or .parquet file")
         with _progress() as progress:
+            if rays is not None:
+                batch = R.load_rays(rays)
+            else:
+                the_area, batch = _area_rays(area, count, seed, jitter_deg)
             m, bvh = _load_and_build(mesh, threads, progress)
             start = time.perf_counter()
-            hits = _trace(bvh, batch, mode, stats, threads, progress)
+            if area is not None and specialise:
+                from .scene import Scene
+
+                task = progress.add_task(f"tracing {len(batch):,} rays through a specialised scene", total=None)
+                scene = Scene(m, [the_area], threads=threads)
+                start = time.perf_counter()
+                hits = scene.trace(batch, mode=mode, stats=stats, threads=threads)
+                progress.remove_task(task)
+            else:
+                hits = _trace(bvh, batch, mode, stats, threads, progress)
             seconds = time.perf_counter() - start
+    except RayError as e:
+        _fail(str(e) if str(e).startswith(str(source)) else f"{source}: {e}")
     except (OSError, ValueError, TypeError) as e:
-        _fail(f"{rays}: {e}" if "ray" in str(e) and str(rays) not in str(e) else str(e))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, **hits.arrays())
-    console.print(f"{len(hits):,} rays, {hits.hit.mean() * 100 if len(hits) else 0:.1f}% hit, "
-                  f"{len(hits) / max(seconds, 1e-9) / 1e6:.2f} Mrays/s -> {out}")
+        _fail(str(e))
+    _write_hits(hits, out)
+    console.print(escape(f"{len(hits):,} rays, {hits.hit.mean() * 100 if len(hits) else 0:.1f}% hit, "
+                         f"{len(hits) / max(seconds, 1e-9) / 1e6:.2f} Mrays/s -> {out}"), soft_wrap=True)
 
 
 @app.command()

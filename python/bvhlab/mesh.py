@@ -10,14 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import MeshError
+
 SUFFIXES = ("obj", "ply", "stl", "glb", "gltf", "off")
 
 
-class MeshError(ValueError):
-    """A mesh that cannot be read or used, with the file and the problem named."""
-
-
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Mesh:
     """Triangles as arrays: `vertices` (n, 3) float32 and `faces` (m, 3) uint32.
 
@@ -51,6 +49,13 @@ class Mesh:
             raise MeshError(f"{self.name}: vertex index {f.max()} does not fit in uint32")
         object.__setattr__(self, "vertices", np.ascontiguousarray(v, dtype=np.float32))
         object.__setattr__(self, "faces", np.ascontiguousarray(f, dtype=np.uint32))
+
+    def __eq__(self, other) -> bool:
+        """The same vertices and faces (the name is not compared)."""
+        return isinstance(other, Mesh) and np.array_equal(self.vertices, other.vertices) and \
+            np.array_equal(self.faces, other.faces)
+
+    __hash__ = None
 
     @property
     def triangle_count(self) -> int:

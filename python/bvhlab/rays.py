@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
+from .errors import RayError
 
 COLUMNS = ("ox", "oy", "oz", "tmin", "dx", "dy", "dz", "tmax")
 
@@ -12,16 +13,62 @@ COLUMNS = ("ox", "oy", "oz", "tmin", "dx", "dy", "dz", "tmax")
 def check_rays(rays: object) -> np.ndarray:
     """Returns `rays` as a C-contiguous (n, 8) float32 array, or raises naming the problem.
 
-    Only the layout is checked here; the values (finite origins, non-zero directions,
-    tmin <= tmax) are checked by the core when the rays are traced.
+    Rays of any float dtype are taken: float64 (or float16) batches are converted to float32
+    once, here, rounding each value to the nearest float32 (the tracer's precision), so a
+    float64 batch and its float32 rounding give identical answers. A finite value beyond
+    float32's range is refused by ray and column. The values themselves (finite origins,
+    non-zero directions, tmin <= tmax) are checked by the core when the rays are traced.
     """
     if not isinstance(rays, np.ndarray):
         raise TypeError(f"rays must be a numpy array of shape (n, 8), got {type(rays).__name__}")
-    if rays.dtype != np.float32:
-        raise TypeError(f"rays must have dtype float32, got {rays.dtype}")
+    if not np.issubdtype(rays.dtype, np.floating):
+        raise TypeError(f"rays must have a float dtype (float32 is traced as it is), got {rays.dtype}")
     if rays.ndim != 2 or rays.shape[1] != 8:
-        raise ValueError(f"rays must have shape (n, 8) ({' '.join(COLUMNS)}), got {rays.shape}")
-    return np.ascontiguousarray(rays)
+        raise RayError(f"rays must have shape (n, 8) ({' '.join(COLUMNS)}), got {rays.shape}")
+    if rays.dtype == np.float32:
+        return np.ascontiguousarray(rays)
+    with np.errstate(over="ignore"):
+        converted = np.ascontiguousarray(rays, dtype=np.float32)
+    with np.errstate(invalid="ignore"):
+        overflow = np.isfinite(rays) & ~np.isfinite(converted)
+    if overflow.any():
+        i, k = (int(x) for x in np.argwhere(overflow)[0])
+        raise RayError(f"ray {i}: {COLUMNS[k]} is {float(rays[i, k])!r}, beyond the range of float32")
+    return converted
+
+
+RAY_FILE_SUFFIXES = (".npy", ".parquet")
+
+
+def load_rays(path) -> np.ndarray:
+    """A ray batch from a file: `.npy` (an (n, 8) array of any float dtype, in the column order
+    ox oy oz tmin dx dy dz tmax) or `.parquet` (columns named ox .. tmax, in any order; others
+    are ignored). Returns it as check_rays does; errors name the file."""
+    from pathlib import Path
+
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in RAY_FILE_SUFFIXES:
+        raise RayError(f"{path}: unknown ray file type {suffix!r} (expected {' or '.join(RAY_FILE_SUFFIXES)})")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such ray file")
+    try:
+        if suffix == ".npy":
+            rays = np.load(path, allow_pickle=False)
+        else:
+            import pyarrow.parquet as pq
+
+            table = pq.read_table(path)
+            missing = [c for c in COLUMNS if c not in table.column_names]
+            if missing:
+                raise RayError(f"columns {', '.join(missing)} missing (a ray file has {', '.join(COLUMNS)})")
+            rays = np.stack([table.column(c).to_numpy() for c in COLUMNS], axis=1) if table.num_rows else \
+                np.zeros((0, 8), dtype=np.float32)
+        return check_rays(rays)
+    except (ValueError, TypeError, OSError) as e:
+        if isinstance(e, RayError) and str(e).startswith(str(path)):
+            raise
+        raise RayError(f"{path}: {e}") from e
 
 
 def morton_order(rays: np.ndarray) -> np.ndarray:

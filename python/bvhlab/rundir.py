@@ -7,19 +7,19 @@ import hashlib
 import json
 from pathlib import Path
 
+from ._core import VERSION
+
 RUN_MANIFEST = "run.json"
 
 
 def write_run_manifest(directory: Path, files: list[Path], experiment: str, rows: int) -> Path:
     """Writes `directory`/run.json (the last file of a run): each file's size and SHA-256."""
-    from . import __version__
-
     entries = {}
     for f in files:
         data = f.read_bytes()
         entries[f.relative_to(directory).as_posix()] = {"bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()}
     path = directory / RUN_MANIFEST
-    path.write_text(json.dumps({"format": 1, "status": "complete", "bvhlab": __version__, "experiment": experiment,
+    path.write_text(json.dumps({"format": 1, "status": "complete", "bvhlab": VERSION, "experiment": experiment,
                                 "rows": rows, "files": entries}, indent=1))
     return path
 

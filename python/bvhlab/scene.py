@@ -3,12 +3,15 @@ and the exact rule that keeps every answer the global BVH's."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from . import _core
-from .area import InfluenceArea
-from .bvh import Bvh, _threads, answers, check_order, make_build_params
-from .mesh import Mesh, MeshError
+from . import _core, saved
+from .area import InfluenceArea, area_from_spec
+from .bvh import Bvh, _threads, answers, build_params_dict, check_order, make_build_params
+from .errors import MeshError, ParameterError, SavedFileError
+from .mesh import Mesh
 from .rays import check_rays
 
 TOP_LEVELS = ("list", "octree", "grid", "kdtree")
@@ -90,6 +93,18 @@ class Scene:
     def __init__(self, mesh: Mesh, areas, local: dict | None = None, global_: dict | None = None,
                  top_level: str = "octree", top_level_params: dict | None = None, affinity_deg: float = 5.0,
                  compat: str | None = None, threads: int | None = None, width: int | None = None):
+        self._configure(mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width)
+        self._records = [_core.Construction() for _ in self.areas]
+        tl = self.top_level_params
+        try:
+            self._core = _core.Scene(mesh.vertices, mesh.faces, [a._core for a in self.areas], self._local_params,
+                                     self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
+                                     self.affinity_deg, compat == "paper", _threads(threads), self._records)
+        except MeshError as e:
+            raise MeshError(f"{mesh.name}: {e}") from e
+
+    def _configure(self, mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width):
+        """Checks the arguments and sets everything but the core scene and its records."""
         if not isinstance(mesh, Mesh):
             raise TypeError(f"mesh must be a bvhlab.Mesh, got {type(mesh).__name__}")
         self.areas = list(areas)
@@ -97,7 +112,7 @@ class Scene:
             if not isinstance(a, InfluenceArea):
                 raise TypeError(f"areas[{i}] must be a PlaneArea or PointArea, got {type(a).__name__}")
         if top_level not in TOP_LEVELS:
-            raise ValueError(f"unknown top-level index '{top_level}' (available: {', '.join(TOP_LEVELS)})")
+            raise ParameterError(f"unknown top-level index '{top_level}' (available: {', '.join(TOP_LEVELS)})")
         tl = dict(TOP_LEVEL_PARAMETERS)
         for key, value in (top_level_params or {}).items():
             if key not in TOP_LEVEL_PARAMETERS:
@@ -106,10 +121,10 @@ class Scene:
                 raise TypeError(f"top-level parameter '{key}' must be an integer, got {value!r}")
             lo, hi = TOP_LEVEL_RANGES[key]
             if not lo <= value <= hi:
-                raise ValueError(f"top-level parameter '{key}' must be in [{lo}, {hi}], got {value!r}")
+                raise ParameterError(f"top-level parameter '{key}' must be in [{lo}, {hi}], got {value!r}")
             tl[key] = int(value)
         if compat not in (None, "paper"):
-            raise ValueError(f"unknown compat '{compat}' (expected None or 'paper')")
+            raise ParameterError(f"unknown compat '{compat}' (expected None or 'paper')")
         local = dict(local or {})
         global_ = dict(global_ or {})
         if width is not None:  # for both trees, unless their own parameters say otherwise
@@ -121,19 +136,30 @@ class Scene:
                                                                   global_.pop("orientation", None), **global_)
         if self._global_params.heuristic == _core.Heuristic.pah or \
                 self._global_params.orientation == _core.Orientation.facing:
-            raise ValueError("the global BVH serves every ray: it cannot use PAH or SPFH (no single area)")
+            raise ParameterError("the global BVH serves every ray: it cannot use PAH or SPFH (no single area)")
         self.mesh, self.top_level, self.top_level_params = mesh, top_level, tl
         self.affinity_deg, self.compat = float(affinity_deg), compat
-        self._records = [_core.Construction() for _ in self.areas]
         self._local_names = (local_heuristic, local_orientation)
-        try:
-            self._core = _core.Scene(mesh.vertices, mesh.faces, [a._core for a in self.areas], self._local_params,
-                                     self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
-                                     self.affinity_deg, compat == "paper", _threads(threads), self._records)
-        except ValueError as e:
-            if "parameter" in str(e) or "area " in str(e):
-                raise
-            raise MeshError(f"{mesh.name}: {e}") from e
+
+    def save(self, path) -> Path:
+        """Writes the scene (its trees, index parameters, areas, mesh and per-node records) to one
+        file (a versioned, checksummed format); `bvhlab.load_scene(path)` reads it back without
+        building."""
+        return saved.write(path, self.to_bytes())
+
+    def to_bytes(self) -> bytes:
+        """What `save` writes (and what pickling a Scene stores)."""
+        local = dict(zip(("heuristic", "orientation"), self._local_names, strict=True))
+        global_ = dict(zip(("heuristic", "orientation"), self._global_names, strict=True))
+        header = dict(areas=[a.spec() for a in self.areas], top_level=self.top_level,
+                      top_level_params=self.top_level_params, affinity_deg=self.affinity_deg, compat=self.compat,
+                      local=local | build_params_dict(self._local_params),
+                      global_=global_ | build_params_dict(self._global_params))
+        records = [saved.record_array(r) for r in self._records]
+        return saved.encode("scene", header, self.mesh, records, self._core.save())
+
+    def __reduce__(self):
+        return scene_from_bytes, (self.to_bytes(),)
 
     def trace(self, rays: np.ndarray, mode: str = "closest", stats: bool = False, threads: int | None = None,
               compare_global: bool = False, order: str = "coherent") -> SceneHits:
@@ -147,7 +173,7 @@ class Scene:
         BVHs. order="caller" traces ray by ray in the given order (as the counters always are)."""
         rays = check_rays(rays)
         if mode not in ("closest", "any", "all"):
-            raise ValueError(f"unknown mode '{mode}' (expected 'closest', 'any' or 'all')")
+            raise ParameterError(f"unknown mode '{mode}' (expected 'closest', 'any' or 'all')")
         check_order(order)
         n = len(rays)
         raw = np.empty((n, 4), dtype=np.float32)
@@ -248,3 +274,24 @@ class Scene:
     def index_stats(self) -> dict:
         nodes, leaves, size = self._core.index_stats
         return {"kind": self.top_level, "nodes": nodes, "leaves": leaves, "bytes": size}
+
+
+def scene_from_bytes(data: bytes, source: str = "bytes") -> Scene:
+    """The Scene that `Scene.to_bytes` gave (SavedFileError naming `source` if it is not one)."""
+    head, mesh, rows, core = saved.decode(data, "scene", source)
+    areas = [area_from_spec(spec) for spec in head["areas"]]
+    if len(rows) != len(areas):
+        raise SavedFileError(f"{source}: corrupt file: {len(rows)} build records for {len(areas)} areas")
+    scene = Scene.__new__(Scene)
+    scene._configure(mesh, areas, head["local"], head["global_"], head["top_level"], head["top_level_params"],
+                     head["affinity_deg"], head["compat"], None)
+    scene._records = [saved.restore_record(r) for r in rows]
+    scene._core = _core.Scene.load(core, [a._core for a in areas], source)
+    return scene
+
+
+def load_scene(path) -> Scene:
+    """The Scene that `Scene.save(path)` wrote: the same trees, areas, index and parameters, so
+    it answers every query as the saved one did. A file that is not one, is corrupt, holds a
+    BVH or comes from a newer format raises bvhlab.SavedFileError saying which."""
+    return scene_from_bytes(saved.read(path), str(path))

@@ -1,5 +1,3 @@
-find_package(GTest REQUIRED)
-
 add_executable(bvhlab_tests
   test_intersect.cpp
   test_build.cpp
@@ -20,3 +18,9 @@ add_executable(bvhlab_example ${PROJECT_SOURCE_DIR}/examples/quickstart.cpp)
 target_link_libraries(bvhlab_example PRIVATE bvhlab)
 add_test(NAME readme_cpp_example COMMAND bvhlab_example)
 set_tests_properties(readme_cpp_example PROPERTIES PASS_REGULAR_EXPRESSION "hit triangle 1 at t = 1")
+
+# The user-geometry example (spheres through build + traverse), built and run as a test.
+add_executable(bvhlab_spheres ${PROJECT_SOURCE_DIR}/examples/spheres.cpp)
+target_link_libraries(bvhlab_spheres PRIVATE bvhlab)
+add_test(NAME spheres_example COMMAND bvhlab_spheres)
+set_tests_properties(spheres_example PROPERTIES PASS_REGULAR_EXPRESSION "20000 rays, [0-9]+ hit a sphere, 0 differ")

@@ -45,40 +45,45 @@ def test_ray_values_are_checked():
     bvh = bvhlab.build_bvh(quad_mesh())
     rays = good_rays()
     rays[2, 4:7] = 0
-    with pytest.raises(ValueError, match="ray 2: direction is zero"):
+    with pytest.raises(bvhlab.RayError, match="ray 2: direction is zero"):
         bvh.intersect(rays)
     rays = good_rays()
     rays[1, 3], rays[1, 7] = 2.0, 1.0
-    with pytest.raises(ValueError, match=r"ray 1: tmin \(2\) > tmax \(1\)"):
+    with pytest.raises(bvhlab.RayError, match=r"ray 1: tmin \(2\) > tmax \(1\)"):
         bvh.intersect(rays)
     rays = good_rays()
     rays[3, 0] = np.nan
-    with pytest.raises(ValueError, match="ray 3: origin ox is nan"):
+    with pytest.raises(bvhlab.RayError, match="ray 3: origin ox is nan"):
         bvh.intersect(rays)
     rays = good_rays()
     rays[0, 5] = np.inf
-    with pytest.raises(ValueError, match="ray 0: direction dy is inf"):
+    with pytest.raises(bvhlab.RayError, match="ray 0: direction dy is inf"):
         bvh.intersect(rays)
     rays = good_rays()
     rays[0, 7] = np.nan
-    with pytest.raises(ValueError, match="ray 0: tmax is nan"):
+    with pytest.raises(bvhlab.RayError, match="ray 0: tmax is nan"):
         bvh.intersect(rays)
     # Components too far apart for float (the triangle test's shear would underflow), or too
     # large for a normal reciprocal; coherent batches check as they sort.
     for order in ("caller", "coherent"):
         rays = good_rays()
         rays[1, 4:7] = (1e-30, 1e10, 0)
-        with pytest.raises(ValueError, match="ray 1: direction dx is 1e-30, too small against the largest"):
+        with pytest.raises(bvhlab.RayError, match="ray 1: direction dx is 1e-30, too small against the largest"):
             bvh.intersect(rays, order=order)
         rays[1, 4:7] = (1e38, 1, 0)
-        with pytest.raises(ValueError, match="ray 1: direction has a component of magnitude 1e\\+38"):
+        with pytest.raises(bvhlab.RayError, match="ray 1: direction has a component of magnitude 1e\\+38"):
             bvh.intersect(rays, order=order)
 
 
 def test_ray_layout_is_checked():
     bvh = bvhlab.build_bvh(quad_mesh())
-    with pytest.raises(TypeError, match="dtype float32, got float64"):
-        bvh.intersect(good_rays().astype(np.float64))
+    with pytest.raises(TypeError, match="float dtype .* got int64"):
+        bvh.intersect(good_rays().astype(np.int64))
+    # float64 is converted once; a finite value beyond float32's range is refused by name.
+    huge = good_rays().astype(np.float64)
+    huge[2, 1] = 1e300
+    with pytest.raises(bvhlab.RayError, match=r"ray 2: oy is 1e\+300, beyond the range of float32"):
+        bvh.intersect(huge)
     with pytest.raises(ValueError, match=r"shape \(n, 8\)"):
         bvh.intersect(good_rays()[:, :7].copy())
     with pytest.raises(TypeError, match="numpy array"):

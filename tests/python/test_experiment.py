@@ -84,7 +84,7 @@ def test_small_experiment_measures_what_it_predicts(tmp_path):
     # Answers equal the global BVH's.
     mesh = bvhlab.load_mesh(bvhlab.scene_path("upstream/MonkeyModel"))
     spec, case = Experiment.from_toml(write(tmp_path, SMALL)).cases[0]
-    area = bvhlab.experiment.make_area(spec.areas[case.area])
+    area = bvhlab.area.area_from_spec(spec.areas[case.area])
     sampled = area.sample_rays(case.rays["count"], seed=case.rays["seed"])
     want = bvhlab.build_bvh(mesh).intersect(sampled)
     got = rays[(rays.name == case.name) & (rays.build == case.build)]
@@ -163,6 +163,31 @@ def test_camera_and_random_ray_casters(tmp_path):
     with pytest.raises(ExperimentError, match=r"cases\[1\]\.rays\.kind: unknown value 'lidar'"):
         Experiment.from_toml(write(tmp_path, SMALL.replace("rays = { count = 40000, seed = 7 }",
                                                            'rays = { kind = "lidar" }')))
+
+
+def test_rays_from_files(tmp_path):
+    import pandas as pd
+
+    area = bvhlab.PlaneArea(center=(0, 0, 2), direction=(0, 0, -1), size=(1.8, 1.8), depth=10)
+    front = area.sample_rays(2000, seed=4)
+    camera = bvhlab.rays.perspective([0, 0, 5], [0, 0, 0], 30, (40, 30)).astype(np.float64)
+    (tmp_path / "rays").mkdir()
+    pd.DataFrame(front, columns=bvhlab.rays.COLUMNS).to_parquet(tmp_path / "rays" / "front.parquet")
+    np.save(tmp_path / "rays" / "camera.npy", camera)
+    text = SMALL.replace("rays = { count = 40000 }", 'rays = { file = "rays/front.parquet" }')
+    text = text.replace("rays = { count = 40000, seed = 7 }", 'rays = { kind = "file", file = "rays/camera.npy" }')
+    r = Experiment.from_toml(write(tmp_path, text)).run(progress=False)
+    mesh = bvhlab.load_mesh(bvhlab.scene_path("upstream/MonkeyModel"))
+    for name, rays in (("front", front), ("eye", camera)):
+        got = r.rays[(r.rays.name == name) & (r.rays.build == "pah")]
+        np.testing.assert_array_equal(got.t.to_numpy(), bvhlab.build_bvh(mesh).intersect(rays).t)
+    with pytest.raises(ExperimentError, match=r"cases\[0\]\.rays\.file: no such file 'rays/none.npy'"):
+        Experiment.from_toml(write(tmp_path, text.replace("rays/front.parquet", "rays/none.npy")))
+    with pytest.raises(ExperimentError, match=r"cases\[0\]\.rays\.file: expected a .npy or .parquet file"):
+        Experiment.from_toml(write(tmp_path, text.replace("rays/front.parquet", "rays/front.csv")))
+    with pytest.raises(ExperimentError, match=r"cases\[0\]\.rays\.count: unknown key"):
+        Experiment.from_toml(write(tmp_path, text.replace('{ file = "rays/front.parquet" }',
+                                                          '{ file = "rays/front.parquet", count = 3 }')))
 
 
 def test_bad_files_and_overrides(tmp_path):

@@ -63,7 +63,7 @@ def test_node_table_is_the_tree_with_exact_probabilities_and_costs(bunny, which,
 
 
 def test_window_corners_are_the_near_face_and_heat_grid_averages(bunny):
-    from bvhlab.metrics import window_coordinates
+    from bvhlab.experiment.metrics import window_coordinates
 
     for area in areas_around(bunny):
         corners = window_corners(area)

@@ -7,9 +7,11 @@ import time
 
 import numpy as np
 
-from .experiment import heuristics_label, make_area, make_rays
-from .scene import Scene, break_even_row
-from .viewdata import case_view
+from ..area import area_from_spec
+from ..scene import Scene, break_even_row
+from ..viewdata import case_view
+from .factories import make_rays
+from .spec import heuristics_label
 
 
 def _counters(hits, prefix: str) -> np.ndarray:
@@ -35,7 +37,7 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
     import pandas as pd
 
     build = spec.builds[case.build]
-    area = make_area(spec.areas[case.area])
+    area = area_from_spec(spec.areas[case.area])
     rays = make_rays(case.rays, area, mesh)
     start = time.perf_counter()
     scene = Scene(mesh, [area], local=dict(build["local"]), global_=dict(build["global"]), top_level=build["top_level"],

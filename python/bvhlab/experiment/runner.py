@@ -1,0 +1,117 @@
+"""Running an experiment: its cases, serially or on a Dask cluster, into one result."""
+
+from __future__ import annotations
+
+import time
+import tomllib
+from pathlib import Path
+
+from rich.markup import escape
+
+from ..mesh import Mesh
+from .factories import generate, make_mesh
+from .metrics import run_case
+from .overrides import apply_override, expand_sweep, parse_overrides
+from .results import ExperimentResult
+from .spec import Case, ExperimentError, ExperimentSpec, check_document
+
+
+class Experiment:
+    """An experiment file, checked and expanded into cases.
+
+    >>> exp = Experiment.from_toml("experiments/quickstart.toml", {"cases.rays.count": 1000})  # doctest: +SKIP
+    >>> result = exp.run()                                                                    # doctest: +SKIP
+    >>> result.write("out/quickstart")                                                        # doctest: +SKIP
+    """
+
+    def __init__(self, specs: list[ExperimentSpec], source: str):
+        self.specs, self.source = specs, source
+
+    @classmethod
+    def from_toml(cls, path: str | Path, overrides=None) -> Experiment:
+        """Reads and checks `path`; `overrides` maps dotted keys to values (or is a list of
+        "key=value" strings, values in TOML syntax), applied before the checks."""
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"{path}: no such experiment file")
+        try:
+            doc = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as e:
+            raise ExperimentError(f"{path}: not valid TOML: {e}") from e
+        for key, value in parse_overrides(overrides):
+            apply_override(doc, key, value)
+        points = expand_sweep(doc, str(path))
+        return cls([check_document(d, str(path), path.parent, point) for d, point in points], str(path))
+
+    @property
+    def cases(self) -> list[tuple[ExperimentSpec, Case]]:
+        return [(spec, case) for spec in self.specs for case in spec.cases]
+
+    def run(self, progress: bool = True, threads: int | None = None, dask: str | None = None,
+            viewer: bool = True) -> ExperimentResult:
+        """Runs every case, in order; with `dask` (a scheduler address, or a distributed.Client)
+        the cases run on that cluster and the results are the same. `viewer=False` skips what
+        only the web viewer needs (`views` stays empty)."""
+        import pandas as pd
+        from rich.progress import Progress
+
+        from ..bvh import _threads
+
+        _threads(threads)  # checked before anything runs
+
+        start = time.perf_counter()
+        jobs = self.cases
+        outcomes, meshes = [], None
+        with Progress(disable=not progress, transient=True) as bar:
+            task = bar.add_task(escape(f"{Path(self.source).name}: {len(jobs)} cases"), total=len(jobs))
+            if dask is None:
+                meshes = {}
+                for spec, case in jobs:
+                    outcomes.append(_run_one(spec, case, meshes, threads, viewer))
+                    bar.advance(task)
+            else:
+                from distributed import Client, as_completed
+
+                client = dask if isinstance(dask, Client) else Client(dask)
+                futures = {client.submit(_run_one, spec, case, None, threads, viewer, pure=False): i
+                           for i, (spec, case) in enumerate(jobs)}
+                done = [None] * len(jobs)
+                for future in as_completed(futures):
+                    done[futures[future]] = future.result()
+                    bar.advance(task)
+                outcomes = done
+        rows, rays, nodes, views = zip(*outcomes, strict=True)
+        rays = [r for r in rays if r is not None]
+        scene_names, scene_meshes = {}, {}
+        for (spec, case), view in zip(jobs, views, strict=True):
+            if view is None:
+                continue
+            key = _mesh_key(spec, case.scene)
+            if key not in scene_names:  # one name per distinct mesh (sweeps may vary a scene)
+                taken = sum(k[0] == case.scene for k in scene_names)
+                scene_names[key] = case.scene if taken == 0 else f"{case.scene}~{taken}"
+                scene_meshes[scene_names[key]] = (meshes or {}).get(key) or _scene_mesh(spec, case.scene)
+            view["scene"] = scene_names[key]
+        return ExperimentResult(self.specs[0].name, pd.DataFrame(list(rows)),
+                                pd.concat(rays, ignore_index=True) if rays else None,
+                                pd.concat(nodes, ignore_index=True), time.perf_counter() - start,
+                                [v for v in views if v is not None], scene_meshes)
+
+
+def _scene_mesh(spec: ExperimentSpec, name: str) -> Mesh:
+    if name in spec.meshes:
+        return make_mesh(spec.meshes[name], name)
+    return generate(spec.generators[name], name)
+
+
+def _mesh_key(spec: ExperimentSpec, scene: str) -> tuple[str, str]:
+    return scene, repr(spec.meshes.get(scene) or spec.generators.get(scene))
+
+
+def _run_one(spec: ExperimentSpec, case: Case, meshes: dict | None, threads, viewer: bool = True):
+    key = _mesh_key(spec, case.scene)
+    if meshes is None:
+        mesh = _scene_mesh(spec, case.scene)
+    else:
+        mesh = meshes.get(key) or meshes.setdefault(key, _scene_mesh(spec, case.scene))
+    return run_case(spec, case, mesh, threads, viewer)
