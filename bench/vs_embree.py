@@ -155,7 +155,7 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
             infinite = sampled.copy()
             infinite[:, 7] = np.inf
             for segment, rays in (("volume", sampled), ("infinite", infinite)):
-                verdict = scene.break_even(rays).verdict.iloc[0]
+                verdict = scene.break_even(rays, timing=False).verdict.iloc[0]
                 coherent = np.ascontiguousarray(rays[R.morton_order(rays)])
                 for threads in (1, os.cpu_count() or 1):
                     status.update(f"{label}: {case}, {segment} segments, {threads} thread(s)")

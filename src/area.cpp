@@ -1,5 +1,7 @@
 #include "bvhlab/area.h"
+
 #include "bvhlab/mesh.h"
+#include "bvhlab/names.h"
 
 #include <algorithm>
 #include <cmath>
@@ -94,10 +96,11 @@ constexpr std::array<double, 8> kGaussW = {0.1012285362903763, 0.222381034453374
 }  // namespace
 
 PointDistribution parse_distribution(const std::string& name) {
-    if (name == "image") return PointDistribution::image;
-    if (name == "solid_angle") return PointDistribution::solid_angle;
-    if (name == "angles") return PointDistribution::angles;
-    fail("unknown distribution '" + name + "' (expected 'image', 'solid_angle' or 'angles')");
+    try {
+        return parse_name<PointDistribution>(kDistributionNames, name, "distribution");
+    } catch (const ParameterError& e) {
+        fail(e.what());
+    }
 }
 
 DVec3 Frame::local(const DVec3& p) const {

@@ -165,8 +165,8 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
     s->params_.index = IndexKind(index);
     s->params_.index_params.max_depth = in.value<std::int32_t>("index depth");
     s->params_.index_params.resolution = in.value<std::int32_t>("index resolution");
-    if (s->params_.index_params.max_depth < 0 || s->params_.index_params.max_depth > 12 ||
-        s->params_.index_params.resolution < 1 || s->params_.index_params.resolution > 256)
+    if (s->params_.index_params.max_depth < 0 || s->params_.index_params.max_depth > IndexParams::kMaxDepth ||
+        s->params_.index_params.resolution < 1 || s->params_.index_params.resolution > IndexParams::kMaxResolution)
         in.fail("index parameters out of range");
     s->cos_tolerance_ = in.value<double>("affinity cosine");
     s->scale_ = in.value<double>("scale");

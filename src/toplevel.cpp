@@ -1,5 +1,7 @@
 #include "bvhlab/toplevel.h"
 
+#include "bvhlab/names.h"
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -396,21 +398,17 @@ private:
 }  // namespace
 
 IndexKind parse_index_kind(const std::string& name) {
-    if (name == "list") return IndexKind::list;
-    if (name == "octree") return IndexKind::octree;
-    if (name == "grid") return IndexKind::grid;
-    if (name == "kdtree") return IndexKind::kdtree;
-    throw ParameterError("unknown top-level index '" + name + "' (expected 'list', 'octree', 'grid' or 'kdtree')");
+    return parse_name<IndexKind>(kIndexKindNames, name, "top-level index");
 }
 
 std::unique_ptr<TopLevelIndex> make_index(IndexKind kind, std::span<const InfluenceArea* const> areas,
                                           const IndexParams& params) {
-    if (params.max_depth < 0 || params.max_depth > 12)
-        throw ParameterError("top-level parameter 'max_depth' must be in [0, 12], got " +
-                                    std::to_string(params.max_depth));
-    if (params.resolution < 1 || params.resolution > 256)
-        throw ParameterError("top-level parameter 'resolution' must be in [1, 256], got " +
-                                    std::to_string(params.resolution));
+    if (params.max_depth < 0 || params.max_depth > IndexParams::kMaxDepth)
+        throw ParameterError("top-level parameter 'max_depth' must be in [0, " + std::to_string(IndexParams::kMaxDepth) +
+                             "], got " + std::to_string(params.max_depth));
+    if (params.resolution < 1 || params.resolution > IndexParams::kMaxResolution)
+        throw ParameterError("top-level parameter 'resolution' must be in [1, " +
+                             std::to_string(IndexParams::kMaxResolution) + "], got " + std::to_string(params.resolution));
     switch (kind) {
         case IndexKind::list: return std::make_unique<ListIndex>(areas, params.tolerance);
         case IndexKind::octree: return std::make_unique<OctreeIndex>(areas, params.max_depth, params.tolerance);

@@ -37,6 +37,7 @@ enum class PointDistribution {
     solid_angle,  // uniform in solid angle over the window
     angles,       // uniform in yaw and pitch (the paper's ray caster)
 };
+inline constexpr std::array<const char*, 3> kDistributionNames = {"image", "solid_angle", "angles"};
 
 [[nodiscard]] PointDistribution parse_distribution(const std::string& name);  // throws on unknown
 

@@ -4,6 +4,7 @@
 // the fallback, and the stop criteria. Parameter names are the paper's.
 #pragma once
 
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -24,12 +25,14 @@ enum class Heuristic {
     sah,  // P(box) = SA(box) / SA(root)
     pah,  // P(box) = the influence area's exact hit probability
 };
+inline constexpr std::array<const char*, 2> kHeuristicNames = {"sah", "pah"};
 
 enum class Orientation {
     all,      // every axis; the cheapest split wins
     longest,  // LSPH: axes by length, longest first
     facing,   // SPFH: axes by how parallel their planes are to the area's rays
 };
+inline constexpr std::array<const char*, 3> kOrientationNames = {"all", "longest", "facing"};
 
 // How a node was made.
 enum class SplitStrategy : std::uint8_t {
@@ -38,6 +41,7 @@ enum class SplitStrategy : std::uint8_t {
     fallback,   // SAH on the longest axis (past max_non_fallback_levels, or no acceptable orientation)
     median,     // object median: the centroids cannot be binned apart
 };
+inline constexpr std::array<const char*, 4> kSplitStrategyNames = {"leaf", "heuristic", "fallback", "median"};
 
 struct BuildParams {
     Heuristic heuristic = Heuristic::sah;

@@ -6,6 +6,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <array>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -18,6 +19,7 @@ namespace bvhlab {
 // where the tree is wide (the same answers, ray by ray; counters always come from the caller's
 // order, ray by ray, since they are the cost model's).
 enum class RayOrder { caller, coherent };
+inline constexpr std::array<const char*, 2> kRayOrderNames = {"caller", "coherent"};
 
 // The bits of a `bits`-bit value spread `stride` apart (bit b to bit b * stride), by table: the
 // step of interleaving coordinates into a Morton key.

@@ -2,6 +2,7 @@
 // Every kind answers exactly; they differ in what a lookup costs.
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -16,12 +17,14 @@
 namespace bvhlab {
 
 enum class IndexKind { list, octree, grid, kdtree };
+inline constexpr std::array<const char*, 4> kIndexKindNames = {"list", "octree", "grid", "kdtree"};
 
 [[nodiscard]] IndexKind parse_index_kind(const std::string& name);  // throws on unknown
 
 struct IndexParams {
-    int max_depth = 5;        // octree and kdtree
-    int resolution = 16;      // grid cells per axis
+    static constexpr int kMaxDepth = 12, kMaxResolution = 256;
+    int max_depth = 5;        // octree and kdtree: 0 .. kMaxDepth
+    int resolution = 16;      // grid cells per axis: 1 .. kMaxResolution
     double tolerance = 0;     // a point within this of each of a volume's planes counts as in it
 };
 

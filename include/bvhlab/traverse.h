@@ -4,6 +4,7 @@
 // wide_traverse.h), so the same loop walks every width.
 #pragma once
 
+#include <array>
 #include <bit>
 #include <cstdint>
 #include <type_traits>
@@ -20,6 +21,7 @@ enum class Mode {
     any,      // some hit: stops at the first
     all,      // every hit: never stops, never shrinks (the cost model's traversal)
 };
+inline constexpr std::array<const char*, 3> kModeNames = {"closest", "any", "all"};
 
 // Deeper than any tree `build` makes (BuildParams::max_levels is at most this less 8).
 inline constexpr int kTraversalStackSize = 128;

@@ -20,6 +20,7 @@
 #include "bvhlab/errors.h"
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
+#include "bvhlab/names.h"
 #include "bvhlab/reference.h"
 #include "bvhlab/scene.h"
 #include "bvhlab/toplevel.h"
@@ -46,18 +47,35 @@ std::span<const Ray> as_rays(const In<float, -1, 8>& rays) {
     return {reinterpret_cast<const Ray*>(rays.data()), rays.shape(0)};
 }
 
-Mode as_mode(const std::string& mode) {
-    if (mode == "closest") return Mode::closest;
-    if (mode == "any") return Mode::any;
-    if (mode == "all") return Mode::all;
-    throw std::invalid_argument("unknown mode '" + mode + "' (expected 'closest', 'any' or 'all')");
+Mode as_mode(const std::string& mode) { return parse_name<Mode>(kModeNames, mode, "mode"); }
+
+RayOrder as_order(const std::string& order) { return parse_name<RayOrder>(kRayOrderNames, order, "order"); }
+
+template <std::size_t N>
+nb::tuple names(const std::array<const char*, N>& list) {
+    nb::list out;
+    for (const char* name : list) out.append(name);
+    return nb::tuple(out);
 }
 
-RayOrder as_order(const std::string& order) {
-    if (order == "caller") return RayOrder::caller;
-    if (order == "coherent") return RayOrder::coherent;
-    throw std::invalid_argument("unknown order '" + order + "' (expected 'caller' or 'coherent')");
+template <class E, std::size_t N>
+void bind_enum(nb::module_& m, const char* name, const std::array<const char*, N>& list) {
+    nb::enum_<E> e(m, name);
+    for (std::size_t i = 0; i < N; ++i) e.value(list[i], E(i));
 }
+
+// The columns of a per-node build record, in the order Construction.copy writes them.
+constexpr std::array<const char*, 19> kRecordColumns = {
+    "index", "depth", "leaf", "count", "lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "strategy",
+    "orientations_tried", "axis", "bin", "split_cost", "p_father", "p_left", "p_right", "seconds"};
+// The per-ray counters of Scene.trace, in the order it writes them.
+constexpr std::array<const char*, 12> kSceneCounterColumns = {
+    "area", "resolved_locally", "local_box_tests", "local_triangle_tests", "local_interior_visits",
+    "local_leaf_visits", "fallback_box_tests", "fallback_triangle_tests", "fallback_interior_visits",
+    "fallback_leaf_visits", "lookup_nodes", "lookup_tests"};
+// An index cell's columns, in the order Scene.index_cells writes them.
+constexpr std::array<const char*, 8> kIndexCellColumns = {"lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "listed",
+                                                          "certain"};
 
 template <class Array>
 void check_rows(const Array& out, std::size_t n, const char* what) {
@@ -204,75 +222,99 @@ NB_MODULE(_core, m) {
     nb::exception<AreaError>(m, "AreaError", PyExc_ValueError);
     nb::exception<ArchiveError>(m, "SavedFileError", PyExc_ValueError);
     m.attr("VERSION") = BVHLAB_VERSION;
+    m.attr("MODES") = names(kModeNames);
+    m.attr("ORDERS") = names(kRayOrderNames);
+    m.attr("HEURISTICS") = names(kHeuristicNames);
+    m.attr("ORIENTATIONS") = names(kOrientationNames);
+    m.attr("STRATEGIES") = names(kSplitStrategyNames);
+    m.attr("DISTRIBUTIONS") = names(kDistributionNames);
+    m.attr("INDEX_KINDS") = names(kIndexKindNames);
+    m.attr("INDEX_MAX_DEPTH") = IndexParams::kMaxDepth;
+    m.attr("INDEX_MAX_RESOLUTION") = IndexParams::kMaxResolution;
+    m.attr("RECORD_COLUMNS") = names(kRecordColumns);
+    m.attr("SCENE_COUNTER_COLUMNS") = names(kSceneCounterColumns);
+    m.attr("INDEX_CELL_COLUMNS") = names(kIndexCellColumns);
+    // The binary node's layout, as a numpy dtype description: (name, format, offset), itemsize.
+    m.attr("NODE_FIELDS") = nb::make_tuple(nb::make_tuple("lo", "3f4", offsetof(Node, lo)),
+                                           nb::make_tuple("first", "u4", offsetof(Node, first)),
+                                           nb::make_tuple("hi", "3f4", offsetof(Node, hi)),
+                                           nb::make_tuple("count", "u4", offsetof(Node, count)));
+    m.attr("NODE_SIZE") = sizeof(Node);
     m.attr("FILE_FORMAT_VERSION") = kArchiveVersion;
     bind_areas(m);
 
-    nb::enum_<Heuristic>(m, "Heuristic").value("sah", Heuristic::sah).value("pah", Heuristic::pah);
-    nb::enum_<Orientation>(m, "Orientation")
-        .value("all", Orientation::all)
-        .value("longest", Orientation::longest)
-        .value("facing", Orientation::facing);
+    bind_enum<Heuristic>(m, "Heuristic", kHeuristicNames);
+    bind_enum<Orientation>(m, "Orientation", kOrientationNames);
 
-    nb::class_<BuildParams>(m, "BuildParams")
-        .def(nb::init<>())
+    // Every build parameter by its name (the paper's), listed in BUILD_PARAMETERS as it is bound.
+    nb::class_<BuildParams> params(m, "BuildParams");
+    nb::list parameter_names;
+    const auto field = [&](const char* name, auto member) {
+        params.def_rw(name, member);
+        parameter_names.append(name);
+    };
+    const auto property = [&](const char* name, auto get, auto set) {
+        params.def_prop_rw(name, get, set);
+        parameter_names.append(name);
+    };
+    params.def(nb::init<>())
         .def_rw("heuristic", &BuildParams::heuristic)
         .def_rw("orientation", &BuildParams::orientation)
-        .def_rw("bins", &BuildParams::bins)
-        .def_rw("max_triangles_per_leaf", &BuildParams::max_triangles_per_leaf)
-        .def_rw("max_leaf_size", &BuildParams::max_leaf_size)
-        .def_rw("always_split", &BuildParams::always_split)
-        .def_rw("max_leaf_cost", &BuildParams::max_leaf_cost)
-        .def_rw("max_leaf_area", &BuildParams::max_leaf_area)
-        .def_rw("max_leaf_hit_probability", &BuildParams::max_leaf_hit_probability)
-        .def_rw("max_levels", &BuildParams::max_levels)
-        .def_rw("max_non_fallback_levels", &BuildParams::max_non_fallback_levels)
-        .def_rw("split_plane_quality_threshold", &BuildParams::split_plane_quality_threshold)
-        .def_rw("acceptable_children_father_hit_probability_ratio",
-                &BuildParams::acceptable_children_father_hit_probability_ratio)
-        .def_rw("excellent_children_father_hit_probability_ratio",
-                &BuildParams::excellent_children_father_hit_probability_ratio)
-        .def_rw("sah_weight", &BuildParams::sah_weight)
-        .def_rw("parallel_threshold", &BuildParams::parallel_threshold)
-        .def_rw("width", &BuildParams::width)
-        .def_prop_rw(
-            "collapse_node_cost", [](const BuildParams& p) { return p.collapse.node_cost; },
-            [](BuildParams& p, double v) { p.collapse.node_cost = v; })
-        .def_prop_rw(
-            "collapse_leaf_size", [](const BuildParams& p) { return p.collapse.max_leaf_size; },
-            [](BuildParams& p, int v) { p.collapse.max_leaf_size = v; })
         .def_prop_ro_static("default_width", [](nb::handle) { return BuildParams::kDefaultWidth; })
-        .def_prop_rw(
-            "c_box", [](const BuildParams& p) { return p.costs.c_box; },
-            [](BuildParams& p, float v) { p.costs.c_box = v; })
-        .def_prop_rw(
-            "c_tri", [](const BuildParams& p) { return p.costs.c_tri; },
-            [](BuildParams& p, float v) { p.costs.c_tri = v; })
         .def("validate", &BuildParams::validate);
+    field("bins", &BuildParams::bins);
+    field("max_triangles_per_leaf", &BuildParams::max_triangles_per_leaf);
+    field("max_leaf_size", &BuildParams::max_leaf_size);
+    field("always_split", &BuildParams::always_split);
+    field("max_leaf_cost", &BuildParams::max_leaf_cost);
+    field("max_leaf_area", &BuildParams::max_leaf_area);
+    field("max_leaf_hit_probability", &BuildParams::max_leaf_hit_probability);
+    field("max_levels", &BuildParams::max_levels);
+    field("max_non_fallback_levels", &BuildParams::max_non_fallback_levels);
+    field("split_plane_quality_threshold", &BuildParams::split_plane_quality_threshold);
+    field("acceptable_children_father_hit_probability_ratio",
+          &BuildParams::acceptable_children_father_hit_probability_ratio);
+    field("excellent_children_father_hit_probability_ratio",
+          &BuildParams::excellent_children_father_hit_probability_ratio);
+    field("sah_weight", &BuildParams::sah_weight);
+    property(
+        "c_box", [](const BuildParams& p) { return p.costs.c_box; }, [](BuildParams& p, float v) { p.costs.c_box = v; });
+    property(
+        "c_tri", [](const BuildParams& p) { return p.costs.c_tri; }, [](BuildParams& p, float v) { p.costs.c_tri = v; });
+    field("parallel_threshold", &BuildParams::parallel_threshold);
+    field("width", &BuildParams::width);
+    property(
+        "collapse_node_cost", [](const BuildParams& p) { return p.collapse.node_cost; },
+        [](BuildParams& p, double v) { p.collapse.node_cost = v; });
+    property(
+        "collapse_leaf_size", [](const BuildParams& p) { return p.collapse.max_leaf_size; },
+        [](BuildParams& p, int v) { p.collapse.max_leaf_size = v; });
+    m.attr("BUILD_PARAMETERS") = nb::tuple(parameter_names);
 
     nb::class_<Construction>(m, "Construction")
         .def(nb::init<>())
         .def_prop_ro("size", [](const Construction& c) { return c.nodes.size(); })
         .def(
             "copy",
-            [](const Construction& c, Out<double, -1, 20> out) {
+            [](const Construction& c, Out<double, -1, int(kRecordColumns.size())> out) {
                 if (out.shape(0) != c.nodes.size()) throw std::invalid_argument("copy: wrong size");
                 for (std::size_t i = 0; i < c.nodes.size(); ++i) {
                     const NodeInfo& n = c.nodes[i];
-                    const double row[20] = {double(n.index), double(n.depth), double(n.leaf), double(n.count),
+                    const double row[kRecordColumns.size()] = {double(n.index), double(n.depth), double(n.leaf), double(n.count),
                                             n.bounds.lo.x, n.bounds.lo.y, n.bounds.lo.z, n.bounds.hi.x, n.bounds.hi.y,
                                             n.bounds.hi.z, double(n.strategy), double(n.orientations_tried),
                                             double(n.axis), double(n.bin), n.split_cost, n.p_father, n.p_left,
-                                            n.p_right, n.seconds, 0.0};
-                    std::copy(row, row + 20, out.data() + 20 * i);
+                                            n.p_right, n.seconds};
+                    std::copy(std::begin(row), std::end(row), out.data() + kRecordColumns.size() * i);
                 }
             },
             "out"_a)
         .def(
             "restore",
-            [](Construction& c, const In<double, -1, 20>& rows) {
+            [](Construction& c, const In<double, -1, int(kRecordColumns.size())>& rows) {
                 c.nodes.resize(rows.shape(0));
                 for (std::size_t i = 0; i < c.nodes.size(); ++i) {
-                    const double* r = rows.data() + 20 * i;
+                    const double* r = rows.data() + kRecordColumns.size() * i;
                     NodeInfo& n = c.nodes[i];
                     n.index = std::uint32_t(r[0]);
                     n.depth = int(r[1]);
@@ -448,7 +490,7 @@ NB_MODULE(_core, m) {
         .def(
             "trace",
             [](const Scene& scene, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
-               std::optional<Out<std::int32_t, -1, 12>> stats, std::optional<Out<std::uint32_t, -1, 4>> global_stats,
+               std::optional<Out<std::int32_t, -1, int(kSceneCounterColumns.size())>> stats, std::optional<Out<std::uint32_t, -1, 4>> global_stats,
                int threads, const std::string& order) {
                 const auto r = as_rays(rays);
                 check_rows(hits, r.size(), "hits");
@@ -467,14 +509,14 @@ NB_MODULE(_core, m) {
                 }
                 for (std::size_t i = 0; i < s.size(); ++i) {
                     const SceneRayStats& x = s[i];
-                    const std::int32_t row[12] = {x.area, x.resolved_locally, std::int32_t(x.local.box_tests),
+                    const std::int32_t row[kSceneCounterColumns.size()] = {x.area, x.resolved_locally, std::int32_t(x.local.box_tests),
                                                   std::int32_t(x.local.triangle_tests), std::int32_t(x.local.interior_visits),
                                                   std::int32_t(x.local.leaf_visits), std::int32_t(x.fallback.box_tests),
                                                   std::int32_t(x.fallback.triangle_tests),
                                                   std::int32_t(x.fallback.interior_visits),
                                                   std::int32_t(x.fallback.leaf_visits),
                                                   std::int32_t(x.lookup.nodes_visited), std::int32_t(x.lookup.volume_tests)};
-                    std::copy(row, row + 12, stats->data() + 12 * i);
+                    std::copy(std::begin(row), std::end(row), stats->data() + kSceneCounterColumns.size() * i);
                 }
             },
             "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "global_stats"_a.none(), "threads"_a,

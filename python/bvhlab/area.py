@@ -6,18 +6,19 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
+from .errors import AreaError
 from .mesh import Mesh
 from .rays import make_rays
 
-DISTRIBUTIONS = ("image", "solid_angle", "angles")
+DISTRIBUTIONS = _core.DISTRIBUTIONS
 
 
 def _vec3(value, name: str) -> tuple[float, float, float]:
     v = np.asarray(value, dtype=np.float64)
     if v.shape != (3,):
-        raise ValueError(f"{name} must be 3 numbers, got {value!r}")
+        raise AreaError(f"{name} must be 3 numbers, got {value!r}")
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} must be finite, got {tuple(v)}")
+        raise AreaError(f"{name} must be finite, got {tuple(v)}")
     return tuple(float(x) for x in v)
 
 
@@ -152,7 +153,7 @@ class PlaneArea(InfluenceArea):
     def __init__(self, center, direction, size=(1.0, 1.0), depth: float = 1.0, up=(0.0, 1.0, 0.0)):
         size = np.asarray(size, dtype=np.float64).reshape(-1)
         if size.shape != (2,):
-            raise ValueError(f"size must be (width, height), got {size.tolist()}")
+            raise AreaError(f"size must be (width, height), got {size.tolist()}")
         self.center, self.direction, self.up = _vec3(center, "center"), _vec3(direction, "direction"), _vec3(up, "up")
         self.size, self.depth = (float(size[0]), float(size[1])), float(depth)
         self._core = _core.PlaneArea(self.center, self.direction, self.size[0], self.size[1], self.depth, self.up)
@@ -196,9 +197,9 @@ class PointArea(InfluenceArea):
                  up=(0.0, 1.0, 0.0), distribution: str = "image"):
         fov = np.asarray(fov, dtype=np.float64).reshape(-1)
         if fov.shape != (2,):
-            raise ValueError(f"fov must be (horizontal, vertical) degrees, got {fov.tolist()}")
+            raise AreaError(f"fov must be (horizontal, vertical) degrees, got {fov.tolist()}")
         if distribution not in DISTRIBUTIONS:
-            raise ValueError(f"unknown distribution '{distribution}' (expected one of {', '.join(DISTRIBUTIONS)})")
+            raise AreaError(f"unknown distribution '{distribution}' (expected one of {', '.join(DISTRIBUTIONS)})")
         self.eye, self.direction, self.up = _vec3(eye, "eye"), _vec3(direction, "direction"), _vec3(up, "up")
         self.fov = (float(fov[0]), float(fov[1]))
         self.near, self.far, self.distribution = float(near), float(far), distribution

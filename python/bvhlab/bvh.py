@@ -14,15 +14,11 @@ from .errors import MeshError, ParameterError, SavedFileError
 from .mesh import Mesh
 from .rays import check_rays
 
-MODES = ("closest", "any", "all")
-HEURISTICS = ("sah", "pah")
-ORIENTATIONS = ("all", "longest", "facing")
-BUILD_PARAMETERS = (
-    "bins", "max_triangles_per_leaf", "max_leaf_size", "always_split", "max_leaf_cost", "max_leaf_area",
-    "max_leaf_hit_probability", "max_levels", "max_non_fallback_levels", "split_plane_quality_threshold",
-    "acceptable_children_father_hit_probability_ratio", "excellent_children_father_hit_probability_ratio",
-    "sah_weight", "c_box", "c_tri", "parallel_threshold", "width", "collapse_node_cost", "collapse_leaf_size",
-)
+# The choices and names the core knows, read from it (each is listed once, in C++).
+MODES = _core.MODES
+HEURISTICS = _core.HEURISTICS
+ORIENTATIONS = _core.ORIENTATIONS
+BUILD_PARAMETERS = _core.BUILD_PARAMETERS
 WIDTHS = (2, 4, 8)
 # The width build_bvh and Scene use when none is given: the fastest on this build's CPU.
 DEFAULT_WIDTH = _core.BuildParams.default_width
@@ -33,10 +29,10 @@ PAPER_PARAMETERS = dict(
     excellent_children_father_hit_probability_ratio=0.9, max_leaf_cost=0.0, max_leaf_area=0.0,
     max_leaf_hit_probability=0.0,
 )
-STRATEGIES = ("leaf", "heuristic", "fallback", "median")
-NODE_DTYPE = np.dtype(
-    [("lo", np.float32, 3), ("first", np.uint32), ("hi", np.float32, 3), ("count", np.uint32)]
-)
+STRATEGIES = _core.STRATEGIES
+# The binary node as the core lays it out (include/bvhlab/bvh.h).
+NODE_DTYPE = np.dtype({"names": [f[0] for f in _core.NODE_FIELDS], "formats": [f[1] for f in _core.NODE_FIELDS],
+                       "offsets": [f[2] for f in _core.NODE_FIELDS], "itemsize": _core.NODE_SIZE})
 
 
 def answers(raw: np.ndarray) -> dict[str, np.ndarray]:
@@ -45,12 +41,16 @@ def answers(raw: np.ndarray) -> dict[str, np.ndarray]:
 
 
 MAX_THREADS = 4096  # the core's limit (src/parallel.h)
-ORDERS = ("caller", "coherent")
+ORDERS = _core.ORDERS
+
+
+def _choices(names) -> str:
+    return ", ".join(map(repr, names[:-1])) + f" or {names[-1]!r}"
 
 
 def check_order(order: object) -> None:
     if order not in ORDERS:
-        raise ParameterError(f"unknown order {order!r} (expected 'caller' or 'coherent')")
+        raise ParameterError(f"unknown order {order!r} (expected {_choices(ORDERS)})")
 
 
 def _threads(threads: int | None) -> int:
@@ -201,11 +201,7 @@ class Bvh:
         build's heuristic), p_left, p_right, seconds (with BVHLAB_NODE_TIMINGS, else 0)."""
         import pandas as pd
 
-        raw = np.empty((self._record.size, 20))
-        self._record.copy(raw)
-        cols = ["index", "depth", "leaf", "count", "lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "strategy",
-                "orientations_tried", "axis", "bin", "split_cost", "p_father", "p_left", "p_right", "seconds"]
-        df = pd.DataFrame(raw[:, :19], columns=cols)
+        df = pd.DataFrame(saved.record_array(self._record), columns=list(_core.RECORD_COLUMNS))
         for c in ("index", "depth", "count", "orientations_tried", "axis", "bin"):
             df[c] = df[c].astype(np.int64)
         df["leaf"] = df["leaf"].astype(bool)
@@ -246,7 +242,7 @@ class Bvh:
         """
         rays = check_rays(rays)
         if mode not in MODES:
-            raise ParameterError(f"unknown mode '{mode}' (expected one of {', '.join(MODES)})")
+            raise ParameterError(f"unknown mode '{mode}' (expected {_choices(MODES)})")
         check_order(order)
         n = rays.shape[0]
         raw = np.empty((n, 4), dtype=np.float32)

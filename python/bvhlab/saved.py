@@ -20,7 +20,7 @@ from .errors import SavedFileError
 from .mesh import Mesh
 
 FORMAT_VERSION = 1  # of the header; the container and the core's parts carry their own
-RECORD_COLUMNS = 20  # a per-node record as _core.Construction.copy writes it
+RECORD_COLUMNS = len(_core.RECORD_COLUMNS)  # a per-node record as _core.Construction.copy writes it
 
 
 def record_array(record: _core.Construction | None) -> np.ndarray:

@@ -9,15 +9,14 @@ import numpy as np
 
 from . import _core, saved
 from .area import InfluenceArea, area_from_spec
-from .bvh import Bvh, _threads, answers, build_params_dict, check_order, make_build_params
+from .bvh import MODES, Bvh, _choices, _threads, answers, build_params_dict, check_order, make_build_params
 from .errors import MeshError, ParameterError, SavedFileError
 from .mesh import Mesh
 from .rays import check_rays
 
-TOP_LEVELS = ("list", "octree", "grid", "kdtree")
+TOP_LEVELS = _core.INDEX_KINDS
 TOP_LEVEL_PARAMETERS = {"max_depth": 5, "resolution": 16}
-TOP_LEVEL_RANGES = {"max_depth": (0, 12), "resolution": (1, 256)}  # the core's (src/toplevel.cpp)
-COUNTERS = ("box_tests", "triangle_tests", "interior_visits", "leaf_visits")
+TOP_LEVEL_RANGES = {"max_depth": (0, _core.INDEX_MAX_DEPTH), "resolution": (1, _core.INDEX_MAX_RESOLUTION)}
 
 
 class SceneHits:
@@ -45,24 +44,6 @@ class SceneHits:
 
     def __len__(self) -> int:
         return len(self.t)
-
-
-def break_even_row(hits: SceneHits, area: int) -> dict:
-    """The break-even reading for the rays of `hits` affine to `area` (traced with stats and
-    compare_global): rays, h, h_star, lookup_cost, local_cost, fallback_cost (of the rays that
-    fell back), global_cost, specialised_cost and verdict."""
-    sel = hits.area == area
-    if not sel.any():
-        return dict(rays=0, h=np.nan, h_star=np.nan, verdict="no affine rays")
-    h = float(hits.resolved_locally[sel].mean())
-    lookup, loc = float(hits.lookup_cost[sel].mean()), float(hits.local_cost[sel].mean())
-    fell = sel & ~hits.resolved_locally
-    fb = float(hits.fallback_cost[fell].mean()) if fell.any() else 0.0
-    glob = float(hits.global_cost[sel].mean())
-    special = lookup + loc + (1 - h) * fb
-    h_star = 1 - (glob - lookup - loc) / fb if fb > 0 else (-np.inf if glob > lookup + loc else np.inf)
-    return dict(rays=int(sel.sum()), h=h, h_star=h_star, lookup_cost=lookup, local_cost=loc, fallback_cost=fb,
-                global_cost=glob, specialised_cost=special, verdict="specialise" if special < glob else "global")
 
 
 class Scene:
@@ -172,24 +153,21 @@ class Scene:
         curve of where its rays cross the area's window, in packets of eight through the local
         BVHs. order="caller" traces ray by ray in the given order (as the counters always are)."""
         rays = check_rays(rays)
-        if mode not in ("closest", "any", "all"):
-            raise ParameterError(f"unknown mode '{mode}' (expected 'closest', 'any' or 'all')")
+        if mode not in MODES:
+            raise ParameterError(f"unknown mode '{mode}' (expected {_choices(MODES)})")
         check_order(order)
         n = len(rays)
         raw = np.empty((n, 4), dtype=np.float32)
-        counters = np.empty((n, 12), dtype=np.int32) if stats else None
+        counters = np.empty((n, len(_core.SCENE_COUNTER_COLUMNS)), dtype=np.int32) if stats else None
         glob = np.empty((n, 4), dtype=np.uint32) if compare_global else None
         self._core.trace(rays, mode, raw, counters, glob, _threads(threads), order)
         out = answers(raw)
         lc, lt = self._local_params.c_box, self._local_params.c_tri
         gc, gt = self._global_params.c_box, self._global_params.c_tri
         if counters is not None:
-            out["area"] = counters[:, 0].copy()
-            out["resolved_locally"] = counters[:, 1].astype(bool)
-            for k, name in enumerate(COUNTERS):
-                out[f"local_{name}"] = counters[:, 2 + k].copy()
-                out[f"fallback_{name}"] = counters[:, 6 + k].copy()
-            out["lookup_nodes"], out["lookup_tests"] = counters[:, 10].copy(), counters[:, 11].copy()
+            for k, name in enumerate(_core.SCENE_COUNTER_COLUMNS):
+                out[name] = counters[:, k].copy()
+            out["resolved_locally"] = out["resolved_locally"].astype(bool)
             out["local_cost"] = lc * out["local_box_tests"] + lt * out["local_triangle_tests"].astype(np.float64)
             out["fallback_cost"] = (gc * out["fallback_box_tests"]
                                     + gt * out["fallback_triangle_tests"].astype(np.float64))
@@ -220,16 +198,19 @@ class Scene:
         found, cost = self._core.lookup(p)
         return [np.asarray(f, dtype=np.int64) for f in found], np.asarray(cost, dtype=np.int64).reshape(-1, 2)
 
-    def break_even(self, rays: np.ndarray, threads: int | None = None):
-        """Per area, from measured costs of the rays affine to it: h
-        (share resolved locally), the lookup, local, fallback (of the rays that fell back) and
+    def break_even(self, rays: np.ndarray, query: str = "closest", threads: int | None = None,
+                   timing: bool = True, repeats: int = 3):
+        """Whether specialising pays, per area, for the rays of the batch affine to it, traced
+        as `query` ("closest", "any" for shadow rays, or "all"): a DataFrame with h (the share
+        resolved locally), the lookup, local, fallback (of the rays that fell back) and
         global-only mean costs, the specialised cost L + C_loc + (1 - h) C_fb, the threshold
-        h* = 1 - (C_glob - L - C_loc) / C_fb and the verdict ('specialise' when the specialised
-        cost is below the global one)."""
-        import pandas as pd
+        h* = 1 - (C_glob - L - C_loc) / C_fb, the verdict ('specialise' when the specialised
+        cost is below the global one); with `timing`, the measured seconds per ray of the
+        scene and of the global BVH alone (its faster order; the best of `repeats` runs) and
+        their ratio `speedup`; and `reading`, the verdict in words (python/bvhlab/break_even.py)."""
+        from .break_even import break_even_table
 
-        hits = self.trace(rays, stats=True, compare_global=True, threads=threads)
-        return pd.DataFrame([dict(area=i, kind=a.kind) | break_even_row(hits, i) for i, a in enumerate(self.areas)])
+        return break_even_table(self, rays, query, threads, timing, repeats)
 
     def local_bvh(self, area: int) -> Bvh | None:
         """The local BVH of an area (with its per-node records, see Bvh.construction), or None
@@ -258,8 +239,9 @@ class Scene:
         is one cell, the volumes' bounds."""
         import pandas as pd
 
-        raw = np.asarray(self._core.index_cells(), dtype=np.float64).reshape(-1, 8)
-        df = pd.DataFrame(raw, columns=["lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "listed", "certain"])
+        columns = list(_core.INDEX_CELL_COLUMNS)
+        raw = np.asarray(self._core.index_cells(), dtype=np.float64).reshape(-1, len(columns))
+        df = pd.DataFrame(raw, columns=columns)
         return df.astype({"listed": np.int64, "certain": np.int64})
 
     @property

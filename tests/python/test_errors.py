@@ -78,7 +78,7 @@ def test_ray_values_are_checked():
 def test_ray_layout_is_checked():
     bvh = bvhlab.build_bvh(quad_mesh())
     with pytest.raises(TypeError, match="float dtype .* got int64"):
-        bvh.intersect(good_rays().astype(np.int64))
+        bvh.intersect(np.zeros((4, 8), dtype=np.int64))
     # float64 is converted once; a finite value beyond float32's range is refused by name.
     huge = good_rays().astype(np.float64)
     huge[2, 1] = 1e300

@@ -146,11 +146,21 @@ def test_break_even_and_memory():
     mesh = bvhlab.load_mesh(bvhlab.scene_path("upstream/WoodScene"))
     area = bvhlab.PlaneArea((2.5, 0.9, 0), (-1, 0, 0), size=(3, 1.8), depth=10)
     scene = bvhlab.Scene(mesh, [area])
-    table = scene.break_even(area.sample_rays(20000, seed=1))
-    row = table.iloc[0]
-    assert row.rays == 20000 and 0 <= row.h <= 1
-    assert row.specialised_cost == pytest.approx(row.lookup_cost + row.local_cost + (1 - row.h) * row.fallback_cost)
-    assert row.verdict == ("specialise" if row.specialised_cost < row.global_cost else "global")
+    rays = area.sample_rays(20000, seed=1)
+    for query in ("closest", "any", "all"):
+        table = scene.break_even(rays, query=query, repeats=1)
+        row = table.iloc[0]
+        assert row.rays == 20000 and 0 <= row.h <= 1 and row.query == query
+        assert row.specialised_cost == pytest.approx(row.lookup_cost + row.local_cost + (1 - row.h) * row.fallback_cost)
+        assert row.verdict == ("specialise" if row.specialised_cost < row.global_cost else "global")
+        assert row.speedup == pytest.approx(row.global_seconds_per_ray / row.specialised_seconds_per_ray)
+        assert row.reading.startswith("specialise: " if row.verdict == "specialise" else "keep the global BVH: ")
+        assert "ns a ray" in row.reading
+    # Shadow rays stop at their first hit: cheaper than closest hits, locally and globally.
+    closest, shadow = scene.break_even(rays, timing=False).iloc[0], scene.break_even(rays, "any", timing=False).iloc[0]
+    assert shadow.global_cost <= closest.global_cost and "speedup" not in scene.break_even(rays, timing=False)
+    with pytest.raises(bvhlab.ParameterError, match="unknown query 'nearest'"):
+        scene.break_even(rays, query="nearest")
     mem = scene.memory
     assert mem["total"] == sum(mem["local"]) + mem["global"] + mem["index"] and mem["local"][0] > 0
     local = scene.local_bvh(0)  # the scene's own local tree, with its records
@@ -205,3 +215,18 @@ def test_coherent_order_answers_as_the_callers_order():
         bvh.intersect(rays, order="sorted")
     with pytest.raises(ValueError, match="unknown order"):
         bvhlab.Scene(mesh, areas).trace(rays, order=None)
+
+
+def test_break_even_readings_say_what_the_figures_mean():
+    from bvhlab.break_even import reading
+
+    base = dict(rays=100, lookup_cost=1.0, local_cost=7.0, fallback_cost=0.0, global_cost=2.0)
+    # Every ray local, and still dearer than the global BVH: h* = inf is no contradiction.
+    text = reading(base | dict(h=1.0, h_star=np.inf, specialised_cost=8.0, verdict="global"))
+    assert text.startswith("keep the global BVH: every ray is answered locally (h = 1.00)") and "h* = inf" in text
+    text = reading(base | dict(h=0.9, h_star=0.4, specialised_cost=1.5, global_cost=3.0, verdict="specialise",
+                               speedup=0.8, specialised_seconds_per_ray=2e-7, global_seconds_per_ray=1.6e-7))
+    assert text.startswith("specialise: 90% of the rays are answered locally, at least the 40%")
+    assert "200 ns a ray against 160 ns (0.80x), so time disagrees with the cost model" in text
+    assert "which no share reaches" in reading(base | dict(h=0.5, h_star=1.7, specialised_cost=9.0, verdict="global"))
+    assert reading(dict(rays=0)).startswith("no ray of the batch is affine")

@@ -8,7 +8,8 @@ import time
 import numpy as np
 
 from ..area import area_from_spec
-from ..scene import Scene, break_even_row
+from ..break_even import break_even_row
+from ..scene import Scene
 from ..viewdata import case_view
 from .factories import make_rays
 from .spec import heuristics_label

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-import tomllib
 from pathlib import Path
 
 from rich.markup import escape
@@ -13,7 +12,7 @@ from .factories import generate, make_mesh
 from .metrics import run_case
 from .overrides import apply_override, expand_sweep, parse_overrides
 from .results import ExperimentResult
-from .spec import Case, ExperimentError, ExperimentSpec, check_document
+from .spec import Case, ExperimentSpec, check_document, read_document
 
 
 class Experiment:
@@ -32,12 +31,7 @@ class Experiment:
         """Reads and checks `path`; `overrides` maps dotted keys to values (or is a list of
         "key=value" strings, values in TOML syntax), applied before the checks."""
         path = Path(path)
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: no such experiment file")
-        try:
-            doc = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as e:
-            raise ExperimentError(f"{path}: not valid TOML: {e}") from e
+        doc = read_document(path)
         for key, value in parse_overrides(overrides):
             apply_override(doc, key, value)
         points = expand_sweep(doc, str(path))

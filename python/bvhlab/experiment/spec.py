@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import math
 import re
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import _core
 from ..area import DISTRIBUTIONS, PlaneArea, PointArea
 from ..bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, make_build_params
+from ..errors import AreaError, ParameterError
 from ..mesh import scene_path
 from ..rays import RAY_FILE_SUFFIXES
 from ..scene import TOP_LEVEL_RANGES
@@ -175,7 +178,7 @@ def _check_area(check, key, spec):
                                               list(DISTRIBUTIONS)))
     try:  # the area's own checks (zero direction, fov, near >= far) name the value
         (PlaneArea if kind == "plane" else PointArea)(**args)
-    except ValueError as e:
+    except AreaError as e:
         check.fail(key, str(e))
     return {"kind": kind, **args}
 
@@ -222,20 +225,21 @@ def _check_bvh_params(check, key, spec, default_heuristic):
     out["width"] = check.integer(f"{key}.width", spec.get("width", 2), lo=2, hi=8)
     out["heuristic"] = check.string(f"{key}.heuristic", spec.get("heuristic", default_heuristic), list(HEURISTICS))
     out["orientation"] = check.string(f"{key}.orientation", spec.get("orientation", "all"), list(ORIENTATIONS))
+    defaults = _core.BuildParams()  # each parameter's type is the core's
     for name, value in spec.items():
         if name in ("heuristic", "orientation", "width"):
             continue
-        if name == "always_split":
+        kind = type(getattr(defaults, name))
+        if kind is bool:
             if not isinstance(value, bool):
                 check.fail(f"{key}.{name}", f"expected true or false, got {value!r}")
-        elif name in ("bins", "max_triangles_per_leaf", "max_leaf_size", "max_levels", "max_non_fallback_levels",
-                      "parallel_threshold", "collapse_leaf_size"):
+        elif kind is int:
             check.integer(f"{key}.{name}", value, lo=0)
         else:
             check.number(f"{key}.{name}", value, lo=0)
     try:  # the builder's own checks (ranges, combinations) name the parameter
         make_build_params(**out)
-    except (ValueError, TypeError) as e:
+    except (ParameterError, TypeError) as e:
         check.fail(key, str(e))
     return out
 
@@ -332,17 +336,20 @@ def heuristics_label(build: dict) -> str:
     return f"{local['heuristic']}+{ORIENTATION_NAMES[local['orientation']]}"
 
 
-def read_area(path: str | Path, name: str) -> dict:
-    """The checked spec of the area `name` of an experiment file's [areas] (for area_from_spec)."""
-    import tomllib
-
-    path = Path(path)
+def read_document(path: Path) -> dict:
+    """An experiment file's TOML, unchecked; errors name the file."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such experiment file")
     try:
-        doc = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
         raise ExperimentError(f"{path}: not valid TOML: {e}") from e
+
+
+def read_area(path: str | Path, name: str) -> dict:
+    """The checked spec of the area `name` of an experiment file's [areas] (for area_from_spec)."""
+    path = Path(path)
+    doc = read_document(path)
     check = _Checker(str(path))
     areas = check.table("areas", doc.get("areas", {}))
     if name not in areas:
