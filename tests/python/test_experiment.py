@@ -100,15 +100,15 @@ def test_every_file_is_written_and_no_plot_is_blank(tmp_path):
     written = result.write(tmp_path / "out")
     names = {p.name for p in written}
     assert {"results.csv", "construction.parquet", "rays.parquet", "report.md", "predicted_vs_measured.png",
-            "cost_per_configuration.png", "overlap_per_level.png", "h_vs_h_star.png"} <= names
-    assert sum(n.startswith("heatmap_") for n in names) == len(result.results)
+            "cost_per_configuration.png", "overlap_per_level.png", "h_vs_h_star.png", "comparison.png"} <= names
+    assert sum(n.startswith("heatmap_") for n in names) == result.results.name.nunique()  # one per case
     for p in written:
         assert p.exists() and p.stat().st_size > 0
         if p.suffix == ".png":
             pixels = np.asarray(Image.open(p).convert("L"))
             assert pixels.std() > 5, p.name  # not a blank image
     report = (tmp_path / "out" / "report.md").read_text()
-    assert "Mean cost per heuristic pair" in report and "![" in report
+    assert "## pah_spfh against sah_spfh" in report and "Mean cost per heuristic pair" in report and "![" in report
 
 
 def test_overrides_and_sweeps(tmp_path):

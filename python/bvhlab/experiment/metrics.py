@@ -57,7 +57,7 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
     memory = scene.memory
     row = {
         "scene": case.scene, "kind": area.kind, "case": case.label, "heuristics": heuristics_label(build),
-        "build": case.build, "name": case.name, **{f"sweep_{k}": v for k, v in case.sweep.items()},
+        "build": case.build, "name": case.name,
         "triangles": mesh.triangle_count, "local_triangles": own.triangle_count, "rays": len(rays),
         "estimated_pah_cost": estimated_pah,
         "estimated_sah_cost": own.cost(),
@@ -96,5 +96,24 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
     nodes = own.construction()
     nodes.insert(0, "build", case.build)
     nodes.insert(0, "name", case.name)
-    return row, per_ray, nodes, view
+    return with_sweep((row, per_ray, nodes, view), case.sweep)
+
+
+def with_sweep(outcome: tuple, sweep: dict) -> tuple:
+    """A case's outcome labelled with a sweep point: `sweep_<key>` in its row, and as columns of
+    its per-ray and per-node tables (an outcome computed once may serve several points)."""
+    row, per_ray, nodes, view = outcome
+    columns = {f"sweep_{k}": v for k, v in sweep.items()}
+    row = {k: v for k, v in row.items() if not k.startswith("sweep_")}
+    keys = list(row)
+    at = keys.index("name") + 1
+    row = dict(list(row.items())[:at] + list(columns.items()) + list(row.items())[at:])
+    tables = []
+    for table in (per_ray, nodes):
+        if table is not None:
+            table = table.drop(columns=[c for c in table.columns if c.startswith("sweep_")])
+            for i, (k, v) in enumerate(columns.items()):
+                table.insert(2 + i, k, [v] * len(table))
+        tables.append(table)
+    return row, tables[0], tables[1], dict(view) if view is not None else None
 

@@ -19,6 +19,8 @@ class ExperimentResult:
     seconds: float = 0.0
     views: list = field(default_factory=list)
     meshes: dict = field(default_factory=dict)
+    computed: int = 0  # cases measured; a sweep shares what its points leave unchanged
+    compare: list = field(default_factory=list)  # (build, baseline) pairs the report compares
 
     def write(self, out: str | Path, plots: bool = True, viewer: bool = True, force: bool = False) -> list[Path]:
         """Writes results.csv, construction.parquet, rays.parquet (if any), report.md, the plots,

@@ -9,7 +9,7 @@ from rich.markup import escape
 
 from ..mesh import Mesh
 from .factories import generate, make_mesh
-from .metrics import run_case
+from .metrics import run_case, with_sweep
 from .overrides import apply_override, expand_sweep, parse_overrides
 from .results import ExperimentResult
 from .spec import Case, ExperimentSpec, check_document, read_document
@@ -55,25 +55,31 @@ class Experiment:
 
         start = time.perf_counter()
         jobs = self.cases
-        outcomes, meshes = [], None
+        # A sweep point that leaves a case's inputs as they were (a build the sweep does not
+        # touch) shares that case's outcome: each distinct job is computed once.
+        keys = [_inputs(spec, case) for spec, case in jobs]
+        first = {}
+        for i, key in enumerate(keys):
+            first.setdefault(key, i)
+        unique = sorted(first.values())
+        computed, meshes = {}, None
         with Progress(disable=not progress, transient=True) as bar:
-            task = bar.add_task(escape(f"{Path(self.source).name}: {len(jobs)} cases"), total=len(jobs))
+            task = bar.add_task(escape(f"{Path(self.source).name}: {len(unique)} cases"), total=len(unique))
             if dask is None:
                 meshes = {}
-                for spec, case in jobs:
-                    outcomes.append(_run_one(spec, case, meshes, threads, viewer))
+                for i in unique:
+                    computed[i] = _run_one(*jobs[i], meshes, threads, viewer)
                     bar.advance(task)
             else:
                 from distributed import Client, as_completed
 
                 client = dask if isinstance(dask, Client) else Client(dask)
-                futures = {client.submit(_run_one, spec, case, None, threads, viewer, pure=False): i
-                           for i, (spec, case) in enumerate(jobs)}
-                done = [None] * len(jobs)
+                futures = {client.submit(_run_one, *jobs[i], None, threads, viewer, pure=False): i for i in unique}
                 for future in as_completed(futures):
-                    done[futures[future]] = future.result()
+                    computed[futures[future]] = future.result()
                     bar.advance(task)
-                outcomes = done
+        outcomes = [computed[i] if first[key] == i else with_sweep(computed[first[key]], case.sweep)
+                    for i, (key, (_, case)) in enumerate(zip(keys, jobs, strict=True))]
         rows, rays, nodes, views = zip(*outcomes, strict=True)
         rays = [r for r in rays if r is not None]
         scene_names, scene_meshes = {}, {}
@@ -89,13 +95,20 @@ class Experiment:
         return ExperimentResult(self.specs[0].name, pd.DataFrame(list(rows)),
                                 pd.concat(rays, ignore_index=True) if rays else None,
                                 pd.concat(nodes, ignore_index=True), time.perf_counter() - start,
-                                [v for v in views if v is not None], scene_meshes)
+                                [v for v in views if v is not None], scene_meshes, computed=len(unique),
+                                compare=self.specs[0].compare)
 
 
 def _scene_mesh(spec: ExperimentSpec, name: str) -> Mesh:
     if name in spec.meshes:
         return make_mesh(spec.meshes[name], name)
     return generate(spec.generators[name], name)
+
+
+def _inputs(spec: ExperimentSpec, case: Case) -> str:
+    """Everything a case's outcome depends on, but the sweep point's label."""
+    return repr((_mesh_key(spec, case.scene), spec.areas[case.area], case.rays, spec.builds[case.build], case.name,
+                 case.label, case.area, case.build, spec.per_ray, spec.levels, spec.view_depth))
 
 
 def _mesh_key(spec: ExperimentSpec, scene: str) -> tuple[str, str]:

@@ -276,13 +276,14 @@ class ExperimentSpec:
     areas: dict
     builds: dict
     cases: list[Case]
+    compare: list = field(default_factory=list)  # (build, baseline) pairs for the report; [] = the default
 
 
 def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None = None) -> ExperimentSpec:
     check = _Checker(source)
     check.keys("", doc, set(SECTIONS))
     exp = check.table("experiment", doc.get("experiment", {}))
-    check.keys("experiment", exp, {"name", "seed", "per_ray", "levels", "view_depth"})
+    check.keys("experiment", exp, {"name", "seed", "per_ray", "levels", "view_depth", "compare"})
     view_depth = check.integer("experiment.view_depth", exp.get("view_depth", VIEW_DEPTH), lo=0, hi=64)
     seed = check.integer("experiment.seed", exp.get("seed", 0))
     per_ray = exp.get("per_ray", False)
@@ -326,9 +327,18 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
             check.string(f"{key}.builds[{j}]", b, sorted(builds))
             cases.append(Case(name=name, label=check.string(f"{key}.label", c.get("label", name)), scene=scene,
                               area=area, build=b, rays=rays, sweep=dict(sweep_point or {})))
+    compare = exp.get("compare", [])
+    if not isinstance(compare, list):
+        check.fail("experiment.compare", f"expected a list of [build, baseline] pairs, got {compare!r}")
+    for i, pair in enumerate(compare):
+        if not isinstance(pair, list) or len(pair) != 2:
+            check.fail(f"experiment.compare[{i}]", f"expected [build, baseline], got {pair!r}")
+        for j, name in enumerate(pair):
+            check.string(f"experiment.compare[{i}][{j}]", name, sorted(builds))
     return ExperimentSpec(name=check.name("experiment.name", exp.get("name", Path(source).stem)), seed=seed,
                           per_ray=per_ray, levels=levels, view_depth=view_depth, meshes=meshes,
-                          generators=generators, areas=areas, builds=builds, cases=cases)
+                          generators=generators, areas=areas, builds=builds, cases=cases,
+                          compare=[tuple(p) for p in compare])
 
 
 def heuristics_label(build: dict) -> str:
