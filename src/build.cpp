@@ -121,6 +121,35 @@ struct AreaProbability {
     }
 };
 
+// P(box) of a heuristic given as a function (Heuristic::custom), asked in batches by sweeps.
+struct FunctionProbability {
+    const BoxProbabilityFunction* function;
+    double operator()(const Box4& b) const {
+        const Aabb box = aabb(b);
+        double p = 0;
+        (*function)({&box, 1}, {&p, 1});
+        return p;
+    }
+    void batch(std::span<const Aabb> boxes, std::span<double> out) const { (*function)(boxes, out); }
+};
+
+// A box for scratch arrays: no initialisation (a sweep fills only the entries it uses).
+struct BoxCorners {
+    V4 lo, hi;
+};
+
+// P of many boxes: in one call where the probability takes batches, else one by one.
+template <class P>
+void probabilities(const P& probability, std::span<const BoxCorners> boxes, std::span<double> out) {
+    if constexpr (requires { probability.batch(std::span<const Aabb>{}, out); }) {
+        std::vector<Aabb> plain(boxes.size());
+        for (std::size_t i = 0; i < boxes.size(); ++i) plain[i] = aabb(Box4(boxes[i].lo, boxes[i].hi));
+        probability.batch(plain, out);
+    } else {
+        for (std::size_t i = 0; i < boxes.size(); ++i) out[i] = probability(Box4(boxes[i].lo, boxes[i].hi));
+    }
+}
+
 class Clock {
 public:
 #ifdef BVHLAB_NODE_TIMINGS
@@ -285,32 +314,45 @@ private:
     Candidate sweep(const Binning& binning, int axis, std::uint32_t n, const P& probability) const {
         const int nb = binning.n;
         const Bin* bins = &binning.bins[std::size_t(axis) * nb];
-        std::array<double, kMaxBins> right_p;
+        // The children of each plane b (between bins b and b + 1): what lies right of it, then
+        // the planes worth weighing (a plane after an empty bin repeats the one before it; one
+        // with everything on the left splits nothing) with both children's boxes.
+        std::array<BoxCorners, kMaxBins> right;
         std::array<std::uint32_t, kMaxBins> right_n;
         Box4 acc;
         std::uint32_t count = 0;
         for (int b = nb - 1; b > 0; --b) {
             count += bins[b].count;
-            right_n[b] = count;
-            if (bins[b].count == 0 && b < nb - 1) {
-                right_p[b] = right_p[b + 1];
-                continue;
-            }
             acc.extend(bins[b].box);
-            right_p[b] = count ? probability(acc) : 0.0;
+            right[b] = {acc.lo, acc.hi};
+            right_n[b] = count;
         }
-        Candidate best;
+        std::array<BoxCorners, 2 * kMaxBins> children;  // left, right of each plane weighed
+        std::array<int, kMaxBins> planes;
+        std::array<std::uint32_t, kMaxBins> left_n;
+        int weighed = 0;
         acc = Box4{};
         count = 0;
-        const double c_tri = params_.costs.c_tri;
         for (int b = 0; b < nb - 1; ++b) {
             if (bins[b].count == 0) continue;
             acc.extend(bins[b].box);
             count += bins[b].count;
             if (count == n) break;
-            const double p_left = probability(acc);
-            const double cost = c_tri * (p_left * count + right_p[b + 1] * right_n[b + 1]);
-            if (cost < best.cost) best = {axis, b, cost, p_left, right_p[b + 1]};
+            planes[weighed] = b;
+            left_n[weighed] = count;
+            children[2 * weighed] = {acc.lo, acc.hi};
+            children[2 * weighed + 1] = right[b + 1];
+            ++weighed;
+        }
+        std::array<double, 2 * kMaxBins> p;
+        probabilities(probability, std::span<const BoxCorners>(children.data(), 2 * weighed),
+                      std::span<double>(p.data(), 2 * weighed));
+        Candidate best;
+        const double c_tri = params_.costs.c_tri;
+        for (int i = 0; i < weighed; ++i) {
+            const int b = planes[i];
+            const double cost = c_tri * (p[2 * i] * left_n[i] + p[2 * i + 1] * right_n[b + 1]);
+            if (cost < best.cost) best = {axis, b, cost, p[2 * i], p[2 * i + 1]};
         }
         return best;
     }
@@ -511,10 +553,12 @@ private:
 }  // namespace
 
 std::function<double(const Aabb&)> build_probability(const BuildParams& params, const InfluenceArea* area,
-                                                     const Aabb& root) {
+                                                     const Aabb& root, const BoxProbabilityFunction* custom) {
     const SahProbability sah{1.0 / std::max(double(Box4(root).half_area()), 1e-300)};
     if (params.heuristic == Heuristic::pah)
         return [pah = AreaProbability{area, params.sah_weight, sah}](const Aabb& b) { return pah(Box4(b)); };
+    if (params.heuristic == Heuristic::custom)
+        return [f = FunctionProbability{custom}](const Aabb& b) { return f(Box4(b)); };
     return [sah](const Aabb& b) { return sah(Box4(b)); };
 }
 
@@ -548,10 +592,12 @@ void BuildParams::validate() const {
 }
 
 Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const InfluenceArea* area, int threads,
-          BuildObserver* observer) {
+          BuildObserver* observer, const BoxProbabilityFunction* custom) {
     params.validate();
     if ((params.heuristic == Heuristic::pah || params.orientation == Orientation::facing) && !area)
         throw ParameterError("build: PAH and SPFH (orientation 'facing') need an influence area");
+    if (params.heuristic == Heuristic::custom && (custom == nullptr || !*custom))
+        throw ParameterError("build: heuristic 'custom' needs a probability function");
     if (boxes.size() >= (std::size_t(1) << 31)) throw MeshError("build: too many primitives");
     Bvh bvh;
     if (boxes.empty()) {
@@ -577,11 +623,16 @@ Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const Influenc
             });
         const bool record = observer != nullptr;
         const SahProbability sah{1.0 / std::max(double(box.half_area()), 1e-300)};
-        if (params.heuristic == Heuristic::pah) {
-            const AreaProbability pah{area, params.sah_weight, sah};
-            bvh = Builder<AreaProbability>(boxes, params, area, pah, record).run(box, centroids, observer);
-        } else {
-            bvh = Builder<SahProbability>(boxes, params, area, sah, record).run(box, centroids, observer);
+        // A heuristic is a probability type and one line here.
+        switch (params.heuristic) {
+            case Heuristic::pah:
+                bvh = Builder(boxes, params, area, AreaProbability{area, params.sah_weight, sah}, record)
+                          .run(box, centroids, observer);
+                break;
+            case Heuristic::custom:
+                bvh = Builder(boxes, params, area, FunctionProbability{custom}, record).run(box, centroids, observer);
+                break;
+            case Heuristic::sah: bvh = Builder(boxes, params, area, sah, record).run(box, centroids, observer); break;
         }
     });
     return bvh;

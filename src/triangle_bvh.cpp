@@ -12,7 +12,8 @@
 namespace bvhlab {
 
 TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
-                         BuildObserver* observer, std::optional<std::span<const std::uint32_t>> selection) {
+                         BuildObserver* observer, std::optional<std::span<const std::uint32_t>> selection,
+                         const BoxProbabilityFunction* custom) {
     using Clock = std::chrono::steady_clock;
     const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
     auto start = Clock::now();
@@ -49,7 +50,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     }
     timings_.prepare = seconds_since(start);
     start = Clock::now();
-    bvh_ = build(boxes, params, area, threads, observer);
+    bvh_ = build(boxes, params, area, threads, observer, custom);
     timings_.tree = seconds_since(start);
     start = Clock::now();
     tris_.resize(bvh_.prim_ids.size());
@@ -66,7 +67,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     start = Clock::now();
     width_ = params.width;
     if (width_ > 2 && !bvh_.empty()) {
-        const auto probability = build_probability(params, area, bvh_.nodes[0].bounds());
+        const auto probability = build_probability(params, area, bvh_.nodes[0].bounds(), custom);
         if (width_ == 4) {
             wide4_ = collapse<4>(bvh_, probability, params.costs, params.collapse, threads);
             pack_leaves(wide4_);

@@ -22,10 +22,18 @@
 namespace bvhlab {
 
 enum class Heuristic {
-    sah,  // P(box) = SA(box) / SA(root)
-    pah,  // P(box) = the influence area's exact hit probability
+    sah,     // P(box) = SA(box) / SA(root)
+    pah,     // P(box) = the influence area's exact hit probability
+    custom,  // P(box) from a BoxProbabilityFunction the caller gives (a heuristic being prototyped)
 };
-inline constexpr std::array<const char*, 2> kHeuristicNames = {"sah", "pah"};
+inline constexpr std::array<const char*, 3> kHeuristicNames = {"sah", "pah", "custom"};
+
+// A heuristic given as a function: out[i] = P(boxes[i]), the probability that a ray of the
+// distribution the tree is built for meets the box (any non-negative weight does: the builder
+// compares weighted sums). The builder calls it with batches (the candidate children of one
+// axis' sweep), from its worker threads: it must be safe to call concurrently, or the build
+// must run on one thread. docs/extending.md shows how a heuristic becomes a built-in one.
+using BoxProbabilityFunction = std::function<void(std::span<const Aabb> boxes, std::span<double> out)>;
 
 enum class Orientation {
     all,      // every axis; the cheapest split wins
@@ -103,12 +111,14 @@ public:
 // The P(box) a build with these parameters weighs splits by (SA / SA(root), or the area's P
 // blended towards SAH by sah_weight); the collapse into a wide tree uses it too.
 [[nodiscard]] std::function<double(const Aabb&)> build_probability(const BuildParams& params,
-                                                                   const InfluenceArea* area, const Aabb& root);
+                                                                   const InfluenceArea* area, const Aabb& root,
+                                                                   const BoxProbabilityFunction* custom = nullptr);
 
-// Builds the binary tree over `boxes` (`width` is TriangleBvh's business); primitives go left or right by the centre of their box. PAH
-// and SPFH need the influence area. The result is the same for every thread count;
-// `threads` <= 0 means all cores.
+// Builds the binary tree over `boxes` (`width` is TriangleBvh's business); primitives go left
+// or right by the centre of their box. PAH and SPFH need the influence area, Heuristic::custom
+// the function. The result is the same for every thread count; `threads` <= 0 means all cores.
 [[nodiscard]] Bvh build(std::span<const Aabb> boxes, const BuildParams& params = {},
-                        const InfluenceArea* area = nullptr, int threads = 0, BuildObserver* observer = nullptr);
+                        const InfluenceArea* area = nullptr, int threads = 0, BuildObserver* observer = nullptr,
+                        const BoxProbabilityFunction* custom = nullptr);
 
 }  // namespace bvhlab

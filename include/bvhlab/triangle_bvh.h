@@ -36,9 +36,11 @@ public:
     // tree, which every ray misses. PAH and SPFH need `area`.
     // With params.width 4 or 8 the binary tree is collapsed into a wide one under the
     // probability that built it, and the queries trace the wide tree.
+    // Heuristic::custom takes its probability from `custom` (build.h).
     explicit TriangleBvh(const Mesh& mesh, const BuildParams& params = {}, int threads = 0,
                          const InfluenceArea* area = nullptr, BuildObserver* observer = nullptr,
-                         std::optional<std::span<const std::uint32_t>> subset = std::nullopt);
+                         std::optional<std::span<const std::uint32_t>> subset = std::nullopt,
+                         const BoxProbabilityFunction* custom = nullptr);
 
     // The binary tree, as built (whatever the width).
     [[nodiscard]] const Bvh& bvh() const { return bvh_; }

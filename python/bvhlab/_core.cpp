@@ -96,6 +96,36 @@ Vec3 vec(const std::array<float, 3>& a) { return {a[0], a[1], a[2]}; }
 
 nb::bytes as_bytes(const std::string& s) { return nb::bytes(s.data(), s.size()); }
 
+// A (k, 3) float32 array of the boxes' low (or high) corners, owned by Python.
+nb::ndarray<nb::numpy, float, nb::shape<-1, 3>> corners(std::span<const Aabb> boxes, bool high) {
+    auto* data = new float[boxes.size() * 3];
+    for (std::size_t i = 0; i < boxes.size(); ++i) {
+        const Vec3& v = high ? boxes[i].hi : boxes[i].lo;
+        data[3 * i] = v.x, data[3 * i + 1] = v.y, data[3 * i + 2] = v.z;
+    }
+    nb::capsule owner(data, [](void* p) noexcept { delete[] static_cast<float*>(p); });
+    return {data, {boxes.size(), 3}, owner};
+}
+
+// A Python function fn(lo, hi) -> (k,) float64 as the builder's probability (Heuristic::custom).
+// It holds the GIL while it calls; a Python error becomes a ParameterError naming it.
+BoxProbabilityFunction python_probability(nb::callable fn) {
+    return [fn = std::move(fn)](std::span<const Aabb> boxes, std::span<double> out) {
+        nb::gil_scoped_acquire acquire;
+        try {
+            const nb::object result = fn(corners(boxes, false), corners(boxes, true));
+            const auto p = nb::cast<nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>>(result);
+            if (p.shape(0) != boxes.size()) throw ParameterError("the probability function returned the wrong count");
+            std::copy(p.data(), p.data() + boxes.size(), out.begin());
+        } catch (const nb::python_error& e) {
+            const std::string type = nb::cast<std::string>(nb::getattr(e.type(), "__name__"));
+            throw ParameterError("the probability function raised " + type + ": " + nb::cast<std::string>(nb::str(e.value())));
+        } catch (const nb::cast_error&) {
+            throw ParameterError("the probability function must return a float64 array of one value per box");
+        }
+    };
+}
+
 // Keeps what the builder reports of each node, for Python's DataFrame.
 struct Construction final : BuildObserver {
     std::vector<NodeInfo> nodes;
@@ -339,14 +369,17 @@ NB_MODULE(_core, m) {
             "__init__",
             [](TriangleBvh* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
                const BuildParams& params, int threads, const InfluenceArea* area, Construction* record,
-               std::optional<In<std::uint32_t, -1>> subset) {
+               std::optional<In<std::uint32_t, -1>> subset, std::optional<nb::callable> probability) {
                 const Mesh mesh = as_mesh(vertices, faces);
                 std::optional<std::span<const std::uint32_t>> faces_subset;
                 if (subset) faces_subset = std::span<const std::uint32_t>{subset->data(), subset->shape(0)};
+                // Made and dropped with the GIL held (it holds a Python object).
+                const BoxProbabilityFunction custom = probability ? python_probability(*probability) : nullptr;
                 nb::gil_scoped_release release;
-                new (self) TriangleBvh(mesh, params, threads, area, record, faces_subset);
+                new (self) TriangleBvh(mesh, params, threads, area, record, faces_subset, custom ? &custom : nullptr);
             },
-            "vertices"_a, "faces"_a, "params"_a, "threads"_a, "area"_a.none(), "record"_a.none(), "subset"_a.none())
+            "vertices"_a, "faces"_a, "params"_a, "threads"_a, "area"_a.none(), "record"_a.none(), "subset"_a.none(),
+            "probability"_a.none() = nb::none())
         .def("save", [](const TriangleBvh& b) { return as_bytes(b.save()); })
         .def_static(
             "load",
@@ -363,6 +396,18 @@ NB_MODULE(_core, m) {
                 return binary ? b.bvh().predicted_cost({c_box, c_tri}, p) : b.predicted_cost({c_box, c_tri}, p);
             },
             "area"_a, "c_box"_a, "c_tri"_a, "binary"_a)
+        .def(
+            "function_cost",
+            [](const TriangleBvh& b, nb::callable fn, float c_box, float c_tri, bool binary) {
+                const BoxProbabilityFunction probability = python_probability(std::move(fn));
+                const auto p = [&](const Aabb& box) {
+                    double out = 0;
+                    probability({&box, 1}, {&out, 1});
+                    return out;
+                };
+                return binary ? b.bvh().predicted_cost({c_box, c_tri}, p) : b.predicted_cost({c_box, c_tri}, p);
+            },
+            "probability"_a, "c_box"_a, "c_tri"_a, "binary"_a)
         .def_prop_ro("node_count", [](const TriangleBvh& b) { return b.bvh().node_count(); })
         .def_prop_ro("leaf_count", [](const TriangleBvh& b) { return b.bvh().leaf_count(); })
         .def_prop_ro("depth", [](const TriangleBvh& b) { return b.bvh().depth(); })

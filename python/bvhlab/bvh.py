@@ -179,17 +179,23 @@ class Bvh:
     def c_tri(self) -> float:
         return self._params.c_tri
 
-    def cost(self, area=None, tree: str = "traced") -> float:
+    def cost(self, area=None, tree: str = "traced", probability=None) -> float:
         """Predicted cost of a ray that never stops early, the root's box test counted:
         C_box P(root) + sum of k C_box P(n) over interior nodes of k children + sum of
         C_tri |leaf| P(leaf). With P = SA(n) / SA(root) (no area) it is the SAH estimate; with an
         influence area, P is the area's exact hit probability and the estimate is PAH's: the
         expected all-hits cost of the area's own rays. `tree`: "traced" (the tree `intersect`
         traces, whose measured all-hits cost this predicts) or "binary" (the tree the builder
-        made; the same for width 2)."""
+        made; the same for width 2). `probability`: a function fn(lo, hi) as build_bvh's
+        heuristic="custom" takes, in place of SA or the area's P."""
         if tree not in ("traced", "binary"):
             raise ParameterError(f"unknown tree '{tree}' (expected 'traced' or 'binary')")
         binary = tree == "binary"
+        if probability is not None:
+            if area is not None:
+                raise ParameterError("give an area or a probability function, not both")
+            return self._core.function_cost(checked_probability(probability), self._params.c_box,
+                                            self._params.c_tri, binary)
         if area is None:
             return self._core.sah_cost(self._params.c_box, self._params.c_tri, binary)
         return self._core.pah_cost(area._core, self._params.c_box, self._params.c_tri, binary)
@@ -258,6 +264,26 @@ class Bvh:
         return hits
 
 
+def checked_probability(fn):
+    """A heuristic's probability function fn(lo, hi) -> (k,) values for (k, 3) box corners, its
+    answers checked (one finite value >= 0 per box) before the builder takes them."""
+    if not callable(fn):
+        raise TypeError(f"probability must be a function fn(lo, hi) of (k, 3) box corners, got {type(fn).__name__}")
+
+    def checked(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        p = np.asarray(fn(lo, hi), dtype=np.float64)
+        if p.shape != (len(lo),):
+            raise ParameterError(f"it returned shape {p.shape} for {len(lo)} boxes (expected ({len(lo)},))")
+        bad = ~(np.isfinite(p) & (p >= 0))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ParameterError(f"it returned {float(p[i])!r} for the box {lo[i].tolist()} .. {hi[i].tolist()} "
+                                 "(expected a finite value >= 0)")
+        return np.ascontiguousarray(p)
+
+    return checked
+
+
 def build_params_dict(params: _core.BuildParams) -> dict:
     """The parameters of a build by name, as make_build_params takes them."""
     return {name: getattr(params, name) for name in BUILD_PARAMETERS}
@@ -310,12 +336,14 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
 
 
 def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *, orientation: str | None = None,
-              area=None, triangles=None, **params) -> Bvh:
+              area=None, triangles=None, probability=None, **params) -> Bvh:
     """Builds a BVH over `mesh`, or over the faces listed in `triangles`.
 
-    `heuristic`: "sah" (surface area) or "pah" (projected area under `area`, an influence
-    area). `orientation`: "all" (every axis, the cheapest split wins; the default), "longest"
-    (LSPH) or "facing" (SPFH, needs `area`).
+    `heuristic`: "sah" (surface area), "pah" (projected area under `area`, an influence
+    area) or "custom": P(box) from `probability`, a function fn(lo, hi) that takes (k, 3)
+    float32 arrays of box corners and returns k probabilities (the builder calls it in batches:
+    a heuristic prototyped in Python; docs/extending.md). `orientation`: "all" (every axis, the
+    cheapest split wins; the default), "longest" (LSPH) or "facing" (SPFH, needs `area`).
 
     Parameters, with bvhlab's defaults (the paper's names; `PAPER_PARAMETERS` has the paper's
     values): `bins` 32, `max_triangles_per_leaf` 2 (a node with at most this many triangles is
@@ -342,6 +370,10 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     if not isinstance(mesh, Mesh):
         raise TypeError(f"mesh must be a bvhlab.Mesh (see bvhlab.load_mesh), got {type(mesh).__name__}")
     core_params, heuristic, orientation = make_build_params(heuristic, orientation, area, **params)
+    if (heuristic == "custom") != (probability is not None):
+        raise ParameterError("heuristic 'custom' takes its P from probability=fn, and probability= needs "
+                             f"heuristic='custom' (got heuristic {heuristic!r}"
+                             f"{', no probability' if probability is None else ', a probability'})")
     if (heuristic == "pah" or orientation == "facing") and area is None:
         raise ParameterError(f"heuristic '{heuristic}' with orientation '{orientation}' needs an influence area "
                              "(area=...)")
@@ -358,7 +390,8 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     start = time.perf_counter()
     try:
         core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads,
-                                 area._core if area is not None else None, record, subset)
+                                 area._core if area is not None else None, record, subset,
+                                 checked_probability(probability) if probability is not None else None)
     except MeshError as e:
         raise MeshError(f"{mesh.name}: {e}") from e
     return Bvh(core, core_params, mesh, time.perf_counter() - start, heuristic, orientation, area, record)

@@ -223,7 +223,9 @@ def _check_bvh_params(check, key, spec, default_heuristic):
     out = dict(spec)
     # Experiments study the cost model of the binary tree (the paper's) unless told otherwise.
     out["width"] = check.integer(f"{key}.width", spec.get("width", 2), lo=2, hi=8)
-    out["heuristic"] = check.string(f"{key}.heuristic", spec.get("heuristic", default_heuristic), list(HEURISTICS))
+    # A custom heuristic is a Python function: it is built with build_bvh, not named in a file.
+    out["heuristic"] = check.string(f"{key}.heuristic", spec.get("heuristic", default_heuristic),
+                                    [h for h in HEURISTICS if h != "custom"])
     out["orientation"] = check.string(f"{key}.orientation", spec.get("orientation", "all"), list(ORIENTATIONS))
     defaults = _core.BuildParams()  # each parameter's type is the core's
     for name, value in spec.items():
