@@ -60,3 +60,12 @@ def test_bad_probability_functions_are_named(suzanne):
         bvhlab.build_bvh(suzanne, probability=lambda lo, hi: np.ones(len(lo)))
     with pytest.raises(TypeError, match="probability must be a function"):
         bvhlab.build_bvh(suzanne, "custom", probability=3)
+
+
+def test_the_documented_example_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "extending.md").read_text()
+    exec(compile(re.findall(r"```python\n(.*?)```", text, re.S)[0], "docs/extending.md", "exec"), {})
+    assert float(capsys.readouterr().out) > 0

@@ -345,7 +345,7 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
 
 def heuristics_label(build: dict) -> str:
     local = build["local"]
-    return f"{local['heuristic']}+{ORIENTATION_NAMES[local['orientation']]}"
+    return f"{local['heuristic']}+{ORIENTATION_NAMES.get(local['orientation'], local['orientation'])}"
 
 
 def read_document(path: Path) -> dict:
