@@ -54,7 +54,14 @@ export function volumeLayer(area, colour = 0xff8c00) {
   return group;
 }
 
-// The per-ray cost on the window: a bins x bins texture on the window quad (empty cells clear).
+// Where the heat map is drawn: a plane area's window, or a point area's far face (its near face,
+// the window, is often too small to read); counter-clockwise from (-w, -h) as the grid's rows.
+export function heatFace(area) {
+  const c = area.corners;
+  return area.kind === "point" ? [c[4], c[5], c[7], c[6]] : area.window;
+}
+
+// The per-ray cost on the window: a bins x bins texture on the heat face (empty cells clear).
 export function heatLayer(area, grid, bins, scale) {
   const pixels = new Uint8Array(bins * bins * 4);
   const colour = new THREE.Color();
@@ -68,7 +75,7 @@ export function heatLayer(area, grid, bins, scale) {
   texture.magFilter = THREE.NearestFilter;
   texture.needsUpdate = true;
   const geometry = new THREE.BufferGeometry();
-  const w = area.window;
+  const w = heatFace(area);
   geometry.setAttribute("position", new THREE.Float32BufferAttribute([...w[0], ...w[1], ...w[2], ...w[0], ...w[2], ...w[3]], 3));
   geometry.setAttribute("uv", new THREE.Float32BufferAttribute([0, 0, 1, 0, 1, 1, 0, 0, 1, 1, 0, 1], 2));
   const material = new THREE.MeshBasicMaterial({ map: texture, transparent: true, side: THREE.DoubleSide, depthWrite: false });
@@ -117,10 +124,13 @@ export function boxesLayer(table, first, last, colourOf) {
   return group;
 }
 
-// A node (yellow) and its two children (cyan, magenta) as bright outlines.
+// A node (white) and its two children (red, pink) as bright outlines: colours the ray and box
+// ramp (viridis: purple, blue, green, yellow) never takes.
+export const PICKED_COLOURS = ["#ffffff", "#ff3030", "#ff66cc"];
+
 export function pickedLayer(table, row) {
   const group = new THREE.Group();
-  const colours = [0xffd700, 0x00e5ff, 0xff40ff];
+  const colours = PICKED_COLOURS.map((c) => new THREE.Color(c));
   const rows = [row, table.get(row, "left"), table.get(row, "right")];
   rows.forEach((r, k) => {
     if (r < 0) return;

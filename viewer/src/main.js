@@ -6,7 +6,7 @@ import { GLTFLoader } from "three/examples/jsm/loaders/GLTFLoader.js";
 import "./style.css";
 import { COUNT_COLOURS, rampCss, ramp, scaleOf } from "./colormap.js";
 import { loadManifest, loadTable } from "./data.js";
-import { boxesLayer, cellsLayer, heatLayer, meshLayer, pickedLayer, raysLayer, volumeLayer } from "./layers.js";
+import { PICKED_COLOURS, boxesLayer, cellsLayer, heatLayer, meshLayer, pickedLayer, raysLayer, volumeLayer } from "./layers.js";
 
 const BACKGROUND = 0x16181d;
 const LAYERS = [
@@ -68,22 +68,28 @@ async function meshFor(sceneName) {
   return state.meshes.get(sceneName);
 }
 
+// The first view of a case: the scene and every corner of the area's volume in the picture,
+// seen three-quarter from the side the rays come from.
 function frame(c) {
   const box = new THREE.Box3();
   const [lo, hi] = state.manifest.scenes[c.scene].bounds;
   box.expandByPoint(new THREE.Vector3(...lo)).expandByPoint(new THREE.Vector3(...hi));
-  for (const p of c.area.window) box.expandByPoint(new THREE.Vector3(...p));
+  for (const p of c.area.corners) box.expandByPoint(new THREE.Vector3(...p));
   const centre = box.getCenter(new THREE.Vector3());
   const radius = box.getSize(new THREE.Vector3()).length() / 2;
+  // The bounding sphere inside the narrower of the two fields of view, with room for the legend.
+  const vertical = (camera.fov * Math.PI) / 180;
+  const horizontal = 2 * Math.atan(Math.tan(vertical / 2) * camera.aspect);
+  const distance = (1.2 * radius) / Math.sin(Math.min(vertical, horizontal) / 2);
   const a = c.area.spec;
   const towards = new THREE.Vector3(...(a.direction ?? [0, 0, -1])).normalize();
   const side = new THREE.Vector3(...(a.up ?? [0, 1, 0])).cross(towards).normalize();
   const up = new THREE.Vector3(...(a.up ?? [0, 1, 0])).normalize();
   // A three-quarter view from the side of the rays, a little behind the window and above.
   const offset = side.multiplyScalar(0.85).addScaledVector(towards, -0.45).addScaledVector(up, 0.45).normalize();
-  camera.position.copy(centre).addScaledVector(offset, 3 * radius);
+  camera.position.copy(centre).addScaledVector(offset, distance);
   camera.near = radius / 200;
-  camera.far = radius * 20;
+  camera.far = distance + radius * 20;
   camera.updateProjectionMatrix();
   controls.target.copy(centre);
   controls.update();
@@ -140,15 +146,53 @@ function drawRays() {
 function legend() {
   if (!state.rays || !state.table) return;
   const { scale: rs } = rayScale();
-  const { by, scale: bs } = boxScale();
+  const { by, scale: bs, first, last } = boxScale();
   const bar = (title, s) => `<div class="scale"><span>${title}</span><div class="ramp" style="background:${rampCss()}"></div>
     <span class="ends"><span>${fmt(s.lo)}</span><span>${fmt(s.hi)}</span></span></div>`;
   const cells = COUNT_COLOURS.map((c, i) => `<span class="swatch" style="background:${c}"></span>${i}${i === COUNT_COLOURS.length - 1 ? "+" : ""}`).join(" ");
-  $("legend").innerHTML = `<h2>legend</h2>${bar({ p: "box P", cost: "box cost", triangles: "box triangles" }[by], bs)}
-    ${bar(`ray and window ${$("ray-cost").value === "all_hits" ? "all-hits" : "closest-hit"} cost`, rs)}
+  const what = { p: "P", cost: "cost below the node", triangles: "triangles" }[by];
+  const boxes = state.depth === 0
+    ? `<div class="scale">depth 0 is the root alone (${what} ${fmt(state.table.get(first, by))}); move the depth
+       slider to colour each level's nodes by ${what}</div>`
+    : bar(`boxes at depth ${state.depth} (${last - first}) by ${what}`, bs);
+  const [node, left, right] = PICKED_COLOURS;
+  $("legend").innerHTML = `<h2>legend</h2>${boxes}
+    ${bar(`rays and heat map: ${$("ray-cost").value === "all_hits" ? "all-hits" : "closest-hit"} cost`, rs)}
     <div class="scale"><span>cells: areas listed</span><div>${cells}</div></div>
-    <div class="scale"><span>picked: <b style="color:#ffd700">node</b> <b style="color:#00e5ff">left</b> <b style="color:#ff40ff">right</b>;
+    <div class="scale"><span>picked: <b style="color:${node}">node</b> <b style="color:${left}">left</b> <b style="color:${right}">right</b>;
     volume <b style="color:#ff8c00">edges</b>, <b style="color:#ffe066">window</b></span></div>`;
+  inset(rs);
+}
+
+// The heat map flat, as the window sees it (x right, y up), beside the 3-D one.
+function inset(scale) {
+  const c = state.case, grid = c.heat[$("ray-cost").value], bins = c.heat.bins;
+  const canvas = $("inset-map"), g = canvas.getContext("2d");
+  const image = g.createImageData(bins, bins);
+  const colour = new THREE.Color();
+  grid.forEach((value, i) => {
+    if (value === null) return;
+    const row = bins - 1 - Math.floor(i / bins);  // grid row 0 is y = -h: the bottom
+    const o = 4 * (row * bins + (i % bins));
+    ramp(scale.of(value), colour);
+    image.data.set([colour.r * 255, colour.g * 255, colour.b * 255, 255], o);
+  });
+  canvas.width = bins;
+  canvas.height = bins;
+  g.putImageData(image, 0, 0);
+  $("inset-caption").textContent = c.area.kind === "point"
+    ? "window (image plane, x right, y up); in 3-D on the frustum's far face"
+    : "window (x right, y up), as drawn on the area's rectangle";
+}
+
+// How many of the volume's 8 corners the camera sees (inside the picture, in front of it).
+function cornersInView() {
+  let n = 0;
+  for (const p of state.case.area.corners) {
+    const v = new THREE.Vector3(...p).project(camera);
+    if (Math.abs(v.x) <= 1 && Math.abs(v.y) <= 1 && v.z > -1 && v.z < 1) n++;
+  }
+  return n;
 }
 
 function showDepth() {
@@ -211,6 +255,7 @@ async function showCase(id) {
     ${c.bvhs.map((b) => `<tr><th>${b.name}</th><td>PAH ${fmt(b.pah_cost)}, SAH ${fmt(b.sah_cost)}, depth ${b.depth}</td></tr>`).join("")}
     </table>`;
   $("status").textContent = "";
+  state.shown = id;
   const url = new URL(window.location.href);
   url.searchParams.set("case", id);
   window.history.replaceState(null, "", url);
@@ -325,8 +370,9 @@ const ready = start().catch((e) => {
 window.bvhlab = {
   ready,
   drawnPixels,
+  cornersInView,
   state: () => ({
-    case: state.case?.id, bvh: state.case?.bvhs[state.bvh].name, depth: state.depth, picked: state.picked,
+    case: state.case?.id, shown: state.shown, bvh: state.case?.bvhs[state.bvh].name, depth: state.depth, picked: state.picked,
     boxes: state.objects.boxes?.visible ? state.objects.boxes.userData.count : 0,
     cells: state.objects.cells?.visible ? state.objects.cells.userData.count : 0,
     rays: ["raysLocal", "raysFallback"].reduce((n, k) => n + (state.objects[k]?.visible ? state.objects[k].userData.count : 0), 0),

@@ -40,7 +40,7 @@ before(async () => {
   context = await chromium.launchPersistentContext(profile, {
     executablePath: CHROMIUM,
     headless: true,
-    viewport: { width: 1200, height: 800 },
+    viewport: { width: 1400, height: 900 },
     args: ["--no-sandbox", "--disable-background-networking", "--disable-component-update", "--disable-sync",
            "--no-first-run", "--disable-quic", "--disable-default-apps", "--use-angle=swiftshader",
            "--enable-unsafe-swiftshader"],
@@ -109,6 +109,31 @@ test("toggling a layer hides it", async () => {
   assert.equal((await state()).boxes, 0);
   assert.equal(await pixels(), 0, "boxes hidden");
   for (const name of ["mesh", "volume", "heat", "boxes", "picked", "raysLocal", "raysFallback"]) await setLayer(name, true);
+});
+
+test("the legend is in view, says what depth 0 shows, and the first camera frames the volume", async () => {
+  const legend = await page.locator("#legend").boundingBox();
+  assert.ok(legend && legend.y >= 0 && legend.x >= 0 && legend.y + legend.height <= 900 && legend.x + legend.width <= 1400,
+            `legend at ${JSON.stringify(legend)} in a 1400x900 window`);
+  await page.locator("#depth").fill("0");
+  assert.match(await page.locator("#legend").innerText(), /depth 0 is the root alone/);
+  await page.locator("#depth").fill("2");
+  assert.match(await page.locator("#legend").innerText(), /boxes at depth 2 \(4\) by P/);
+  const inset = await page.evaluate(() => {
+    const canvas = document.getElementById("inset-map");
+    const data = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+    let drawn = 0;
+    for (let i = 3; i < data.length; i += 4) if (data[i] > 0) drawn++;
+    return drawn;
+  });
+  assert.ok(inset > 50, `the heat-map inset draws ${inset} cells`);
+  for (const id of await page.locator("#case option").evaluateAll((os) => os.map((o) => o.value))) {
+    await page.selectOption("#case", id);
+    await page.waitForFunction((want) => window.bvhlab.state().shown === want, id);
+    assert.equal(await page.evaluate(() => window.bvhlab.cornersInView()), 8, `${id}: every corner of the volume in view`);
+  }
+  await page.selectOption("#case", CASE);
+  await page.waitForFunction((want) => window.bvhlab.state().shown === want, CASE);
 });
 
 test("switches case and BVH, and picks a node with its children", async () => {
