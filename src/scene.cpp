@@ -53,9 +53,26 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         const InfluenceArea& a = *areas_[i];
         if (bounds.empty() || !a.meets(bounds))
             throw AreaError("area " + std::to_string(i) + " lies outside the scene's bounds");
+        // A point area's cap, between the eye and the near plane (its rays from the eye cross
+        // it): every triangle whose box meets the cap's box, a superset.
+        const auto* point = dynamic_cast<const PointArea*>(&a);
+        Aabb cap;
+        if (point) {
+            eyes_.push_back(std::uint32_t(i));
+            const DVec3& eye = a.frame().origin;
+            cap.extend(Vec3{float(eye.x), float(eye.y), float(eye.z)});
+            for (int c = 0; c < 4; ++c) {  // the near face's corners (bit 4 clear)
+                const DVec3& p = a.corners()[std::size_t(c)];
+                cap.extend(Vec3{float(p.x), float(p.y), float(p.z)});
+            }
+            const Vec3 r{float(reach), float(reach), float(reach)};
+            cap = {cap.lo - r, cap.hi + r};
+        }
         std::vector<std::uint32_t> faces;
-        for (std::size_t f = 0; f < mesh.faces.size(); ++f)
-            if (a.meets(mesh.triangle(f), reach)) faces.push_back(std::uint32_t(f));
+        for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+            const Triangle tri = mesh.triangle(f);
+            if (a.meets(tri, reach) || (point && tri.bounds().overlaps(cap))) faces.push_back(std::uint32_t(f));
+        }
         bool all = faces.size() == mesh.faces.size();
         for (std::size_t f = 0; all && f < mesh.faces.size(); ++f)
             for (const std::uint32_t v : mesh.faces[f]) all = all && a.contains(mesh.vertices[v]);
@@ -89,19 +106,40 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     std::vector<std::uint32_t> heap_room(areas_.size() > inline_room.size() ? areas_.size() : 0);
     std::uint32_t* candidates = heap_room.empty() ? inline_room.data() : heap_room.data();
     const std::size_t count = index_->lookup(ray.org, candidates, lookup);
-    if (count == 0) return -1;
-    const double len = length_of(ray.dir);
-    for (std::size_t k = 0; k < count; ++k)
-        if (affine_to(ray, candidates[k], len)) return std::int32_t(candidates[k]);
-    return -1;
+    std::int32_t found = -1;
+    const double len = count ? length_of(ray.dir) : 0;
+    for (std::size_t k = 0; k < count && found < 0; ++k)
+        if (affine_to(ray, candidates[k], len)) found = std::int32_t(candidates[k]);
+    lookup.volume_tests += std::uint32_t(eyes_.size());
+    const std::int32_t eye = eye_area(ray, found < 0 ? std::int32_t(areas_.size()) : found);
+    return eye >= 0 ? eye : found;
 }
 
 std::int32_t Scene::affine_area_directly(const Ray& ray) const {
     double len = -1;
-    for (std::uint32_t i = 0; i < areas_.size(); ++i) {
+    std::int32_t found = -1;
+    for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
         if (!areas_[i]->contains(ray.org, tolerance_)) continue;
         if (len < 0) len = length_of(ray.dir);
-        if (affine_to(ray, i, len)) return std::int32_t(i);
+        if (affine_to(ray, i, len)) found = std::int32_t(i);
+    }
+    const std::int32_t eye = eye_area(ray, found < 0 ? std::int32_t(areas_.size()) : found);
+    return eye >= 0 ? eye : found;
+}
+
+std::int32_t Scene::eye_area(const Ray& ray, std::int32_t below) const {
+    for (const std::uint32_t i : eyes_) {
+        if (std::int32_t(i) >= below) break;
+        const InfluenceArea& a = *areas_[i];
+        const Frame& f = a.frame();
+        if (std::fabs(ray.org.x - f.origin.x) > tolerance_ || std::fabs(ray.org.y - f.origin.y) > tolerance_ ||
+            std::fabs(ray.org.z - f.origin.z) > tolerance_)
+            continue;
+        const DVec3 d{ray.dir.x, ray.dir.y, ray.dir.z};
+        const auto dot = [&](const DVec3& v) { return v.x * d.x + v.y * d.y + v.z * d.z; };
+        const double z = dot(f.forward);
+        if (z > 0 && std::fabs(dot(f.right)) <= a.half_width() * z && std::fabs(dot(f.up)) <= a.half_height() * z)
+            return std::int32_t(i);
     }
     return -1;
 }
@@ -144,19 +182,23 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     // Where the ray's line leaves the volume (t_out) and, for a segment from behind the
     // origin, where it enters it (t_in).
     double t_in = -kInf, t_out = kInf;
+    bool outside = false;  // of a plane by more than the tolerance: a ray from a point area's eye
     const auto& planes = areas_[area]->planes();
     for (std::size_t k = 0; k < planes.size(); ++k) {
         const double nd = slopes.along[k];
-        if (nd == 0 || (nd < 0 && !(ray.tmin < 0))) continue;
         const HalfSpace& h = planes[k];
         const double gap = h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
+        outside = outside || gap < -tolerance_;
+        if (nd == 0 || (nd < 0 && !(ray.tmin < 0))) continue;
         if (nd > 0) t_out = std::min(t_out, gap * slopes.inverse[k]);
         else t_in = std::max(t_in, gap * slopes.inverse[k]);
     }
     const double margin = slopes.margin;
     Plan p;
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
-    // negative tmin can reach back to a part before the volume.
+    // negative tmin can reach back to a part before the volume. From the eye, the local BVH
+    // holds what lies before the near plane too: only a part behind the eye is before.
+    if (outside) t_in = 0;
     p.before = ray.tmin < 0 && ray.tmin < t_in - margin;
     p.in = p.before ? t_in - margin : double(ray.tmin);
     const double out = std::min<double>(ray.tmax, t_out + margin);

@@ -45,6 +45,9 @@ struct Aabb {
         const Vec3 e = extent();
         return e.x * e.y + e.y * e.z + e.z * e.x;
     }
+    [[nodiscard]] bool overlaps(const Aabb& b) const {  // touching counts
+        return lo.x <= b.hi.x && lo.y <= b.hi.y && lo.z <= b.hi.z && b.lo.x <= hi.x && b.lo.y <= hi.y && b.lo.z <= hi.z;
+    }
     [[nodiscard]] bool contains(const Aabb& b) const {
         return lo.x <= b.lo.x && lo.y <= b.lo.y && lo.z <= b.lo.z &&
                hi.x >= b.hi.x && hi.y >= b.hi.y && hi.z >= b.hi.z;

@@ -64,7 +64,9 @@ public:
                RayOrder order = RayOrder::coherent) const;
 
     // The first area (in order) the ray is affine to: origin in the volume, direction within
-    // the tolerance of the area's direction there; -1 if none.
+    // the tolerance of the area's direction there; or, for a point area, origin at the eye
+    // (within the tolerance) and direction inside the frustum (a shadow ray from its light).
+    // -1 if none.
     [[nodiscard]] std::int32_t affine_area(const Ray& ray, LookupStats& lookup) const;
 
     [[nodiscard]] const TriangleBvh& global() const { return *global_; }
@@ -90,6 +92,9 @@ private:
     static constexpr std::size_t kDirectAreas = 4;
     [[nodiscard]] bool affine_to(const Ray& ray, std::uint32_t area, double length) const;
     [[nodiscard]] std::int32_t affine_area_directly(const Ray& ray) const;
+    // The first point area before `below` whose eye the ray starts at, its direction inside
+    // the frustum; -1 if none.
+    [[nodiscard]] std::int32_t eye_area(const Ray& ray, std::int32_t below) const;
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {
@@ -129,6 +134,10 @@ private:
     // Per area: every triangle of the mesh lies in its closed volume. A ray leaves a convex
     // volume once, so what is left of it past the volume can hit nothing.
     std::vector<char> holds_all_;
+    // The point areas, in order: a ray from one's eye is its ray. Their local BVHs also hold
+    // every triangle between the eye and the near plane, so such a ray is traced locally from
+    // its start.
+    std::vector<std::uint32_t> eyes_;
     double cos_tolerance_ = 1;
     double scale_ = 1;      // the scene's diagonal plus its largest coordinate
     double tolerance_ = 0;  // how near a volume a ray's origin counts as in it

@@ -188,3 +188,63 @@ TEST(TopLevelIndex, CellsCoverTheVolumesAndListWhatLookupsFind) {
         }
     }
 }
+
+TEST(Scene, RaysFromAPointAreasEyeAreItsRays) {
+    // A light at the eye, the soup in its frustum beyond `near`, and triangles between the eye
+    // and the near plane (the cap), which only the eye's rays cross before the volume.
+    auto soup = test::random_soup(41, 2000);
+    const Vec3 eye{5, 5, -6};
+    for (int i = 0; i < 40; ++i) {
+        const float s = 0.05f * float(i % 7), z = -5.2f + 0.1f * float(i % 9);
+        const auto base = std::uint32_t(soup.vertices.size());
+        soup.vertices.insert(soup.vertices.end(), {Vec3{4.7f + s, 4.7f, z}, Vec3{5.3f + s, 4.8f, z}, Vec3{5, 5.4f - s, z + 0.05f}});
+        soup.faces.push_back({base, base + 1, base + 2});
+    }
+    const PointArea light(eye, {0, 0, 1}, 70, 70, 3, 20);
+    const PlaneArea other({5, 5, -1}, {0.1f, 0.2f, 1}, 5, 4, 12);
+    std::mt19937 rng(9);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<Ray> rays;
+    const float jitter = 1e-6f;
+    for (int i = 0; i < 4000; ++i) {
+        const Vec3 d{0.75f * u(rng), 0.75f * u(rng), 1};  // inside the 70-degree cone (tan 35 = 0.70) or just out
+        const Vec3 o = i % 3 ? eye : eye + Vec3{jitter * u(rng), jitter * u(rng), jitter * u(rng)};
+        const float tmin = i % 11 == 0 ? -2.0f : 0.0f, tmax = i % 5 == 0 ? 0.4f + 20 * (u(rng) + 1) : kInf;
+        rays.push_back({o, tmin, d, tmax});
+    }
+    for (const bool light_first : {true, false}) {
+        const InfluenceArea* areas[] = {light_first ? static_cast<const InfluenceArea*>(&light) : &other,
+                                        light_first ? static_cast<const InfluenceArea*>(&other) : &light};
+        const std::int32_t index = light_first ? 0 : 1;
+        for (const IndexKind kind : {IndexKind::list, IndexKind::octree}) {
+            SceneParams params;
+            params.index = kind;
+            const Scene scene(soup.mesh(), areas, params, 2);
+            std::vector<Hit> hits(rays.size()), reference(rays.size()), fast(rays.size()), any(rays.size());
+            std::vector<SceneRayStats> stats(rays.size());
+            scene.trace(rays, Mode::closest, hits, stats);
+            scene.trace(rays, Mode::closest, fast);
+            scene.trace(rays, Mode::any, any);
+            scene.global().intersect(rays, Mode::closest, reference);
+            int from_eye = 0, local = 0, in_cap = 0;
+            for (std::size_t i = 0; i < rays.size(); ++i) {
+                ASSERT_EQ(hits[i].t, reference[i].t) << "ray " << i;
+                ASSERT_EQ(hits[i].prim, reference[i].prim) << "ray " << i;
+                ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
+                ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+                ASSERT_EQ(fast[i].u, reference[i].u) << "ray " << i;
+                ASSERT_EQ(any[i].found(), reference[i].found()) << "ray " << i;
+                const Vec3& d = rays[i].dir;
+                const bool in_cone = std::fabs(d.x) <= 0.70020754f * d.z && std::fabs(d.y) <= 0.70020754f * d.z;
+                if (std::fabs(std::fabs(d.x) - 0.7002f) < 1e-3f || std::fabs(std::fabs(d.y) - 0.7002f) < 1e-3f) continue;
+                ASSERT_EQ(stats[i].area == index, in_cone) << "ray " << i;
+                from_eye += stats[i].area == index;
+                local += stats[i].resolved_locally;
+                in_cap += stats[i].resolved_locally && hits[i].found() && hits[i].t * d.z < 3;
+            }
+            EXPECT_GT(from_eye, 3000);
+            EXPECT_GT(local, 2500);
+            EXPECT_GT(in_cap, 100);  // hits before the near plane, found in the local BVH
+        }
+    }
+}
