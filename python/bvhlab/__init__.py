@@ -20,6 +20,7 @@ from .bvh import (
 )
 from .errors import AreaError, MeshError, ParameterError, RayError, SavedFileError
 from .experiment import Experiment, ExperimentError, ExperimentResult
+from .fit import FittedAreas, fit_areas
 from .mesh import Mesh, load_mesh, scene_path
 from .scene import Scene, SceneHits, load_scene
 
@@ -45,6 +46,8 @@ __all__ = [
     "brute_force_all_hits_stats",
     "brute_force_intersect",
     "build_bvh",
+    "fit_areas",
+    "FittedAreas",
     "load_bvh",
     "load_mesh",
     "load_scene",

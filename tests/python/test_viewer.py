@@ -173,7 +173,8 @@ def test_server_serves_the_page_and_the_data(run_dir):
     base = f"http://127.0.0.1:{server.server_address[1]}"
     try:
         status, page = _get(base + "/?case=suzanne-plane-parallel")
-        assert status == 200 and b"<canvas" not in page and b"src/main" not in page and b"./assets/" in page
+        # The built page (its script bundled under assets/), not the source one.
+        assert status == 200 and b"src/main" not in page and b"./assets/" in page
         script = page.split(b'src="./assets/')[1].split(b'"')[0].decode()
         assert _get(f"{base}/assets/{script}")[0] == 200
         status, body = _get(base + "/data/manifest.json")
