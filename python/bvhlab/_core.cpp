@@ -179,6 +179,11 @@ void bind_areas(nb::module_& m) {
             },
             "points"_a, "out"_a)
         .def(
+            "meets_box", [](const InfluenceArea& a, const In<float, 3>& lo, const In<float, 3>& hi) {
+                return a.meets(box_of(lo, hi));
+            },
+            "lo"_a, "hi"_a)
+        .def(
             "meets",
             [](const InfluenceArea& a, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
                Out<bool, -1> out) {

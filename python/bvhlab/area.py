@@ -123,6 +123,11 @@ class InfluenceArea:
         """The share of the rays through a window-coordinate polygon."""
         return self._core.measure(np.asarray(polygon, dtype=np.float64).reshape(-1, 2).tolist())
 
+    def meets_box(self, box_min, box_max) -> bool:
+        """Whether the volume meets the box (touching counts)."""
+        lo, hi, _ = _boxes(box_min, box_max)
+        return bool(self._core.meets_box(lo[0], hi[0]))
+
     def select_triangles(self, mesh: Mesh) -> np.ndarray:
         """Indices of the triangles that meet the volume (separating axes; touching counts)."""
         out = np.empty(mesh.triangle_count, dtype=bool)

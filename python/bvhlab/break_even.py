@@ -64,7 +64,8 @@ def reading(row: dict) -> str:
     return text
 
 
-def _best_seconds(run, repeats: int) -> float:
+def best_seconds(run, repeats: int) -> float:
+    """The shortest of `repeats` runs of `run()`, in seconds."""
     best = np.inf
     for _ in range(repeats):
         start = time.perf_counter()
@@ -91,8 +92,8 @@ def break_even_table(scene, rays: np.ndarray, query: str, threads, timing: bool,
         row = dict(area=i, kind=area.kind, query=query) | break_even_row(hits, i)
         if timing and row["rays"] > 0:
             own = np.ascontiguousarray(rays[hits.area == i])
-            special = _best_seconds(lambda own=own: scene.trace(own, query, threads=threads), repeats)
-            glob = min(_best_seconds(lambda own=own, order=order: scene.global_bvh.intersect(
+            special = best_seconds(lambda own=own: scene.trace(own, query, threads=threads), repeats)
+            glob = min(best_seconds(lambda own=own, order=order: scene.global_bvh.intersect(
                 own, query, threads=threads, order=order), repeats) for order in ("caller", "coherent"))
             row |= dict(specialised_seconds_per_ray=special / len(own), global_seconds_per_ray=glob / len(own),
                         speedup=glob / special if special > 0 else np.nan)

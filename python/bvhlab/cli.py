@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -164,6 +166,84 @@ def trace(mesh: Path = typer.Argument(..., help="mesh file"),
     _write_hits(hits, out)
     console.print(escape(f"{len(hits):,} rays, {hits.hit.mean() * 100 if len(hits) else 0:.1f}% hit, "
                          f"{len(hits) / max(seconds, 1e-9) / 1e6:.2f} Mrays/s -> {out}"), soft_wrap=True)
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, (int, float, np.integer, np.floating)):
+        return repr(float(v)) if isinstance(v, (float, np.floating)) else str(int(v))
+    return json.dumps(str(v))  # a TOML basic string
+
+
+def write_specialised(out: Path, mesh_path: Path, mesh_name: str, scene, rays: np.ndarray, source: str) -> Path:
+    """The kept areas of Scene.from_rays as an experiment file (and each area's rays as a .npy
+    beside it) that `bvhlab run` and `bvhlab view` take. When none is kept, the candidates that
+    meet the mesh are written instead, to study why they do not pay."""
+    import re
+
+    out.mkdir(parents=True, exist_ok=True)
+    name = re.sub(r"[^A-Za-z0-9_-]+", "_", Path(mesh_name).name.split(".")[0]).lstrip("-") or "mesh"
+    table = scene.fitted["areas"]
+    fit = scene.fitted["fit"]
+    chosen = [r.area for r in table.itertuples() if r.kept] or \
+        [r.area for r in table.itertuples() if r.verdict != "outside the mesh's bounds"]
+    if not chosen:
+        raise ValueError(f"{source}: no area fits these rays on {mesh_name}: nothing to write")
+    lines = [f"# Areas fitted by `bvhlab specialise` to the rays of {source}.",
+             f"# Run: bvhlab run {out / 'specialised.toml'} --out DIR",
+             *(f"# {'kept' if r.kept else 'dropped'}: area {r.area} ({r.kind}, {r.share:.1%} of the rays): {r.reading}"
+               for r in table.itertuples()),
+             *(["# No area pays: the cases below are the candidates, for study."] if not any(table.kept) else []),
+             "", "[experiment]", 'name = "specialised"', "per_ray = true", "",
+             f"[meshes.{name}]", f"path = {_toml_value(os.path.relpath(mesh_path.resolve(), out.resolve()))}", ""]
+    for k in chosen:
+        lines += [f"[areas.area{k}]"] + [f"{key} = {_toml_value(v)}" for key, v in fit.areas[k].spec().items()] + [""]
+    lines += ["[builds.pah]", 'local = { heuristic = "pah", orientation = "all" }', "",
+              "[builds.sah]", 'local = { heuristic = "sah", orientation = "all" }', ""]
+    for k in chosen:
+        np.save(out / f"rays-area{k}.npy", rays[fit.assignment == k])
+        lines += ["[[cases]]", f'name = "area{k}"', f'scene = "{name}"', f'area = "area{k}"',
+                  f'rays = {{ file = "rays-area{k}.npy" }}', ""]
+    path = out / "specialised.toml"
+    path.write_text("\n".join(lines))
+    return path
+
+
+@app.command()
+def specialise(mesh: Path = typer.Argument(..., help="mesh file"),
+               rays: Path = typer.Argument(..., help="rays: (n, 8) .npy or .parquet (see `trace`)"),
+               out: Path = typer.Option(..., "--out", help="directory for specialised.toml and the areas' rays"),
+               max_areas: int = typer.Option(8, "--max-areas", min=1, help="areas to fit at most"),
+               affinity_deg: float = typer.Option(5.0, "--affinity-deg", help="affinity of a ray to an area"),
+               min_share: float = typer.Option(0.01, "--min-share", help="smallest share of the rays an area covers"),
+               sample: int = typer.Option(100_000, min=100, help="rays the areas are fitted and judged on"),
+               query: str = typer.Option("closest", help="closest, any (shadow rays) or all"),
+               seed: int = typer.Option(0, help="seed of the sample"),
+               threads: int = typer.Option(None, help="threads (default: all cores)")) -> None:
+    """Fit influence areas to RAYS, keep those that pay on MESH, and write them as an experiment."""
+    from .scene import Scene
+
+    try:
+        batch = R.load_rays(rays)
+        with _progress() as progress:
+            m, _ = _load_and_build(mesh, threads, progress)
+            task = progress.add_task(f"fitting areas to {len(batch):,} rays", total=None)
+            scene = Scene.from_rays(m, batch, max_areas=max_areas, affinity_deg=affinity_deg, min_share=min_share,
+                                    sample=sample, seed=seed, query=query, threads=threads)
+            progress.remove_task(task)
+        written = write_specialised(out, mesh, m.name, scene, batch, str(rays))
+    except (OSError, ValueError, TypeError) as e:
+        _fail(str(e))
+    table = Table("area", "kind", "share", "h", "h*", "measured", "kept")
+    for r in scene.fitted["areas"].itertuples():
+        table.add_row(str(r.area), r.kind, f"{r.share:.1%}", f"{r.h:.2f}", f"{r.h_star:.2f}", f"{r.speedup:.2f}x",
+                      "yes" if r.kept else "no")
+    console.print(table)
+    console.print(escape(f"{len(scene.areas)} of {len(scene.fitted['areas'])} areas kept; expected speed-up "
+                         f"{scene.fitted['expected_speedup']:.2f}x over the global BVH -> {written}"), soft_wrap=True)
 
 
 @app.command()

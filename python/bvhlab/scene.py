@@ -9,7 +9,7 @@ import numpy as np
 
 from . import _core, saved
 from .area import InfluenceArea, area_from_spec
-from .bvh import MODES, Bvh, _choices, _threads, answers, build_params_dict, check_order, make_build_params
+from .bvh import MODES, ORDERS, Bvh, _choices, _threads, answers, build_params_dict, check_order, make_build_params
 from .errors import MeshError, ParameterError, SavedFileError
 from .mesh import Mesh
 from .rays import check_rays
@@ -141,6 +141,57 @@ class Scene:
 
     def __reduce__(self):
         return scene_from_bytes, (self.to_bytes(),)
+
+    @classmethod
+    def from_rays(cls, mesh: Mesh, rays: np.ndarray, max_areas: int = 8, affinity_deg: float = 5.0,
+                  min_share: float = 0.01, sample: int = 100_000, seed: int = 0, query: str = "closest",
+                  threads: int | None = None, **scene_params) -> Scene:
+        """A scene specialised to a batch of rays, in one call: areas fitted to a sample of them
+        (`bvhlab.fit_areas`), each kept only if its break-even verdict, measured on the sample
+        traced as `query`, says specialising pays. The scene's `fitted` attribute reports it:
+        `areas` (a DataFrame: each area's kind, share of the rays, verdict, h, h*, measured
+        speed-up, kept, reading, spec), `expected_speedup` (the sample's time in the global BVH
+        alone, in its faster order, over its time in the scene), `assignment` (per ray of the
+        batch, the kept area that covers it, or -1) and `fit` (what fit_areas found, kept or
+        not). `scene_params` go to the constructor."""
+        import pandas as pd
+
+        from .break_even import best_seconds
+        from .fit import fit_areas
+
+        rays = check_rays(rays)
+        fitted = fit_areas(rays, max_areas, affinity_deg, min_share, sample, seed, bounds=mesh.bounds)
+        lo, hi = mesh.bounds
+        inside = [a.meets_box(lo, hi) for a in fitted.areas]
+        rng = np.random.default_rng(seed)
+        probe = rays[np.sort(rng.choice(len(rays), size=sample, replace=False))] if len(rays) > sample else rays
+        candidates = [a for a, ok in zip(fitted.areas, inside, strict=True) if ok]
+        verdicts = iter([])
+        if candidates:
+            trial = cls(mesh, candidates, affinity_deg=affinity_deg, threads=threads, **scene_params)
+            verdicts = iter(trial.break_even(probe, query, threads).to_dict("records"))
+        rows, kept = [], []
+        for i, (area, share, ok) in enumerate(zip(fitted.areas, fitted.shares, inside, strict=True)):
+            row = next(verdicts) if ok else dict(verdict="outside the mesh's bounds",
+                                                 reading="its volume misses the mesh: nothing to specialise")
+            keep = row["verdict"] == "specialise"
+            rows.append(dict(area=i, kind=area.kind, share=share, verdict=row["verdict"], h=row.get("h", np.nan),
+                             h_star=row.get("h_star", np.nan), speedup=row.get("speedup", np.nan), kept=keep,
+                             reading=row["reading"], spec=area.spec()))
+            if keep:
+                kept.append(area)
+        scene = cls(mesh, kept, affinity_deg=affinity_deg, threads=threads, **scene_params)
+        renumber = {i: k for k, i in enumerate(r["area"] for r in rows if r["kept"])}
+        assignment = np.array([renumber.get(int(a), -1) for a in range(len(fitted.areas))] + [-1],
+                              dtype=np.int32)[fitted.assignment]
+        glob = scene.global_bvh
+        mode = query if query != "all" else "closest"
+        t_global = min(best_seconds(lambda order=order: glob.intersect(probe, mode, threads=threads, order=order), 3)
+                       for order in ORDERS)
+        t_scene = best_seconds(lambda: scene.trace(probe, mode, threads=threads), 3)
+        scene.fitted = dict(areas=pd.DataFrame(rows), expected_speedup=t_global / t_scene if t_scene > 0 else np.nan,
+                            assignment=assignment, fit=fitted)
+        return scene
 
     def trace(self, rays: np.ndarray, mode: str = "closest", stats: bool = False, threads: int | None = None,
               compare_global: bool = False, order: str = "coherent") -> SceneHits:
