@@ -364,6 +364,10 @@ void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std
     if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
         (!global_stats.empty() && global_stats.size() != rays.size()))
         throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
+    if (areas_.empty() && stats.empty() && global_stats.empty()) {  // no area: the global BVH's batch
+        global_->intersect(rays, mode, hits, {}, {}, threads, order);
+        return;
+    }
     if (order == RayOrder::coherent && stats.empty() && global_stats.empty() && mode != Mode::all) {
         detail::run_with_threads(threads, [&] {
             if (mode == Mode::closest) trace_coherent<Mode::closest>(rays, hits);

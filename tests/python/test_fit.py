@@ -106,3 +106,36 @@ def test_bad_input_is_refused_by_name():
         bvhlab.fit_areas(rays[:2], max_areas=0)
     with pytest.raises(bvhlab.ParameterError, match="affinity_deg"):
         bvhlab.fit_areas(rays[:2], affinity_deg=0)
+
+
+def test_a_scene_from_rays_reports_what_it_kept(bunny):
+    _, rays, label, _ = mixture(bunny, 4)
+    scene = bvhlab.Scene.from_rays(bunny, rays, sample=40_000, query="any")
+    table = scene.fitted["areas"]
+    assert len(table) == 4 and set(table.columns) >= {"kind", "share", "verdict", "h", "h_star", "speedup", "kept",
+                                                       "reading", "spec"}
+    assert list(table.kept) == list(table.verdict == "specialise") and len(scene.areas) == int(table.kept.sum())
+    assert np.isfinite(scene.fitted["expected_speedup"]) and scene.fitted["expected_speedup"] > 0
+    kept = np.flatnonzero(table.kept)
+    assert set(np.unique(scene.fitted["assignment"])) <= set(range(len(kept))) | {-1}
+    reference = scene.global_bvh.intersect(rays, "any")
+    assert np.array_equal(scene.trace(rays, "any").hit, reference.hit)
+
+
+def test_specialise_writes_an_experiment_that_runs(tmp_path, bunny):
+    from typer.testing import CliRunner
+
+    from bvhlab.cli import app
+    from bvhlab.experiment import Experiment
+
+    _, rays, _, _ = mixture(bunny, 6)
+    np.save(tmp_path / "rays.npy", rays[::4])
+    result = CliRunner().invoke(app, ["--quiet", "specialise", str(bvhlab.scene_path("bunny")),
+                                      str(tmp_path / "rays.npy"), "--out", str(tmp_path / "spec"), "--sample", "20000"])
+    assert result.exit_code == 0, result.output
+    assert "areas kept; expected speed-up" in result.output
+    path = tmp_path / "spec" / "specialised.toml"
+    text = path.read_text()
+    assert "[meshes.stanford-bunny]" in text and 'rays = { file = "rays-area' in text
+    run = Experiment.from_toml(path, {"experiment.per_ray": False}).run(progress=False, viewer=False)
+    assert len(run.results) >= 2 and set(run.results.build) == {"pah", "sah"}
