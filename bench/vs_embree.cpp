@@ -109,6 +109,15 @@ struct Embree {
         return from_embree(rh);
     }
 
+    // Any hit (a shadow ray's question): rtcOccluded1 sets tfar to -inf on a hit.
+    bool occluded(const Ray& r) const {
+        RTCIntersectContext context;
+        rtcInitIntersectContext(&context);
+        RTCRay ray = to_embree(r).ray;
+        rtcOccluded1(scene, &context, &ray);
+        return ray.tfar < 0 && std::isinf(ray.tfar);
+    }
+
     // Embree's stream of single rays (rtcIntersect1M) flagged coherent, kStream rays a call.
     static constexpr std::size_t kStream = 256;
     void intersect_stream(const Ray* rays, std::size_t n, Hit* hits) const {
@@ -169,8 +178,9 @@ int main(int argc, char** argv) {
     Embree embree(input, threads);
     embree.commit();
     // The two tracers take turns, so that a change in the machine's load hits both alike.
-    std::vector<double> ours_s, theirs_s, stream_s;
+    std::vector<double> ours_s, theirs_s, stream_s, occluded_s;
     std::vector<Hit> streamed(input.rays.size());
+    std::vector<char> occluded(input.rays.size());
     arena.execute([&] {
         for (int i = 0; i < repeats; ++i) {
             ours_s.push_back(median_seconds(1, [&] {
@@ -181,6 +191,11 @@ int main(int argc, char** argv) {
             }));
             theirs_s.push_back(median_seconds(1, [&] {
                 trace_all(input.rays, theirs, [&](const Ray& r) { return embree.intersect(r); });
+            }));
+            occluded_s.push_back(median_seconds(1, [&] {
+                tbb::parallel_for(tbb::blocked_range<std::size_t>(0, input.rays.size(), 256), [&](const auto& r) {
+                    for (std::size_t k = r.begin(); k < r.end(); ++k) occluded[k] = embree.occluded(input.rays[k]);
+                });
             }));
             stream_s.push_back(median_seconds(1, [&] {
                 const std::size_t blocks = (input.rays.size() + Embree::kStream - 1) / Embree::kStream;
@@ -197,6 +212,10 @@ int main(int argc, char** argv) {
     std::sort(ours_s.begin(), ours_s.end());
     std::sort(theirs_s.begin(), theirs_s.end());
     std::sort(stream_s.begin(), stream_s.end());
+    std::sort(occluded_s.begin(), occluded_s.end());
+    const double trace_occluded = occluded_s[occluded_s.size() / 2];
+    std::size_t occluded_differ = 0;  // rtcOccluded1 against Embree's own closest hits
+    for (std::size_t i = 0; i < theirs.size(); ++i) occluded_differ += bool(occluded[i]) != theirs[i].found();
     trace_bvhlab = ours_s[ours_s.size() / 2];
     trace_embree = theirs_s[theirs_s.size() / 2];
     const double trace_stream = stream_s[stream_s.size() / 2];
@@ -219,9 +238,10 @@ int main(int argc, char** argv) {
     }
     std::printf(
         "{\"build_bvhlab_s\": %.6g, \"build_embree_s\": %.6g, \"trace_bvhlab_s\": %.6g, \"trace_embree_s\": %.6g, "
-        "\"trace_embree_stream_s\": %.6g, "
+        "\"trace_embree_stream_s\": %.6g, \"trace_embree_occluded_s\": %.6g, \"occluded_differ\": %zu, "
         "\"rays\": %zu, \"hits\": %zu, \"differ\": %zu, \"wrong\": %zu, \"tie_prims\": %zu, \"sah_cost\": %.6g, "
         "\"nodes\": %zu, \"width\": %d}\n",
-        build_bvhlab, build_embree, trace_bvhlab, trace_embree, trace_stream, ours.size(), hits, differ, wrong, other_prim,
+        build_bvhlab, build_embree, trace_bvhlab, trace_embree, trace_stream, trace_occluded, occluded_differ, ours.size(),
+        hits, differ, wrong, other_prim,
         bvh.sah_cost(), bvh.traced_node_count(), bvh.width());
 }

@@ -23,6 +23,12 @@ rtcIntersect1 and the Morton order for its coherent stream (rtcIntersect1M, cohe
 alone, the share resolved locally, and the answers that differ from the global BVH's, with
 and without counters (must be 0).
 
+The fourth table runs the two workloads of bvhlab.workloads (shadow rays toward two lights
+over the bunny, any hit; a heliostat field's sun rays, closest hit, and its blocking rays
+traced from the receiver, any hit): the global BVH alone (its faster order), the scene of
+every area fit_areas finds, Scene.from_rays (the areas whose break-even pays), and Embree
+(rtcIntersect1 for closest hits, rtcOccluded1 for any hits, on a Morton order of the rays).
+
 The second table times PAH + SPFH builds against SAH builds over the same triangles (those that
 meet a plane and a point area framing each mesh), and gives both trees' predicted cost under
 the area (the expected all-hits cost of its rays).
@@ -187,6 +193,69 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
     return table, worst
 
 
+def workload_sets(count: int) -> list[tuple[str, bvhlab.Mesh, np.ndarray, str]]:
+    """The two workloads' rays (bvhlab.workloads): shadow rays toward two lights over the bunny,
+    and a heliostat field's sun rays and blocking rays (traced from the receiver)."""
+    from bvhlab import workloads as W
+
+    bunny = bvhlab.load_mesh(bvhlab.scene_path("bunny"))
+    lights = W.default_lights(bunny)
+    side = int(np.sqrt(count / 2 / 0.3))  # about count shadow rays: a third of the pixels hit
+    _, _, shadows = W.shadow_workload(bunny, lights, (side, side))
+    field, receiver, sun, mirrors = W.heliostat_field()
+    sun_rays = W.sun_area(field, sun).sample_rays(count, seed=1)
+    hits = bvhlab.build_bvh(field).intersect(sun_rays)
+    block = W.blocking_rays(field, sun_rays, hits, receiver, mirrors)
+    return [("bunny", bunny, shadows, "shadow rays"), ("heliostat", field, sun_rays, "sun rays"),
+            ("heliostat", field, block, "blocking rays")]
+
+
+def workload_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
+    import time
+
+    table = Table(title=f"Workloads: the global BVH, the scene fit_areas finds, Scene.from_rays, Embree "
+                        f"(median of {repeats})")
+    for col in ("workload", "rays", "query", "threads", "Mrays/s global", "Mrays/s fitted", "Mrays/s from_rays",
+                "kept", "Mrays/s Embree", "fitted/global", "fitted/Embree", "differ"):
+        table.add_column(col, justify="left" if col in ("workload", "query") else "right")
+    worst = 0
+    with console.status("workloads") as status:
+        for mesh_name, mesh, rays, label in workload_sets(count):
+            query = "closest" if label == "sun rays" else "any"
+            fitted = bvhlab.fit_areas(rays, bounds=mesh.bounds)
+            scene = bvhlab.Scene(mesh, fitted.areas)
+            paying = bvhlab.Scene.from_rays(mesh, rays, query=query)
+            glob = scene.global_bvh
+            reference = glob.intersect(rays, query)
+            for threads in (1, os.cpu_count() or 1):
+                status.update(f"{mesh_name}: {label}, {threads} thread(s)")
+
+                def rate(fn):
+                    times = []
+                    for _ in range(repeats):
+                        start = time.perf_counter()
+                        fn()
+                        times.append(time.perf_counter() - start)
+                    return len(rays) / float(np.median(times)) / 1e6
+
+                alone = max(rate(lambda o=o: glob.intersect(rays, query, threads=threads, order=o))
+                            for o in bvhlab.bvh.ORDERS)
+                ours = rate(lambda: scene.trace(rays, query, threads=threads))
+                kept = rate(lambda: paying.trace(rays, query, threads=threads))
+                coherent = np.ascontiguousarray(rays[R.morton_order(rays)])
+                embree = run_case(mesh, coherent, threads, repeats)
+                key = "trace_embree_s" if query == "closest" else "trace_embree_occluded_s"
+                theirs = len(rays) / embree[key] / 1e6
+                got = scene.trace(rays, query, threads=threads)
+                differ = int(np.sum(got.hit != reference.hit) + (np.sum(got.t != reference.t) if query == "closest"
+                                                                   else 0))
+                worst = max(worst, differ)
+                table.add_row(f"{mesh_name}: {label}", f"{len(rays):,}", query, str(threads), f"{alone:.2f}",
+                              f"{ours:.2f}", f"{kept:.2f}", f"{len(paying.areas)}/{len(fitted)}", f"{theirs:.2f}",
+                              f"{ours / alone:.2f}x", f"{ours / theirs:.2f}x", str(differ))
+    return table, worst
+
+
 def trace_table(paths: list[Path], args, console: Console) -> int:
     """The first table; returns the most wrong answers of any run."""
     widths = args.widths
@@ -236,9 +305,13 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (the median is shown)")
     parser.add_argument("--widths", type=int, nargs="+", default=[2, 4, 8], choices=[2, 4, 8],
                         help="tree widths to time (default: 2 4 8)")
-    parser.add_argument("--skip", nargs="*", default=[], choices=["trace", "pah", "scene"],
+    parser.add_argument("--skip", nargs="*", default=[], choices=["trace", "pah", "scene", "workloads"],
                         help="tables to leave out")
+    parser.add_argument("--only", nargs="*", default=[], choices=["trace", "pah", "scene", "workloads"],
+                        help="the tables to print (default: all)")
     args = parser.parse_args()
+    if args.only:
+        args.skip = [t for t in ("trace", "pah", "scene", "workloads") if t not in args.only]
     paths = [Path(p) for p in args.meshes] or [bvhlab.scene_path(n) for n in ("suzanne", "bunny", "sponza")]
     console = Console(width=200)
     with console.status("building the benchmark executable (an incremental build: it follows the sources)"):
@@ -250,7 +323,11 @@ def main() -> int:
     if "scene" not in args.skip:
         table, differ = scene_table(args.rays, args.repeats, console)
         console.print(table)
-    return 1 if worst or differ else 0
+    wrong = 0
+    if "workloads" not in args.skip:
+        table, wrong = workload_table(args.rays, args.repeats, console)
+        console.print(table)
+    return 1 if worst or differ or wrong else 0
 
 
 if __name__ == "__main__":
