@@ -126,6 +126,9 @@ TEST(Save, ScenesAnswerAsBeforeAfterALoadAndKnowTheirAreas) {
         const DVec3 o = plane.frame().world({(i % 50) * 0.1 - 2.5, (i / 50) * 0.1 - 2, 0});
         const Vec3 d = plane.direction_at({});
         rays.push_back({{float(o.x), float(o.y), float(o.z)}, 0, d, kInf});
+        // From the point area's eye (its rays too).
+        const DVec3 e = point.frame().origin, w = point.frame().world({(i % 40) * 0.01 - 0.2, (i / 40) * 0.01 - 0.2, 1});
+        rays.push_back({{float(e.x), float(e.y), float(e.z)}, 0, {float(w.x - e.x), float(w.y - e.y), float(w.z - e.z)}, kInf});
     }
     for (const IndexKind kind : {IndexKind::list, IndexKind::kdtree}) {
         SceneParams params;
@@ -149,6 +152,8 @@ TEST(Save, ScenesAnswerAsBeforeAfterALoadAndKnowTheirAreas) {
                 ASSERT_EQ(sx[i].area, sy[i].area) << "ray " << i;
                 ASSERT_EQ(sx[i].local.box_tests, sy[i].local.box_tests) << "ray " << i;
                 ASSERT_EQ(sx[i].lookup.nodes_visited, sy[i].lookup.nodes_visited) << "ray " << i;
+                ASSERT_EQ(sx[i].lookup.volume_tests, sy[i].lookup.volume_tests) << "ray " << i;
+                ASSERT_EQ(sx[i].resolved_locally, sy[i].resolved_locally) << "ray " << i;
             }
         }
         EXPECT_EQ(loaded->save(), file);
