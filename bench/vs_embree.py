@@ -146,7 +146,6 @@ def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
 
 
 def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
-    import time
 
     table = Table(title=f"Specialised Scene on each area's own rays ({count} rays, median of {repeats})")
     for col in ("mesh", "area", "segment", "threads", "Mrays/s scene", "Mrays/s global", "Mrays/s Embree",
@@ -166,18 +165,11 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                 for threads in (1, os.cpu_count() or 1):
                     status.update(f"{label}: {case}, {segment} segments, {threads} thread(s)")
 
-                    def rate(fn):
-                        times = []
-                        for _ in range(repeats):
-                            start = time.perf_counter()
-                            fn()
-                            times.append(time.perf_counter() - start)
-                        return len(rays) / float(np.median(times)) / 1e6
 
                     # bvhlab gets the rays in the order they were sampled; Embree the better of that
                     # order and a Morton order for rtcIntersect1, and the Morton order for its stream.
-                    ours = rate(lambda: scene.trace(rays, threads=threads))
-                    alone = rate(lambda: glob.intersect(rays, threads=threads))
+                    ours = rate(lambda: scene.trace(rays, threads=threads), len(rays), repeats)
+                    alone = rate(lambda: glob.intersect(rays, threads=threads), len(rays), repeats)
                     as_sampled = run_case(mesh, rays, threads, repeats)
                     in_order = run_case(mesh, coherent, threads, repeats)
                     single = len(rays) / min(as_sampled["trace_embree_s"], in_order["trace_embree_s"]) / 1e6
@@ -191,6 +183,18 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                                   f"{stream:.2f}", f"{ours / single:.2f}x", f"{ours / stream:.2f}x",
                                   f"{100 * hits.resolved_locally.mean():.1f}", verdict, str(differ))
     return table, worst
+
+
+def rate(fn, rays: int, repeats: int) -> float:
+    """Mrays/s of `rays` rays from the median of `repeats` runs of fn()."""
+    import time
+
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return rays / float(np.median(times)) / 1e6
 
 
 def workload_sets(count: int) -> list[tuple[str, bvhlab.Mesh, np.ndarray, str]]:
@@ -211,7 +215,6 @@ def workload_sets(count: int) -> list[tuple[str, bvhlab.Mesh, np.ndarray, str]]:
 
 
 def workload_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
-    import time
 
     table = Table(title=f"Workloads: the global BVH, the scene fit_areas finds, Scene.from_rays, Embree "
                         f"(median of {repeats})")
@@ -230,18 +233,11 @@ def workload_table(count: int, repeats: int, console: Console) -> tuple[Table, i
             for threads in (1, os.cpu_count() or 1):
                 status.update(f"{mesh_name}: {label}, {threads} thread(s)")
 
-                def rate(fn):
-                    times = []
-                    for _ in range(repeats):
-                        start = time.perf_counter()
-                        fn()
-                        times.append(time.perf_counter() - start)
-                    return len(rays) / float(np.median(times)) / 1e6
 
-                alone = max(rate(lambda o=o: glob.intersect(rays, query, threads=threads, order=o))
+                alone = max(rate(lambda o=o: glob.intersect(rays, query, threads=threads, order=o), len(rays), repeats)
                             for o in bvhlab.bvh.ORDERS)
-                ours = rate(lambda: scene.trace(rays, query, threads=threads))
-                kept = rate(lambda: paying.trace(rays, query, threads=threads))
+                ours = rate(lambda: scene.trace(rays, query, threads=threads), len(rays), repeats)
+                kept = rate(lambda: paying.trace(rays, query, threads=threads), len(rays), repeats)
                 coherent = np.ascontiguousarray(rays[R.morton_order(rays)])
                 embree = run_case(mesh, coherent, threads, repeats)
                 key = "trace_embree_s" if query == "closest" else "trace_embree_occluded_s"
