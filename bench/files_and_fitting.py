@@ -1,6 +1,7 @@
 """What saved trees save and what fitting areas costs: for the bundled meshes, loading a saved
 BVH against building it (bvhlab's default build, and Embree 3's medium build of the same mesh
-as the peer), with the file's size; and fit_areas on mixtures of plane, point and random rays
+as the peer), with the file's size, and the same for a specialised scene (two areas framing the
+mesh, PAH local trees); and fit_areas on mixtures of plane, point and random rays
 (two plane areas, two point areas, shadow rays from a light, random rays) of 10^5 and 10^6 rays.
 
     python bench/files_and_fitting.py [--repeats 5]
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 from rich.table import Table
-from vs_embree import build_executable, run_case
+from vs_embree import build_executable, framing_areas, run_case
 
 import bvhlab
 
@@ -33,9 +34,9 @@ def median_seconds(fn, repeats: int) -> float:
 
 def files_table(repeats: int) -> Table:
     table = Table(title=f"Saved BVHs: load against build (one process, all threads, median of {repeats})")
-    for col in ("mesh", "triangles", "width", "build ms", "Embree build ms", "save ms", "load ms", "MiB",
+    for col in ("mesh", "what", "triangles", "build ms", "Embree build ms", "save ms", "load ms", "MiB",
                 "build/load"):
-        table.add_column(col, justify="left" if col == "mesh" else "right")
+        table.add_column(col, justify="left" if col in ("mesh", "what") else "right")
     for name in ("suzanne", "bunny", "sponza"):
         mesh = bvhlab.load_mesh(bvhlab.scene_path(name))
         embree = run_case(mesh, bvhlab.rays.random_in_bounds(mesh.bounds, 1024, seed=1), 0, repeats)["build_embree_s"]
@@ -45,7 +46,15 @@ def files_table(repeats: int) -> Table:
             bvh = bvhlab.build_bvh(mesh)
             save = median_seconds(lambda: bvh.save(path), repeats)
             load = median_seconds(lambda: bvhlab.load_bvh(path), repeats)
-            table.add_row(name, f"{mesh.triangle_count:,}", str(bvh.width), f"{build * 1e3:.1f}", f"{embree * 1e3:.1f}",
+            table.add_row(name, f"BVH, width {bvh.width}", f"{mesh.triangle_count:,}", f"{build * 1e3:.1f}",
+                          f"{embree * 1e3:.1f}", f"{save * 1e3:.1f}", f"{load * 1e3:.1f}",
+                          f"{path.stat().st_size / 2**20:.1f}", f"{build / load:.1f}x")
+            areas = list(framing_areas(mesh).values())
+            build = median_seconds(lambda: bvhlab.Scene(mesh, areas), max(1, repeats // 2))
+            scene = bvhlab.Scene(mesh, areas)
+            save = median_seconds(lambda: scene.save(path), repeats)
+            load = median_seconds(lambda: bvhlab.load_scene(path), repeats)
+            table.add_row(name, "scene, 2 PAH areas", f"{mesh.triangle_count:,}", f"{build * 1e3:.1f}", "",
                           f"{save * 1e3:.1f}", f"{load * 1e3:.1f}", f"{path.stat().st_size / 2**20:.1f}",
                           f"{build / load:.1f}x")
     return table

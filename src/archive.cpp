@@ -45,15 +45,18 @@ std::uint64_t checksum(std::string_view bytes) {
     return h;
 }
 
-std::string ArchiveWriter::finish() const {
-    std::string out(kMagic, sizeof(kMagic));
-    const auto put = [&](const auto& v) { out.append(reinterpret_cast<const char*>(&v), sizeof(v)); };
-    put(kArchiveVersion);
-    put(std::uint32_t(kind_));
-    put(std::uint64_t(payload_.size()));
-    out += payload_;
-    put(checksum(payload_));
-    return out;
+ArchiveWriter::ArchiveWriter(ArchiveKind kind) : kind_(kind), file_(kHeader, '\0') {}
+
+std::string ArchiveWriter::finish() {
+    const std::uint64_t size = file_.size() - kHeader;
+    const std::uint32_t version = kArchiveVersion, kind = std::uint32_t(kind_);
+    std::memcpy(file_.data(), kMagic, sizeof(kMagic));
+    std::memcpy(file_.data() + 8, &version, 4);
+    std::memcpy(file_.data() + 12, &kind, 4);
+    std::memcpy(file_.data() + 16, &size, 8);
+    const std::uint64_t sum = checksum(std::string_view(file_).substr(kHeader));
+    file_.append(reinterpret_cast<const char*>(&sum), sizeof(sum));
+    return std::move(file_);
 }
 
 ArchiveReader::ArchiveReader(std::string_view file, ArchiveKind kind, std::string source)
@@ -99,6 +102,14 @@ std::string ArchiveReader::string(const char* field) {
     const auto n = value<std::uint64_t>(field);
     if (n > payload_.size() - at_) fail(std::string("it ends inside ") + field);
     return std::string(take(n, field), n);
+}
+
+std::string_view ArchiveReader::blob(const char* field) {
+    const auto n = value<std::uint64_t>(field);
+    if (n > payload_.size() - at_) fail(std::string("it ends inside ") + field);
+    const std::string_view view(take(n, field), n);
+    (void)take((8 - n % 8) % 8, field);
+    return view;
 }
 
 void ArchiveReader::finish() const {

@@ -75,6 +75,7 @@ void check_wide(const ArchiveReader& in, const WideBvh<N>& wide, std::size_t pac
 }  // namespace
 
 void TriangleBvh::save(ArchiveWriter& out) const {
+    out.reserve(memory_bytes() + 256);
     out.value(std::int32_t(width_));
     out.value(std::uint64_t(triangle_count_));
     out.array(bvh_.nodes);

@@ -34,7 +34,11 @@ enum class ArchiveKind : std::uint32_t {
 
 class ArchiveWriter {
 public:
-    explicit ArchiveWriter(ArchiveKind kind) : kind_(kind) {}
+    // The header's room is kept at the front of the one buffer the file is written into.
+    explicit ArchiveWriter(ArchiveKind kind);
+
+    // Room for `bytes` more payload, so that large arrays are not copied as the buffer grows.
+    void reserve(std::size_t bytes) { file_.reserve(file_.size() + bytes + 8); }
 
     template <class T>
     void value(const T& v) {
@@ -52,14 +56,21 @@ public:
         value(std::uint64_t(s.size()));
         bytes(s.data(), s.size());
     }
-    void bytes(const void* data, std::size_t n) { payload_.append(static_cast<const char*>(data), n); }
+    // A string padded with zeros to a multiple of 8 bytes, so that what follows stays aligned
+    // (a reader's views of blobs can then be read as arrays in place).
+    void blob(std::string_view s) {
+        string(s);
+        static constexpr char kZeros[8] = {};
+        bytes(kZeros, (8 - s.size() % 8) % 8);
+    }
+    void bytes(const void* data, std::size_t n) { file_.append(static_cast<const char*>(data), n); }
 
-    // The whole file: header, payload, checksum.
-    [[nodiscard]] std::string finish() const;
+    // The whole file: header, payload, checksum (the writer's buffer, moved out).
+    [[nodiscard]] std::string finish();
 
 private:
     ArchiveKind kind_;
-    std::string payload_;
+    std::string file_;
 };
 
 class ArchiveReader {
@@ -88,6 +99,8 @@ public:
         if (n) std::memcpy(static_cast<void*>(v.data()), take(n * sizeof(T), field), n * sizeof(T));
     }
     [[nodiscard]] std::string string(const char* field);
+    // A blob written by ArchiveWriter::blob, as a view into the file (no copy).
+    [[nodiscard]] std::string_view blob(const char* field);
     // Every byte of the payload was read.
     void finish() const;
     // Throws ArchiveError (errors.h): "<source>: corrupt <kind> file: <what>".

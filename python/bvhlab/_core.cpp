@@ -388,8 +388,8 @@ NB_MODULE(_core, m) {
         .def("save", [](const TriangleBvh& b) { return as_bytes(b.save()); })
         .def_static(
             "load",
-            [](const nb::bytes& data, const std::string& source) {
-                const std::string_view file(data.c_str(), data.size());
+            [](const In<std::uint8_t, -1>& data, const std::string& source) {
+                const std::string_view file(reinterpret_cast<const char*>(data.data()), data.shape(0));
                 nb::gil_scoped_release release;
                 return TriangleBvh::load(file, source);
             },
@@ -508,8 +508,9 @@ NB_MODULE(_core, m) {
         .def("save", [](const Scene& s) { return as_bytes(s.save()); })
         .def_static(
             "load",
-            [](const nb::bytes& data, const std::vector<const InfluenceArea*>& areas, const std::string& source) {
-                const std::string_view file(data.c_str(), data.size());
+            [](const In<std::uint8_t, -1>& data, const std::vector<const InfluenceArea*>& areas,
+               const std::string& source) {
+                const std::string_view file(reinterpret_cast<const char*>(data.data()), data.shape(0));
                 nb::gil_scoped_release release;
                 return Scene::load(file, areas, source);
             },
@@ -608,9 +609,12 @@ NB_MODULE(_core, m) {
         "write_file",
         [](const std::string& header, const std::vector<nb::bytes>& parts) {
             ArchiveWriter out(ArchiveKind::python);
-            out.string(header);
+            std::size_t total = header.size() + 24;
+            for (const nb::bytes& p : parts) total += p.size() + 16;
+            out.reserve(total);
+            out.blob(header);
             out.value(std::uint64_t(parts.size()));
-            for (const nb::bytes& p : parts) out.string({p.c_str(), p.size()});
+            for (const nb::bytes& p : parts) out.blob({p.c_str(), p.size()});
             return as_bytes(out.finish());
         },
         "header"_a, "parts"_a, "A saved file of the Python package: its header (JSON) and its parts.");
@@ -618,14 +622,18 @@ NB_MODULE(_core, m) {
         "read_file",
         [](const nb::bytes& data, const std::string& source) {
             ArchiveReader in({data.c_str(), data.size()}, ArchiveKind::python, source);
-            std::string header = in.string("header");
+            const std::string header(in.blob("header"));
             const auto count = in.value<std::uint64_t>("part count");
-            std::vector<nb::bytes> parts;
-            for (std::uint64_t i = 0; i < count; ++i) parts.push_back(as_bytes(in.string("part")));
+            std::vector<std::array<std::size_t, 2>> spans;  // (offset, size) in `data`, 8-byte aligned
+            for (std::uint64_t i = 0; i < count; ++i) {
+                const std::string_view part = in.blob("part");
+                spans.push_back({std::size_t(part.data() - data.c_str()), part.size()});
+            }
             in.finish();
-            return std::make_tuple(header, parts);
+            return std::make_tuple(header, spans);
         },
-        "data"_a, "source"_a, "The header and parts of a file write_file made; SavedFileError if it is not one.");
+        "data"_a, "source"_a,
+        "The header of a file write_file made and where its parts lie in it; SavedFileError if it is not one.");
 
     m.def(
         "morton_order",

@@ -45,9 +45,12 @@ def encode(kind: str, header: dict, mesh: Mesh, records: list, core: bytes) -> b
     return _core.write_file(json.dumps(head), parts)
 
 
-def decode(data: bytes, kind: str, source: str) -> tuple[dict, Mesh, list[np.ndarray], bytes]:
-    """The header, mesh, records and core part of a file that must hold `kind`."""
-    text, parts = _core.read_file(bytes(data), source)
+def decode(data: bytes, kind: str, source: str) -> tuple[dict, Mesh, list[np.ndarray], np.ndarray]:
+    """The header, mesh, records and core part (bytes, as uint8) of a file that must hold `kind`."""
+    data = bytes(data)
+    text, spans = _core.read_file(data, source)
+    view = memoryview(data)
+    parts = [view[offset:offset + size] for offset, size in spans]
     try:
         head = json.loads(text)
         held = head["kind"]
@@ -65,10 +68,12 @@ def decode(data: bytes, kind: str, source: str) -> tuple[dict, Mesh, list[np.nda
     expected = [12 * sizes[0], 12 * sizes[1], *(8 * RECORD_COLUMNS * n for n in records)]
     if len(parts) != len(expected) + 1 or [len(p) for p in parts[:-1]] != expected:
         raise SavedFileError(f"{source}: corrupt file: its parts do not match its header")
-    mesh = Mesh(np.frombuffer(parts[0], dtype=np.float32).reshape(-1, 3),
-                np.frombuffer(parts[1], dtype=np.uint32).reshape(-1, 3), name=head["mesh"]["name"])
+    # The arrays are read where they lie in the file (parts are 8-byte aligned); the mesh is
+    # copied, so that it does not keep the whole file alive.
+    mesh = Mesh(np.frombuffer(parts[0], dtype=np.float32).reshape(-1, 3).copy(),
+                np.frombuffer(parts[1], dtype=np.uint32).reshape(-1, 3).copy(), name=head["mesh"]["name"])
     rows = [np.frombuffer(p, dtype=np.float64).reshape(-1, RECORD_COLUMNS) for p in parts[2:-1]]
-    return head, mesh, rows, parts[-1]
+    return head, mesh, rows, np.frombuffer(parts[-1], dtype=np.uint8)
 
 
 def write(path: str | Path, data: bytes) -> Path:

@@ -94,7 +94,9 @@ def test_damaged_foreign_and_newer_files_are_refused_by_name(tmp_path, suzanne):
     newer[8] = bvhlab._core.FILE_FORMAT_VERSION + 1
     refused(bytes(newer), "written in format version 2 by a newer bvhlab")
     # A header from a newer Python package, or one that is not JSON, inside a sound container.
-    header, parts = _core.read_file(good, "x")
+    header, spans = _core.read_file(good, "x")
+    parts = [good[offset:offset + size] for offset, size in spans]
+    assert all(offset % 8 == 0 for offset, _ in spans)  # read in place as arrays
     refused(_core.write_file(json.dumps(json.loads(header) | {"header_version": 7}), parts),
             "header version 7 was written by a newer bvhlab")
     refused(_core.write_file("{", parts), "corrupt file: its header cannot be read")
