@@ -127,6 +127,7 @@ test-viewer: install system-browser
 
 bench: install
 	$(PY) bench/vs_embree.py
+	$(PY) bench/files_and_fitting.py
 
 clean:
 	rm -rf build out viewer/dist
