@@ -26,8 +26,9 @@ void load_wide(ArchiveReader& in, WideBvh<N>& wide) {
     wide.root = in.value<Node>("wide root");
 }
 
-// Children after their parent (the layouts are depth-first) and every node the child of one
-// parent, so that a walk neither loops nor revisits; leaves inside the primitive range.
+// Children after their parent (the layouts are depth-first), in a pair of their own that starts
+// an even slot past the padding, and every node the child of one parent, so that a walk
+// neither loops, revisits nor reaches the padding; leaves inside the primitive range.
 void check_binary(const ArchiveReader& in, const Bvh& bvh) {
     if (bvh.nodes.size() == 1) in.fail("a binary tree of one slot (a root needs its padding slot)");
     std::vector<char> parented(bvh.nodes.size());
@@ -35,8 +36,9 @@ void check_binary(const ArchiveReader& in, const Bvh& bvh) {
         if (i == 1) continue;
         const Node& n = bvh.nodes[i];
         const bool fits = n.is_leaf() ? std::uint64_t(n.first) + n.count <= bvh.prim_ids.size()
-                                      : n.first > i && std::uint64_t(n.first) + 1 < bvh.nodes.size() &&
-                                            !parented[n.first] && !parented[n.first + 1];
+                                      : n.first > i && n.first >= 2 && n.first % 2 == 0 &&
+                                            std::uint64_t(n.first) + 1 < bvh.nodes.size() && !parented[n.first] &&
+                                            !parented[n.first + 1];
         if (!fits) in.fail("binary node " + std::to_string(i) + " points outside the tree");
         if (!n.is_leaf()) parented[n.first] = parented[n.first + 1] = 1;
     }

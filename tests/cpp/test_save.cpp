@@ -113,6 +113,23 @@ TEST(Save, ALoadedTreeWhoseIndicesLeaveItsArraysIsRefused) {
     out.value(BuildTimings{});
     EXPECT_NE(refusal([&] { (void)TriangleBvh::load(out.finish()); }).find("binary node 0 points outside the tree"),
               std::string::npos);
+    // Children in the padding slot (found by the load fuzzer: the padding then led back to the root).
+    ArchiveWriter padded(ArchiveKind::triangle_bvh);
+    bad = built.bvh();
+    bad.nodes[0].first = 1;
+    padded.value(std::int32_t(2));
+    padded.value(std::uint64_t(built.triangle_count()));
+    padded.array(bad.nodes);
+    padded.array(bad.prim_ids);
+    for (int w = 0; w < 2; ++w) {
+        padded.value(std::uint64_t(0));
+        padded.value(Node{});
+    }
+    padded.array(tris);
+    padded.value(std::uint64_t(0));
+    padded.value(BuildTimings{});
+    EXPECT_NE(refusal([&] { (void)TriangleBvh::load(padded.finish()); }).find("binary node 0 points outside the tree"),
+              std::string::npos);
 }
 
 TEST(Save, ScenesAnswerAsBeforeAfterALoadAndKnowTheirAreas) {
