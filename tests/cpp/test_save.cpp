@@ -90,46 +90,36 @@ TEST(Save, DamagedOrForeignFilesAreRefusedByName) {
 }
 
 TEST(Save, ALoadedTreeWhoseIndicesLeaveItsArraysIsRefused) {
-    // A file whose checksum is right but whose tree is not (made by hand): the load's
-    // structure checks, not the traversal, find it.
+    // Files whose checksum is right but whose tree is not (made by hand): the load's structure
+    // checks, not the traversal, find them.
     const auto soup = test::random_soup(6, 300);
     BuildParams params;
     params.width = 2;
     const TriangleBvh built(soup.mesh(), params);
-    ArchiveWriter out(ArchiveKind::triangle_bvh);
-    Bvh bad = built.bvh();
-    bad.nodes[0].first = 0;  // the root its own child: a walk would never end
-    out.value(std::int32_t(2));
-    out.value(std::uint64_t(built.triangle_count()));
-    out.array(bad.nodes);
-    out.array(bad.prim_ids);
-    for (int w = 0; w < 2; ++w) {
+    const auto file_of = [&](const Bvh& tree) {
+        ArchiveWriter out(ArchiveKind::triangle_bvh);
+        out.value(std::int32_t(2));
+        out.value(std::uint64_t(built.triangle_count()));
+        out.array(tree.nodes);
+        out.array(tree.prim_ids);
+        for (int w = 0; w < 2; ++w) {
+            out.value(std::uint64_t(0));
+            out.value(Node{});
+        }
+        out.array(std::vector<Triangle>(built.triangle_count()));
         out.value(std::uint64_t(0));
-        out.value(Node{});
+        out.value(BuildTimings{});
+        return out.finish();
+    };
+    // The root its own child (a walk would never end), and the root's children in the padding
+    // slot (found by the load fuzzer: the padding then led back to the root).
+    for (const std::uint32_t first : {0u, 1u}) {
+        Bvh bad = built.bvh();
+        bad.nodes[0].first = first;
+        EXPECT_NE(refusal([&] { (void)TriangleBvh::load(file_of(bad)); }).find("binary node 0 points outside the tree"),
+                  std::string::npos)
+            << "children at " << first;
     }
-    std::vector<Triangle> tris(built.triangle_count());
-    out.array(tris);
-    out.value(std::uint64_t(0));
-    out.value(BuildTimings{});
-    EXPECT_NE(refusal([&] { (void)TriangleBvh::load(out.finish()); }).find("binary node 0 points outside the tree"),
-              std::string::npos);
-    // Children in the padding slot (found by the load fuzzer: the padding then led back to the root).
-    ArchiveWriter padded(ArchiveKind::triangle_bvh);
-    bad = built.bvh();
-    bad.nodes[0].first = 1;
-    padded.value(std::int32_t(2));
-    padded.value(std::uint64_t(built.triangle_count()));
-    padded.array(bad.nodes);
-    padded.array(bad.prim_ids);
-    for (int w = 0; w < 2; ++w) {
-        padded.value(std::uint64_t(0));
-        padded.value(Node{});
-    }
-    padded.array(tris);
-    padded.value(std::uint64_t(0));
-    padded.value(BuildTimings{});
-    EXPECT_NE(refusal([&] { (void)TriangleBvh::load(padded.finish()); }).find("binary node 0 points outside the tree"),
-              std::string::npos);
 }
 
 TEST(Save, ScenesAnswerAsBeforeAfterALoadAndKnowTheirAreas) {
