@@ -161,8 +161,7 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
             throw AreaError("area " + std::to_string(i) + " is not the one the scene was saved with");
     }
     s->areas_.assign(areas.begin(), areas.end());
-    for (std::size_t i = 0; i < count; ++i)
-        if (dynamic_cast<const PointArea*>(areas[i])) s->eyes_.push_back(std::uint32_t(i));
+    s->eyes_ = point_areas(areas);
     s->params_.compat_paper = in.value<std::uint8_t>("compat") != 0;
     s->params_.affinity_deg = in.value<double>("affinity");
     const auto index = in.value<std::uint32_t>("index kind");

@@ -3,6 +3,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <bit>
@@ -49,16 +50,16 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     scale_ = bounds.empty() ? 1.0 : double(length(bounds.extent())) + magnitude;
     tolerance_ = 4e-7 * scale_;
     const double reach = 100 * tolerance_;
+    eyes_ = point_areas(areas_);
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         const InfluenceArea& a = *areas_[i];
         if (bounds.empty() || !a.meets(bounds))
             throw AreaError("area " + std::to_string(i) + " lies outside the scene's bounds");
         // A point area's cap, between the eye and the near plane (its rays from the eye cross
         // it): every triangle whose box meets the cap's box, a superset.
-        const auto* point = dynamic_cast<const PointArea*>(&a);
+        const bool point = std::find(eyes_.begin(), eyes_.end(), std::uint32_t(i)) != eyes_.end();
         Aabb cap;
         if (point) {
-            eyes_.push_back(std::uint32_t(i));
             const DVec3& eye = a.frame().origin;
             cap.extend(Vec3{float(eye.x), float(eye.y), float(eye.z)});
             for (int c = 0; c < 4; ++c) {  // the near face's corners (bit 4 clear)
@@ -127,6 +128,13 @@ std::int32_t Scene::affine_area_directly(const Ray& ray) const {
     return eye >= 0 ? eye : found;
 }
 
+std::vector<std::uint32_t> Scene::point_areas(std::span<const InfluenceArea* const> areas) {
+    std::vector<std::uint32_t> out;
+    for (std::size_t i = 0; i < areas.size(); ++i)
+        if (dynamic_cast<const PointArea*>(areas[i])) out.push_back(std::uint32_t(i));
+    return out;
+}
+
 std::int32_t Scene::eye_area(const Ray& ray, std::int32_t below) const {
     for (const std::uint32_t i : eyes_) {
         if (std::int32_t(i) >= below) break;
@@ -182,14 +190,18 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     // Where the ray's line leaves the volume (t_out) and, for a segment from behind the
     // origin, where it enters it (t_in).
     double t_in = -kInf, t_out = kInf;
-    bool outside = false;  // of a plane by more than the tolerance: a ray from a point area's eye
+    // Outside a plane by more than the tolerance: a ray from a point area's eye (only scenes with
+    // point areas look).
+    bool outside = false;
     const auto& planes = areas_[area]->planes();
     for (std::size_t k = 0; k < planes.size(); ++k) {
         const double nd = slopes.along[k];
+        const bool skipped = nd == 0 || (nd < 0 && !(ray.tmin < 0));
+        if (skipped && eyes_.empty()) continue;
         const HalfSpace& h = planes[k];
         const double gap = h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
         outside = outside || gap < -tolerance_;
-        if (nd == 0 || (nd < 0 && !(ray.tmin < 0))) continue;
+        if (skipped) continue;
         if (nd > 0) t_out = std::min(t_out, gap * slopes.inverse[k]);
         else t_in = std::max(t_in, gap * slopes.inverse[k]);
     }

@@ -95,6 +95,8 @@ private:
     // The first point area before `below` whose eye the ray starts at, its direction inside
     // the frustum; -1 if none.
     [[nodiscard]] std::int32_t eye_area(const Ray& ray, std::int32_t below) const;
+    // The indices of the point areas among `areas`, in order (eyes_).
+    [[nodiscard]] static std::vector<std::uint32_t> point_areas(std::span<const InfluenceArea* const> areas);
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {

@@ -54,10 +54,16 @@ def _trace(bvh: Bvh, rays: np.ndarray, mode: str, stats: bool, threads: int | No
     return Hits.concat(parts) if parts else bvh.intersect(rays, mode=mode, stats=stats, threads=threads)
 
 
-def _load_and_build(mesh_path: Path, threads: int | None, progress: Progress):
+def _load(mesh_path: Path, progress: Progress):
     task = progress.add_task(escape(f"loading {mesh_path.name}"), total=None)
     mesh = load_mesh(mesh_path)
-    progress.update(task, description=f"building BVH over {mesh.triangle_count:,} triangles")
+    progress.remove_task(task)
+    return mesh
+
+
+def _load_and_build(mesh_path: Path, threads: int | None, progress: Progress):
+    mesh = _load(mesh_path, progress)
+    task = progress.add_task(f"building BVH over {mesh.triangle_count:,} triangles", total=None)
     bvh = build_bvh(mesh, threads=threads)
     progress.remove_task(task)
     return mesh, bvh
@@ -146,17 +152,18 @@ def trace(mesh: Path = typer.Argument(..., help="mesh file"),
                 batch = R.load_rays(rays)
             else:
                 the_area, batch = _area_rays(area, count, seed, jitter_deg)
-            m, bvh = _load_and_build(mesh, threads, progress)
-            start = time.perf_counter()
-            if area is not None and specialise:
+            if area is not None and specialise:  # the scene builds its own global BVH
                 from .scene import Scene
 
+                m = _load(mesh, progress)
                 task = progress.add_task(f"tracing {len(batch):,} rays through a specialised scene", total=None)
                 scene = Scene(m, [the_area], threads=threads)
                 start = time.perf_counter()
                 hits = scene.trace(batch, mode=mode, stats=stats, threads=threads)
                 progress.remove_task(task)
             else:
+                m, bvh = _load_and_build(mesh, threads, progress)
+                start = time.perf_counter()
                 hits = _trace(bvh, batch, mode, stats, threads, progress)
             seconds = time.perf_counter() - start
     except RayError as e:
@@ -229,7 +236,7 @@ def specialise(mesh: Path = typer.Argument(..., help="mesh file"),
     try:
         batch = R.load_rays(rays)
         with _progress() as progress:
-            m, _ = _load_and_build(mesh, threads, progress)
+            m = _load(mesh, progress)
             task = progress.add_task(f"fitting areas to {len(batch):,} rays", total=None)
             scene = Scene.from_rays(m, batch, max_areas=max_areas, affinity_deg=affinity_deg, min_share=min_share,
                                     sample=sample, seed=seed, query=query, threads=threads)

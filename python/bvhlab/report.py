@@ -1,6 +1,7 @@
-"""An experiment's report: report.md answers the comparison it exists for (per-case cost ratios
-of each build against its baseline, wins and losses per configuration group, geometric means,
-the largest gains and losses), then summary tables and plots, split by sweep point.
+"""An experiment's report, written into its run directory: report.md answers the comparison it
+exists for (per-case cost ratios of each build against its baseline, wins and losses per
+configuration group, geometric means, the largest gains and losses), then summary tables and
+plots, split by sweep point.
 
 Every `plot_*` returns a matplotlib Figure and writes it only when given a path; none touches
 pyplot's state or the backend, so they show inline in a notebook."""

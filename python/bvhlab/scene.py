@@ -180,7 +180,9 @@ class Scene:
                              reading=row["reading"], spec=area.spec()))
             if keep:
                 kept.append(area)
-        scene = cls(mesh, kept, affinity_deg=affinity_deg, threads=threads, **scene_params)
+        # The trial scene is the answer when it kept every candidate.
+        scene = trial if candidates and len(kept) == len(candidates) else \
+            cls(mesh, kept, affinity_deg=affinity_deg, threads=threads, **scene_params)
         renumber = {i: k for k, i in enumerate(r["area"] for r in rows if r["kept"])}
         assignment = np.array([renumber.get(int(a), -1) for a in range(len(fitted.areas))] + [-1],
                               dtype=np.int32)[fitted.assignment]

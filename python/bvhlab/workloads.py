@@ -127,7 +127,7 @@ def sun_area(mesh: Mesh, sun) -> PlaneArea:
     up = (0.0, 1.0, 0.0) if abs(sun[1]) < 0.9 else (1.0, 0.0, 0.0)
     f = PlaneArea(center=(0, 0, 0), direction=sun, size=(1, 1), depth=1, up=up).frame
     lo, hi = mesh.bounds.astype(np.float64)
-    corners = np.array([np.where([i & 1, i & 2, i & 4], hi, lo) for i in range(8)])
+    corners = np.array(_box(lo, hi)[0])
     x, y, z = corners @ f["right"], corners @ f["up"], corners @ f["forward"]
     margin = 1e-3 * float(np.linalg.norm(hi - lo))
     centre = ((x.max() + x.min()) / 2 * f["right"] + (y.max() + y.min()) / 2 * f["up"]
