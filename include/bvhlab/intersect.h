@@ -3,6 +3,7 @@
 // test never lets a ray slip between two triangles that share an edge (watertight).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -10,6 +11,7 @@
 #include <utility>
 
 #include "bvhlab/geometry.h"
+#include "bvhlab/lanes.h"
 
 namespace bvhlab {
 
@@ -92,8 +94,22 @@ struct TriangleRay {
     int kx, ky, kz;
     float ox, oy, oz;  // the origin's coordinates kx, ky, kz
     float sx, sy, sz;
+    float dx, dy, dz;  // the direction's coordinates kx, ky, kz
+    // BoxRay's data as lanes x, y, z (lane 3's reciprocals NaN: a lane BoxRay ignores), for `reaches`.
+    using F4 = Lanes<4>::F;
+    using I4 = Lanes<4>::I;
+    F4 box_org, box_inv, box_inv_far;
+    I4 box_negative;  // all ones on the axes whose near plane is the box's upper one
+    bool behind;
 
     explicit TriangleRay(const Ray& ray) {
+        const BoxRay box(ray);
+        constexpr float nan = std::numeric_limits<float>::quiet_NaN();
+        box_org = F4{box.org.x, box.org.y, box.org.z, 0.0f};
+        box_inv = F4{box.inv_dir.x, box.inv_dir.y, box.inv_dir.z, nan};
+        box_inv_far = F4{box.inv_dir_far.x, box.inv_dir_far.y, box.inv_dir_far.z, nan};
+        box_negative = I4{-int(box.near_index[0] != 0), -int(box.near_index[1] != 1), -int(box.near_index[2] != 2), 0};
+        behind = box.behind;
         const Vec3 a{std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)};
         kz = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
         kx = (kz + 1) % 3;
@@ -102,9 +118,12 @@ struct TriangleRay {
         ox = ray.org[kx];
         oy = ray.org[ky];
         oz = ray.org[kz];
-        sz = 1.0f / ray.dir[kz];
-        sx = ray.dir[kx] * sz;
-        sy = ray.dir[ky] * sz;
+        dx = ray.dir[kx];
+        dy = ray.dir[ky];
+        dz = ray.dir[kz];
+        sz = 1.0f / dz;
+        sx = dx * sz;
+        sy = dy * sz;
     }
 
     // On a hit inside [tmin, tmax] fills t, u, v and returns true.
@@ -116,8 +135,9 @@ struct TriangleRay {
     //
     // Where all three edge functions are finite and nonzero in float (nearly always), the hit
     // is finished in float, by exactly the operations TrianglePacket's SIMD test performs
-    // lane by lane (triangle_packet.h), so both give the same answer to the bit. Otherwise
-    // the edge functions are taken from `edge` and the hit is finished in double.
+    // lane by lane (triangle_packet.h), so both give the same answer to the bit. Otherwise,
+    // and wherever the float hit fails `reaches`, the distance is found again in double
+    // (`settle`).
     [[nodiscard, gnu::always_inline]] bool intersect(const Triangle& tri, float tmin, float tmax, float& t,
                                                      float& u, float& v) const {
         // The vertices' coordinates in the ray's axis order, by index into the 9 floats.
@@ -137,25 +157,83 @@ struct TriangleRay {
                 const float inv_det = 1.0f / det;
                 const float th = scaled_t * inv_det;
                 if (!(th >= tmin && th <= tmax && th < kInf)) return false;
-                t = th;
-                u = fv * inv_det;
-                v = fw * inv_det;
-                return true;
+                if (reaches(tri, tmin, th)) [[likely]] {
+                    t = th;
+                    u = fv * inv_det;
+                    v = fw * inv_det;
+                    return true;
+                }
+                return settle(tri, tmin, tmax, t, u, v);
             }
+        } else {
+            const double eu = edge(cx, cy, bx, by);
+            const double ev = edge(ax, ay, cx, cy);
+            const double ew = edge(bx, by, ax, ay);
+            if ((eu < 0 || ev < 0 || ew < 0) && (eu > 0 || ev > 0 || ew > 0)) return false;
         }
-        const double eu = edge(cx, cy, bx, by);
-        const double ev = edge(ax, ay, cx, cy);
-        const double ew = edge(bx, by, ax, ay);
-        if ((eu < 0 || ev < 0 || ew < 0) && (eu > 0 || ev > 0 || ew > 0)) return false;
+        return settle(tri, tmin, tmax, t, u, v);
+    }
+
+    // Whether the box test (BoxRay::enter) meets the triangle's own box on the segment
+    // [tmin, t]. Every box of a tree that holds the triangle contains that box, and the test is
+    // monotone in the box and in the segment's end, so a hit that passes is never culled by a
+    // box while the segment reaches it: a tree finds exactly the hits the brute force finds,
+    // ties included. A float distance fails only where its rounding is far beyond what the box
+    // test allows for (huge slivers seen from nearby; rays almost in a triangle's plane).
+    //
+    // The three axes are lanes of one vector: lane by lane BoxRay::enter's arithmetic, and the
+    // same maximum and minimum over the distances that are not NaN.
+    [[nodiscard]] bool reaches(const Triangle& tri, float tmin, float t) const {
+        const float* p = &tri.v0.x;
+        const F4 a = load_lanes<4>(p), b = load_lanes<4>(p + 3), c5 = load_lanes<4>(p + 5);
+        const F4 c = __builtin_shufflevector(c5, c5, 1, 2, 3, 0);  // within the triangle's 9 floats
+        const F4 lo = min4(min4(a, b), c), hi = max4(max4(a, b), c);
+        const F4 near_plane = box_negative ? hi : lo, far_plane = box_negative ? lo : hi;
+        F4 tn = (near_plane - box_org) * box_inv;
+        F4 tf = behind ? far_distance4((far_plane - box_org) * box_inv) : (far_plane - box_org) * box_inv_far;
+        tn = tn == tn ? tn : splat<4>(-kInf);
+        tf = tf == tf ? tf : splat<4>(kInf);
+        const float t0 = std::max(std::max(tmin, tn[0]), std::max(tn[1], tn[2]));
+        const float t1 = std::min(std::min(BoxRay::far_distance(t), tf[0]), std::min(tf[1], tf[2]));
+        return t0 <= t1;
+    }
+    [[nodiscard]] static F4 min4(F4 a, F4 b) { return a < b ? a : b; }
+    [[nodiscard]] static F4 max4(F4 a, F4 b) { return a > b ? a : b; }
+    [[nodiscard]] static F4 far_distance4(F4 d) {
+        return d > splat<4>(0.0f) ? d * splat<4>(BoxRay::kWiden) : d * splat<4>(BoxRay::kShrink);
+    }
+
+    // The hit of a triangle whose watertight test the ray's line passes but whose float distance
+    // is in doubt (an edge function that rounds to zero or overflows, or a hit that fails
+    // `reaches`): the crossing of the line with the triangle's plane, computed again in double
+    // from the unrounded direction, held to [tmin, tmax] and to `reaches` (where even double
+    // cannot place the hit inside the triangle's box, the answer is a miss). The inside/outside
+    // decision stays the float test's, so watertightness is untouched; the barycentric
+    // coordinates are clamped into the triangle.
+    [[nodiscard, gnu::noinline]] bool settle(const Triangle& tri, float tmin, float tmax, float& t, float& u,
+                                             float& v) const {
+        float p[9];
+        std::memcpy(p, &tri, sizeof(p));
+        const double rx = double(dx) / dz, ry = double(dy) / dz;
+        double qx[3], qy[3], qz[3];
+        for (int i = 0; i < 3; ++i) {
+            qz[i] = double(p[3 * i + kz]) - oz;
+            qx[i] = (double(p[3 * i + kx]) - ox) - rx * qz[i];
+            qy[i] = (double(p[3 * i + ky]) - oy) - ry * qz[i];
+        }
+        const double eu = qx[2] * qy[1] - qy[2] * qx[1];
+        const double ev = qx[0] * qy[2] - qy[0] * qx[2];
+        const double ew = qx[1] * qy[0] - qy[1] * qx[0];
         const double det = eu + ev + ew;
-        if (det == 0) return false;
-        const double scaled_t = eu * (sz * az) + ev * (sz * bz) + ew * (sz * cz);
-        const double inv_det = 1.0 / det;
-        const auto th = float(scaled_t * inv_det);
+        if (!(det != 0 && std::isfinite(det))) return false;
+        const auto th = float((eu * qz[0] + ev * qz[1] + ew * qz[2]) / (det * dz));
         if (!(th >= tmin && th <= tmax && th < kInf)) return false;
+        if (!reaches(tri, tmin, th)) return false;
+        const double bu = std::clamp(ev / det, 0.0, 1.0), bv = std::clamp(ew / det, 0.0, 1.0);
+        const double scale = bu + bv > 1 ? 1 / (bu + bv) : 1;
         t = th;
-        u = float(ev * inv_det);
-        v = float(ew * inv_det);
+        u = float(bu * scale);
+        v = float(bv * scale);
         return true;
     }
 

@@ -128,6 +128,7 @@ private:
         TriangleRay scalar;
         PacketRay packet;
         explicit LeafRay(const Ray& r) : scalar(r), packet(scalar) {}
+        LeafRay(const LeafRay&) = delete;  // `packet` refers to `scalar`
     };
 
     // A wide tree's leaf (packets [first, ...), count triangles) against one ray.

@@ -31,10 +31,11 @@ struct PacketRay {
     using I = Lanes<4>::I;
     int kx, ky, kz;
     F ox, oy, oz, sx, sy, sz;
+    const TriangleRay& scalar;  // for `reaches`
 
     explicit PacketRay(const TriangleRay& r)
         : kx(r.kx), ky(r.ky), kz(r.kz), ox(splat<4>(r.ox)), oy(splat<4>(r.oy)), oz(splat<4>(r.oz)),
-          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)), sz(splat<4>(r.sz)) {}
+          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)), sz(splat<4>(r.sz)), scalar(r) {}
 
     struct Result {
         unsigned hits;    // lanes hit inside [tmin, tmax], with t, u, v below
@@ -79,8 +80,31 @@ struct PacketRay {
         const I in_range = (r.t >= splat<4>(tmin)) & (r.t <= splat<4>(tmax)) & (r.t < inf);
         r.hits = mask_bits<4>(used & sure & inside & det_finite & in_range);
         r.scalar = mask_bits<4>(used & ~(sure & (~inside | det_finite)));
+        if (r.hits != 0) {
+            // A hit that fails TriangleRay::reaches is the scalar test's to settle.
+            const unsigned far_off = r.hits & ~reaches(p, tmin, r.t);
+            r.hits &= ~far_off;
+            r.scalar |= far_off;
+        }
         return r;
     }
-};
 
+    // TriangleRay::reaches, lane by lane: BoxRay::enter's arithmetic on each triangle's box.
+    [[nodiscard]] unsigned reaches(const TrianglePacket& p, float tmin, F t) const {
+        F t0 = splat<4>(tmin), t1 = TriangleRay::far_distance4(t);
+        for (int k = 0; k < 3; ++k) {
+            const F a = load_lanes<4>(p.v[0][k]), b = load_lanes<4>(p.v[1][k]), c = load_lanes<4>(p.v[2][k]);
+            const F lo = TriangleRay::min4(TriangleRay::min4(a, b), c);
+            const F hi = TriangleRay::max4(TriangleRay::max4(a, b), c);
+            const bool negative = scalar.box_negative[k] != 0;
+            const F o = splat<4>(scalar.box_org[k]);
+            const F tn = ((negative ? hi : lo) - o) * splat<4>(scalar.box_inv[k]);
+            const F tf = scalar.behind ? TriangleRay::far_distance4(((negative ? lo : hi) - o) * splat<4>(scalar.box_inv[k]))
+                                       : ((negative ? lo : hi) - o) * splat<4>(scalar.box_inv_far[k]);
+            t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
+            t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
+        }
+        return mask_bits<4>(t0 <= t1);
+    }
+};
 }  // namespace bvhlab

@@ -60,6 +60,27 @@ TEST(Triangle, DegenerateNeverHits) {
         EXPECT_FALSE(hits(dup, {o, 0.0f, {0, 0, -1}, kInf}));
 }
 
+// A sliver 9.3e9 long, seen from a point near it along a tiny direction: the float distance was
+// 1.4e28 (a point 1.5e7 outside the triangle's box, so a tree culled what brute force hit), while
+// the line crosses the plane behind the origin (found by tests/fuzz/fuzz_trace.cpp).
+TEST(Triangle, HitsStayInsideTheTrianglesBox) {
+    const Triangle tri{{9.26845235e9f, 1.52706361f, -1.64918363f}, {1.53140473f, 2.06592171e-38f, -3056.0f},
+                       {3.97270209e-34f, 2.2775203e-38f, 2.125f}};
+    const float d = -1.03637e-21f;
+    Ray ray{{865310080.0f, d, d}, 0.0f, {d, d, d}, kInf};
+    EXPECT_FALSE(hits(tri, ray));
+    ray.tmin = -kInf;  // the crossing behind the origin, settled in double
+    float t = 0;
+    ASSERT_TRUE(hits(tri, ray, &t));
+    EXPECT_LT(t, 0.0f);
+    const Aabb box = tri.bounds();
+    for (int k = 0; k < 3; ++k) {
+        const double at = double(ray.org[k]) + double(t) * ray.dir[k];
+        EXPECT_GE(at, box.lo[k] - 1e-3 * (box.hi[k] - box.lo[k]));
+        EXPECT_LE(at, box.hi[k] + 1e-3 * (box.hi[k] - box.lo[k]));
+    }
+}
+
 TEST(Box, SlabTestWithZeroDirectionComponents) {
     const float box[8] = {0, 0, 0, 0, 1, 1, 1, 0};
     const BoxRay inside(Ray{{0.5f, 0.5f, -1}, 0.0f, {0, 0, 1}, kInf});

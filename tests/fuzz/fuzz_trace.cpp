@@ -61,28 +61,18 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     }
     bvh->intersect(rays, Mode::any, any, {}, {}, 0);
     bvh->intersect(rays, Mode::all, all, stats, counts, 0);
-    std::vector<char> near_origin(rays.size());
     for (std::size_t i = 0; i < rays.size(); ++i) {
         std::uint32_t want_count = 0;
         const Hit want = brute_force_intersect(mesh, rays[i], Mode::closest);
         (void)brute_force_intersect(mesh, rays[i], Mode::all, &want_count);
         const TraversalStats ref = brute_force_all_hits_stats(*bvh, rays[i]);
-        // A known limit (docs/wide.md): a hit within the triangle test's rounding of the ray's
-        // origin (an absolute error, so with t near 0 it can exceed what the box tests allow
-        // for) may lose to another hit as near; such rays are held to hit/miss and counts only.
-        const double scale = 1 + std::fabs(rays[i].org.x) + std::fabs(rays[i].org.y) + std::fabs(rays[i].org.z);
-        const double reach = std::fabs(double(want.t)) * length(rays[i].dir);
-        const bool at_origin = want.found() && reach < 1e-5 * scale;
-        near_origin[i] = at_origin;
-        if ((!at_origin && (closest[i].prim != want.prim || closest[i].t != want.t || closest[i].u != want.u ||
-                            closest[i].v != want.v || all[i].prim != want.prim)) ||
-            closest[i].found() != want.found() || counts[i] != want_count ||
+        if (closest[i].prim != want.prim || closest[i].t != want.t || closest[i].u != want.u ||
+            closest[i].v != want.v || all[i].prim != want.prim || counts[i] != want_count ||
             any[i].found() != want.found() || stats[i].box_tests != ref.box_tests ||
             stats[i].triangle_tests != ref.triangle_tests)
             std::abort();  // a wrong answer
     }
-    // Packets of up to eight of the rays: each ray's answer as its single-ray traversal's (a
-    // hit at the origin, as above, held to hit/miss).
+    // Packets of up to eight of the rays: each ray's answer as its single-ray traversal's.
     for (std::size_t base = 0; base < rays.size(); base += kPacketSize) {
         const std::size_t n = std::min<std::size_t>(kPacketSize, rays.size() - base);
         Ray lanes[kPacketSize];
@@ -93,9 +83,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
         for (std::size_t i = 0; i < n; ++i) {
             const Hit& want = closest[base + i];
             const Hit& got = packet_closest[i];
-            if ((!near_origin[base + i] && (got.prim != want.prim || got.t != want.t || got.u != want.u ||
-                                            got.v != want.v)) ||
-                got.found() != want.found() || packet_any[i].found() != any[base + i].found())
+            if (got.prim != want.prim || got.t != want.t || got.u != want.u || got.v != want.v ||
+                packet_any[i].found() != any[base + i].found())
                 std::abort();  // a packet's answer differs from the single ray's
         }
     }
