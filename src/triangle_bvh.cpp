@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <chrono>
+#include <new>
 #include <stdexcept>
+#include <type_traits>
 
 #include "parallel.h"
 
@@ -149,15 +151,25 @@ void TriangleBvh::intersect_packet(const WideBvh<N>& tree, const Ray* rays, unsi
         }
         RayPacket packet(rays, same);
         Record<mode> records[kPacketSize];
-        std::optional<LeafRay> shear[kPacketSize];
+        // Each lane's ray set up for triangles at its first leaf. Left uninitialised until then
+        // (an array of std::optional was cleared on every packet, a quarter of its time).
+        union Lazy {
+            Lazy() {}
+            LeafRay ray;
+        } shear[kPacketSize];
+        static_assert(std::is_trivially_destructible_v<LeafRay>);
+        unsigned made = 0;
         traverse_packet<mode>(tree, packet, [&](std::uint32_t first, std::uint32_t count, unsigned met) {
             unsigned done = 0;
             for (; met != 0; met &= met - 1) {
                 const int lane = std::countr_zero(met);
-                if (!shear[lane]) shear[lane].emplace(rays[lane]);
+                if (!(made >> lane & 1)) {
+                    new (&shear[lane].ray) LeafRay(rays[lane]);
+                    made |= 1u << lane;
+                }
                 NoStats none;
                 float tmax = packet.tmax[lane];
-                const bool stop = wide_leaf<mode>(*shear[lane], rays[lane].tmin, first, count, tmax, none, records[lane]);
+                const bool stop = wide_leaf<mode>(shear[lane].ray, rays[lane].tmin, first, count, tmax, none, records[lane]);
                 packet.tmax[lane] = tmax;
                 if (stop) done |= 1u << lane;
             }
