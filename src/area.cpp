@@ -96,11 +96,7 @@ constexpr std::array<double, 8> kGaussW = {0.1012285362903763, 0.222381034453374
 }  // namespace
 
 PointDistribution parse_distribution(const std::string& name) {
-    try {
-        return parse_name<PointDistribution>(kDistributionNames, name, "distribution");
-    } catch (const ParameterError& e) {
-        fail(e.what());
-    }
+    return parse_name<PointDistribution, AreaError>(kDistributionNames, name, "distribution");
 }
 
 DVec3 Frame::local(const DVec3& p) const {
@@ -131,6 +127,11 @@ void InfluenceArea::finish_volume(std::array<DVec3, 8> corners, std::array<HalfS
         bounds_.extend(Vec3{float(std::nextafter(float(c.x), kInf)), float(std::nextafter(float(c.y), kInf)),
                             float(std::nextafter(float(c.z), kInf))});
     }
+}
+
+double InfluenceArea::alignment(const Ray& ray) const {
+    const Vec3 v = direction_at(ray.org);
+    return double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z;
 }
 
 bool InfluenceArea::contains(const Vec3& p, double slack) const {
@@ -343,6 +344,15 @@ PointArea::PointArea(Vec3 eye, Vec3 direction, float fov_h_deg, float fov_v_deg,
     for (int i = 0; i < 4; ++i) edges[2 + i] = corners[4 + i] - corners[i];
     finish_volume(corners, planes, edges, 6);
     window_measure_ = solid_angle({{-half_w_, -half_h_}, {half_w_, -half_h_}, {half_w_, half_h_}, {-half_w_, half_h_}});
+}
+
+bool PointArea::from_eye(const Ray& ray, double tolerance) const {
+    if (std::fabs(ray.org.x - frame_.origin.x) > tolerance || std::fabs(ray.org.y - frame_.origin.y) > tolerance ||
+        std::fabs(ray.org.z - frame_.origin.z) > tolerance)
+        return false;
+    const DVec3 d = d3(ray.dir);
+    const double z = dot(frame_.forward, d);
+    return z > 0 && std::fabs(dot(frame_.right, d)) <= half_w_ * z && std::fabs(dot(frame_.up, d)) <= half_h_ * z;
 }
 
 Vec3 PointArea::direction_at(const Vec3& p) const {

@@ -48,7 +48,7 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     double magnitude = 0;
     for (int k = 0; k < 3; ++k) magnitude = std::max({magnitude, std::fabs(double(bounds.lo[k])), std::fabs(double(bounds.hi[k]))});
     scale_ = bounds.empty() ? 1.0 : double(length(bounds.extent())) + magnitude;
-    tolerance_ = 4e-7 * scale_;
+    tolerance_ = kTolerance * scale_;
     const double reach = 100 * tolerance_;
     eyes_ = point_areas(areas_);
     for (std::size_t i = 0; i < areas_.size(); ++i) {
@@ -89,15 +89,8 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     index_ = make_index(params.index, areas_, index_params);
 }
 
-namespace {
-
-double length_of(const Vec3& d) { return std::sqrt(double(d.x) * d.x + double(d.y) * d.y + double(d.z) * d.z); }
-
-}  // namespace
-
 bool Scene::affine_to(const Ray& ray, std::uint32_t area, double length) const {
-    const Vec3 v = areas_[area]->direction_at(ray.org);
-    const double c = double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z;
+    const double c = areas_[area]->alignment(ray);
     return params_.compat_paper ? std::fabs(c) > 0.99 * length : c >= cos_tolerance_ * length;
 }
 
@@ -108,12 +101,11 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     std::uint32_t* candidates = heap_room.empty() ? inline_room.data() : heap_room.data();
     const std::size_t count = index_->lookup(ray.org, candidates, lookup);
     std::int32_t found = -1;
-    const double len = count ? length_of(ray.dir) : 0;
+    const double len = count ? length_in_double(ray.dir) : 0;
     for (std::size_t k = 0; k < count && found < 0; ++k)
         if (affine_to(ray, candidates[k], len)) found = std::int32_t(candidates[k]);
     lookup.volume_tests += std::uint32_t(eyes_.size());
-    const std::int32_t eye = eye_area(ray, found < 0 ? std::int32_t(areas_.size()) : found);
-    return eye >= 0 ? eye : found;
+    return eye_area_before(ray, found);
 }
 
 std::int32_t Scene::affine_area_directly(const Ray& ray) const {
@@ -121,11 +113,10 @@ std::int32_t Scene::affine_area_directly(const Ray& ray) const {
     std::int32_t found = -1;
     for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
         if (!areas_[i]->contains(ray.org, tolerance_)) continue;
-        if (len < 0) len = length_of(ray.dir);
+        if (len < 0) len = length_in_double(ray.dir);
         if (affine_to(ray, i, len)) found = std::int32_t(i);
     }
-    const std::int32_t eye = eye_area(ray, found < 0 ? std::int32_t(areas_.size()) : found);
-    return eye >= 0 ? eye : found;
+    return eye_area_before(ray, found);
 }
 
 std::vector<std::uint32_t> Scene::point_areas(std::span<const InfluenceArea* const> areas) {
@@ -135,21 +126,12 @@ std::vector<std::uint32_t> Scene::point_areas(std::span<const InfluenceArea* con
     return out;
 }
 
-std::int32_t Scene::eye_area(const Ray& ray, std::int32_t below) const {
+std::int32_t Scene::eye_area_before(const Ray& ray, std::int32_t found) const {
     for (const std::uint32_t i : eyes_) {
-        if (std::int32_t(i) >= below) break;
-        const InfluenceArea& a = *areas_[i];
-        const Frame& f = a.frame();
-        if (std::fabs(ray.org.x - f.origin.x) > tolerance_ || std::fabs(ray.org.y - f.origin.y) > tolerance_ ||
-            std::fabs(ray.org.z - f.origin.z) > tolerance_)
-            continue;
-        const DVec3 d{ray.dir.x, ray.dir.y, ray.dir.z};
-        const auto dot = [&](const DVec3& v) { return v.x * d.x + v.y * d.y + v.z * d.z; };
-        const double z = dot(f.forward);
-        if (z > 0 && std::fabs(dot(f.right)) <= a.half_width() * z && std::fabs(dot(f.up)) <= a.half_height() * z)
-            return std::int32_t(i);
+        if (found >= 0 && std::int32_t(i) >= found) break;
+        if (areas_[i]->from_eye(ray, tolerance_)) return std::int32_t(i);
     }
-    return -1;
+    return found;
 }
 
 template <Mode mode>

@@ -151,8 +151,9 @@ void TriangleBvh::intersect_packet(const WideBvh<N>& tree, const Ray* rays, unsi
         }
         RayPacket packet(rays, same);
         Record<mode> records[kPacketSize];
-        // Each lane's ray set up for triangles at its first leaf. Left uninitialised until then
-        // (an array of std::optional was cleared on every packet, a quarter of its time).
+        // Each lane's ray set up for triangles at its first leaf, left uninitialised until then
+        // (GCC cleared an array of std::optional on every packet: 16% of a plane area's
+        // coherent trace in a -march=haswell build).
         union Lazy {
             Lazy() {}
             LeafRay ray;

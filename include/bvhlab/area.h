@@ -61,6 +61,19 @@ public:
     // its origin, a point area's by its direction (for ordering rays; any ray gives a point).
     [[nodiscard]] virtual Point2 window_point(const Ray& ray) const = 0;
 
+    // A scene's rule of which rays are an area's (Scene::affine_area), in three parts. The
+    // alignment of a ray with the area's direction where it starts: direction_at(org) . dir, in
+    // double (a ray of length |dir| within an angle a of it has alignment >= cos(a) |dir|).
+    [[nodiscard]] double alignment(const Ray& ray) const;
+    // Whether the ray starts at the area's eye (within `tolerance` on each axis) and points
+    // inside the frustum: a point area's ray from its light. A plane area has no eye.
+    [[nodiscard]] virtual bool from_eye(const Ray&, double /*tolerance*/) const { return false; }
+    // Both: origin in the volume (within `tolerance`) and alignment >= cos_tolerance |dir|, or
+    // from the eye. `length` is |dir|.
+    [[nodiscard]] bool covers(const Ray& ray, double length, double cos_tolerance, double tolerance) const {
+        return (contains(ray.org, tolerance) && alignment(ray) >= cos_tolerance * length) || from_eye(ray, tolerance);
+    }
+
     [[nodiscard]] const Frame& frame() const { return frame_; }
     [[nodiscard]] const std::array<DVec3, 8>& corners() const { return corners_; }
     [[nodiscard]] const std::array<HalfSpace, 6>& planes() const { return planes_; }
@@ -138,6 +151,7 @@ public:
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
     [[nodiscard]] Point2 window_point(const Ray& ray) const override;
+    [[nodiscard]] bool from_eye(const Ray& ray, double tolerance) const override;
     [[nodiscard]] PointDistribution distribution() const { return distribution_; }
     [[nodiscard]] double near() const { return near_; }
     [[nodiscard]] double far() const { return far_; }

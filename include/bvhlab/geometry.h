@@ -28,6 +28,9 @@ struct Vec3 {
 [[nodiscard]] inline Vec3 min(Vec3 a, Vec3 b) { return {std::min(a.x, b.x), std::min(a.y, b.y), std::min(a.z, b.z)}; }
 [[nodiscard]] inline Vec3 max(Vec3 a, Vec3 b) { return {std::max(a.x, b.x), std::max(a.y, b.y), std::max(a.z, b.z)}; }
 [[nodiscard]] inline float length(Vec3 a) { return std::sqrt(dot(a, a)); }
+[[nodiscard]] inline double length_in_double(Vec3 a) {
+    return std::sqrt(double(a.x) * a.x + double(a.y) * a.y + double(a.z) * a.z);
+}
 
 // Axis-aligned bounding box. The default box is empty (lo = +inf, hi = -inf), so that
 // extending it by anything gives that thing.

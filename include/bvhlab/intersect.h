@@ -85,6 +85,52 @@ struct BoxRay {
 
     // A far distance moved farther by its rounding bound, whatever its sign (NaN stays NaN).
     [[nodiscard]] static float far_distance(float t) { return t > 0 ? t * kWiden : t * kShrink; }
+    // The same, lane by lane (V: a Lanes<N>::F).
+    template <class V>
+    [[nodiscard]] static V far_distances(V t) {
+        constexpr int n = sizeof(V) / sizeof(float);
+        return t > splat<n>(0.0f) ? t * splat<n>(kWiden) : t * splat<n>(kShrink);
+    }
+};
+
+struct TriangleRay;
+
+// BoxRay for N boxes at once, stored per coordinate, lane for lane the same arithmetic: each
+// lane's answer is bit for bit the one BoxRay::enter gives for that box.
+template <int N>
+struct WideBoxRay {
+    using F = typename Lanes<N>::F;
+    F org[3], inv_dir[3], inv_dir_far[3];
+    int near_row[3];  // the row of the boxes' planes holding axis k's near plane: 2k or 2k + 1
+    bool behind;      // as BoxRay::behind
+
+    explicit WideBoxRay(const BoxRay& ray) : behind(ray.behind) {
+        for (int k = 0; k < 3; ++k) {
+            org[k] = splat<N>(ray.org[k]);
+            inv_dir[k] = splat<N>(ray.inv_dir[k]);
+            inv_dir_far[k] = splat<N>(ray.inv_dir_far[k]);
+            near_row[k] = 2 * k + int(std::signbit(ray.inv_dir[k]));
+        }
+    }
+    // The same from the copy of BoxRay's data a TriangleRay keeps (defined below it).
+    explicit WideBoxRay(const TriangleRay& ray);
+
+    // The lanes whose box the segment from t0 to t1 (per lane; t1 already a far distance)
+    // meets, as bits, with the entry distances. plane(k, r) gives the boxes' row r of lo x,
+    // hi x, lo y, hi y, lo z, hi z (r is 2k or 2k + 1).
+    template <class Plane>
+    [[nodiscard]] unsigned meet(const Plane& plane, F t0, F t1, F& t_enter) const {
+        for (int k = 0; k < 3; ++k) {
+            const F tn = (plane(k, near_row[k]) - org[k]) * inv_dir[k];
+            const F tf = behind ? BoxRay::far_distances((plane(k, near_row[k] ^ 1) - org[k]) * inv_dir[k])
+                                : (plane(k, near_row[k] ^ 1) - org[k]) * inv_dir_far[k];
+            t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
+            t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
+        }
+        t_enter = t0;
+        // As BoxRay::enter, an entry distance of +inf (a reciprocal that overflowed) is a miss.
+        return mask_bits<N>((t0 <= t1) & (t0 < splat<N>(kInf)));
+    }
 };
 
 // Per-ray data for the watertight ray-triangle test of Woop, Benthin and Wald, "Watertight
@@ -187,20 +233,15 @@ struct TriangleRay {
         const float* p = &tri.v0.x;
         const F4 a = load_lanes<4>(p), b = load_lanes<4>(p + 3), c5 = load_lanes<4>(p + 5);
         const F4 c = __builtin_shufflevector(c5, c5, 1, 2, 3, 0);  // within the triangle's 9 floats
-        const F4 lo = min4(min4(a, b), c), hi = max4(max4(a, b), c);
+        const F4 lo = lane_min(lane_min(a, b), c), hi = lane_max(lane_max(a, b), c);
         const F4 near_plane = box_negative ? hi : lo, far_plane = box_negative ? lo : hi;
         F4 tn = (near_plane - box_org) * box_inv;
-        F4 tf = behind ? far_distance4((far_plane - box_org) * box_inv) : (far_plane - box_org) * box_inv_far;
+        F4 tf = behind ? BoxRay::far_distances((far_plane - box_org) * box_inv) : (far_plane - box_org) * box_inv_far;
         tn = tn == tn ? tn : splat<4>(-kInf);
         tf = tf == tf ? tf : splat<4>(kInf);
         const float t0 = std::max(std::max(tmin, tn[0]), std::max(tn[1], tn[2]));
         const float t1 = std::min(std::min(BoxRay::far_distance(t), tf[0]), std::min(tf[1], tf[2]));
         return t0 <= t1;
-    }
-    [[nodiscard]] static F4 min4(F4 a, F4 b) { return a < b ? a : b; }
-    [[nodiscard]] static F4 max4(F4 a, F4 b) { return a > b ? a : b; }
-    [[nodiscard]] static F4 far_distance4(F4 d) {
-        return d > splat<4>(0.0f) ? d * splat<4>(BoxRay::kWiden) : d * splat<4>(BoxRay::kShrink);
     }
 
     // The hit of a triangle whose watertight test the ray's line passes but whose float distance
@@ -263,5 +304,15 @@ struct TriangleRay {
         return double(px) * qy - double(py) * qx;
     }
 };
+
+template <int N>
+WideBoxRay<N>::WideBoxRay(const TriangleRay& ray) : behind(ray.behind) {
+    for (int k = 0; k < 3; ++k) {
+        org[k] = splat<N>(ray.box_org[k]);
+        inv_dir[k] = splat<N>(ray.box_inv[k]);
+        inv_dir_far[k] = splat<N>(ray.box_inv_far[k]);
+        near_row[k] = 2 * k + int(ray.box_negative[k] != 0);
+    }
+}
 
 }  // namespace bvhlab

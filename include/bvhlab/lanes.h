@@ -41,6 +41,16 @@ template <int N>
     else return typename Lanes<8>::F{x, x, x, x, x, x, x, x};
 }
 
+// Lane by lane minimum and maximum (V: a Lanes<N>::F).
+template <class V>
+[[nodiscard]] inline V lane_min(V a, V b) {
+    return a < b ? a : b;
+}
+template <class V>
+[[nodiscard]] inline V lane_max(V a, V b) {
+    return a > b ? a : b;
+}
+
 // Bit i set where lane i of a comparison's result is true (all ones).
 template <int N>
 [[nodiscard]] inline unsigned mask_bits(typename Lanes<N>::I m) {

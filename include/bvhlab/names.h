@@ -23,13 +23,14 @@ template <std::size_t N>
     return out;
 }
 
-// The enumerator called `name`; ParameterError "unknown <what> 'name' (expected ...)" for others.
-template <class E, std::size_t N>
+// The enumerator called `name`; Error (ParameterError unless given) "unknown <what> 'name'
+// (expected ...)" for others.
+template <class E, class Error = ParameterError, std::size_t N>
 [[nodiscard]] E parse_name(const std::array<const char*, N>& names, std::string_view name, const char* what) {
     for (std::size_t i = 0; i < N; ++i)
         if (name == names[i]) return E(i);
-    throw ParameterError(std::string("unknown ") + what + " '" + std::string(name) + "' (expected " +
-                         quoted_choices(names) + ")");
+    throw Error(std::string("unknown ") + what + " '" + std::string(name) + "' (expected " + quoted_choices(names) +
+                ")");
 }
 
 }  // namespace bvhlab

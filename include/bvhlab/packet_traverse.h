@@ -69,25 +69,18 @@ struct RayPacket {
     // The lanes whose segment [tmin, tmax] meets the box (lo, hi per axis): lane by lane the
     // arithmetic of BoxRay::enter, so each bit is that test's answer.
     [[nodiscard]] unsigned meet(const float lo[3], const float hi[3]) const {
-        F t0 = tmin, t1 = far(tmax);
+        F t0 = tmin, t1 = BoxRay::far_distances(tmax);
         for (int k = 0; k < 3; ++k) {
             const bool negative = near_row[k] & 1;
             const F near_plane = splat<kPacketSize>(negative ? hi[k] : lo[k]);
             const F far_plane = splat<kPacketSize>(negative ? lo[k] : hi[k]);
             const F tn = (near_plane - org[k]) * splat<kPacketSize>(inv_dir[k]);
-            const F tf = behind ? far((far_plane - org[k]) * splat<kPacketSize>(inv_dir[k]))
+            const F tf = behind ? BoxRay::far_distances((far_plane - org[k]) * splat<kPacketSize>(inv_dir[k]))
                                 : (far_plane - org[k]) * splat<kPacketSize>(inv_dir_far[k]);
             t0 = tn > t0 ? tn : t0;
             t1 = tf < t1 ? tf : t1;
         }
         return lanes & mask_bits<kPacketSize>(t0 <= t1);
-    }
-
-    // BoxRay::far_distance, lane by lane (N = 4 or 8 lanes).
-    template <class V>
-    [[nodiscard]] static V far(V t) {
-        constexpr int n = sizeof(V) / sizeof(float);
-        return t > splat<n>(0.0f) ? t * splat<n>(BoxRay::kWiden) : t * splat<n>(BoxRay::kShrink);
     }
 };
 
@@ -120,7 +113,7 @@ template <int N>
         const F n_lo = near_plane - splat<N>(p.org_hi[k]), n_hi = near_plane - splat<N>(p.org_lo[k]);
         const F f_lo = far_plane - splat<N>(p.org_hi[k]), f_hi = far_plane - splat<N>(p.org_lo[k]);
         const F tn = product_bound<N, true>(n_lo, n_hi, p.inv_dir[k]);
-        const F tf = p.behind ? RayPacket::far(product_bound<N, false>(f_lo, f_hi, p.inv_dir[k]))
+        const F tf = p.behind ? BoxRay::far_distances(product_bound<N, false>(f_lo, f_hi, p.inv_dir[k]))
                               : product_bound<N, false>(f_lo, f_hi, p.inv_dir_far[k]);
         t0 = tn > t0 ? tn : t0;
         t1 = tf < t1 ? tf : t1;

@@ -42,6 +42,10 @@ struct SceneRayStats {
 
 class Scene {
 public:
+    // How near a volume a ray's origin counts as in it, relative to the scene's scale (its
+    // diagonal plus its largest coordinate): rounding of origins sampled on a boundary.
+    static constexpr double kTolerance = 4e-7;
+
     // `areas` must outlive the scene. Throws AreaError for an area whose volume
     // misses the mesh's bounds. An area whose volume meets no triangle gets no local BVH.
     // `local_observers`, when given, has one entry (or nullptr) per area and watches the build
@@ -92,9 +96,9 @@ private:
     static constexpr std::size_t kDirectAreas = 4;
     [[nodiscard]] bool affine_to(const Ray& ray, std::uint32_t area, double length) const;
     [[nodiscard]] std::int32_t affine_area_directly(const Ray& ray) const;
-    // The first point area before `below` whose eye the ray starts at, its direction inside
-    // the frustum; -1 if none.
-    [[nodiscard]] std::int32_t eye_area(const Ray& ray, std::int32_t below) const;
+    // The first point area before `found` (an area the ray is affine to, or -1: any) whose eye
+    // the ray starts at, its direction inside the frustum; `found` if none.
+    [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
     // The indices of the point areas among `areas`, in order (eyes_).
     [[nodiscard]] static std::vector<std::uint32_t> point_areas(std::span<const InfluenceArea* const> areas);
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,

@@ -5,6 +5,7 @@
 #include <cstdint>
 #include <optional>
 #include <span>
+#include <type_traits>
 #include <vector>
 
 #include "bvhlab/archive.h"
@@ -159,14 +160,15 @@ private:
     template <Mode mode, class Tree, class Stats>
     [[nodiscard]] Hit intersect(const Tree& tree, const Ray& ray, Stats& stats, std::uint32_t* hit_count) const {
         Record<mode> record;
-        std::optional<LeafRay> shear;
+        // A binary tree's leaves hold single triangles: no packet test to set up.
+        std::optional<std::conditional_t<std::is_same_v<Tree, Bvh>, TriangleRay, LeafRay>> shear;
         traverse<mode>(tree, ray, stats, [&](std::uint32_t first, std::uint32_t count, float& tmax) {
             if (!shear) shear.emplace(ray);
             if constexpr (std::is_same_v<Tree, Bvh>) {
                 for (std::uint32_t i = first, end = first + count; i < end; ++i) {
                     stats.triangle();
                     float t, u, v;
-                    if (!shear->scalar.intersect(tris_[i], ray.tmin, tmax, t, u, v)) continue;
+                    if (!shear->intersect(tris_[i], ray.tmin, tmax, t, u, v)) continue;
                     if (record(t, u, v, std::int32_t(bvh_.prim_ids[i]), tmax)) return true;
                 }
                 return false;

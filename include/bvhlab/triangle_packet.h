@@ -89,22 +89,19 @@ struct PacketRay {
         return r;
     }
 
-    // TriangleRay::reaches, lane by lane: BoxRay::enter's arithmetic on each triangle's box.
+    // TriangleRay::reaches, lane by lane: WideBoxRay on the four triangles' boxes (set up here,
+    // for the few packets with a hit, rather than for every ray that reaches a leaf).
     [[nodiscard]] unsigned reaches(const TrianglePacket& p, float tmin, F t) const {
-        F t0 = splat<4>(tmin), t1 = TriangleRay::far_distance4(t);
+        F lo[3], hi[3];
         for (int k = 0; k < 3; ++k) {
             const F a = load_lanes<4>(p.v[0][k]), b = load_lanes<4>(p.v[1][k]), c = load_lanes<4>(p.v[2][k]);
-            const F lo = TriangleRay::min4(TriangleRay::min4(a, b), c);
-            const F hi = TriangleRay::max4(TriangleRay::max4(a, b), c);
-            const bool negative = scalar.box_negative[k] != 0;
-            const F o = splat<4>(scalar.box_org[k]);
-            const F tn = ((negative ? hi : lo) - o) * splat<4>(scalar.box_inv[k]);
-            const F tf = scalar.behind ? TriangleRay::far_distance4(((negative ? lo : hi) - o) * splat<4>(scalar.box_inv[k]))
-                                       : ((negative ? lo : hi) - o) * splat<4>(scalar.box_inv_far[k]);
-            t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
-            t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
+            lo[k] = lane_min(lane_min(a, b), c);
+            hi[k] = lane_max(lane_max(a, b), c);
         }
-        return mask_bits<4>(t0 <= t1);
+        F t_enter;
+        return WideBoxRay<4>(scalar).meet([&](int k, int row) { return row & 1 ? hi[k] : lo[k]; }, splat<4>(tmin),
+                                          BoxRay::far_distances(t), t_enter);
     }
 };
+
 }  // namespace bvhlab

@@ -1,5 +1,5 @@
 // Traversal of wide trees: the node intersector that tests a node's N child boxes in one SIMD
-// test, for the loop of traverse.h (children met visited nearest first in closest mode, the
+// test (WideBoxRay, intersect.h), for the loop of traverse.h (children met visited nearest first in closest mode, the
 // same leaf callback and counters as for binary trees).
 #pragma once
 
@@ -13,45 +13,6 @@
 #include "bvhlab/wide_bvh.h"
 
 namespace bvhlab {
-
-// BoxRay (intersect.h) for N boxes at once, lane for lane the same arithmetic: each lane's
-// answer is bit for bit the one BoxRay::enter gives for that box.
-template <int N>
-struct WideBoxRay {
-    using F = typename Lanes<N>::F;
-    F org[3], inv_dir[3], inv_dir_far[3];
-    int near_row[3];  // row of WideNode::bounds holding the near plane of axis k: 2k or 2k + 1
-    bool behind;      // as BoxRay::behind
-
-    explicit WideBoxRay(const BoxRay& ray) : behind(ray.behind) {
-        for (int k = 0; k < 3; ++k) {
-            org[k] = splat<N>(ray.org[k]);
-            inv_dir[k] = splat<N>(ray.inv_dir[k]);
-            inv_dir_far[k] = splat<N>(ray.inv_dir_far[k]);
-            near_row[k] = 2 * k + int(std::signbit(ray.inv_dir[k]));
-        }
-    }
-
-    // The children whose box the segment [tmin, tmax] meets, as bits, with entry distances.
-    [[nodiscard]] unsigned intersect(const WideNode<N>& node, float tmin, float tmax, F& t_enter) const {
-        F t0 = splat<N>(tmin), t1 = splat<N>(BoxRay::far_distance(tmax));
-        for (int k = 0; k < 3; ++k) {
-            const F tn = (load_lanes<N>(node.bounds[near_row[k]]) - org[k]) * inv_dir[k];
-            F tf;
-            if (behind) {  // BoxRay::far_distance, lane by lane
-                const F raw = (load_lanes<N>(node.bounds[near_row[k] ^ 1]) - org[k]) * inv_dir[k];
-                tf = raw > splat<N>(0.0f) ? raw * splat<N>(BoxRay::kWiden) : raw * splat<N>(BoxRay::kShrink);
-            } else {
-                tf = (load_lanes<N>(node.bounds[near_row[k] ^ 1]) - org[k]) * inv_dir_far[k];
-            }
-            t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
-            t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
-        }
-        t_enter = t0;
-        // As BoxRay::enter, an entry distance of +inf (a reciprocal that overflowed) is a miss.
-        return mask_bits<N>((t0 <= t1) & (t0 < splat<N>(kInf)));
-    }
-};
 
 namespace detail {
 
@@ -73,7 +34,9 @@ public:
         // The child references lie past the boxes (the node's last cache line for N = 8):
         // ask for them now, so that their latency overlaps the box test's.
         __builtin_prefetch(met.node->first);
-        return ray_.intersect(*met.node, tmin, tmax, met.t);
+        const WideNode<N>& node = *met.node;
+        return ray_.meet([&](int, int row) { return load_lanes<N>(node.bounds[row]); }, splat<N>(tmin),
+                         splat<N>(BoxRay::far_distance(tmax)), met.t);
     }
     [[nodiscard]] static TraversalEntry entry(const Met& met, int i) {
         return {met.node->first[i], met.node->count[i], met.t[i]};

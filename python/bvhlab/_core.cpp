@@ -171,6 +171,15 @@ void bind_areas(nb::module_& m) {
             },
             "points"_a, "slack"_a, "out"_a)
         .def(
+            "covers",
+            [](const InfluenceArea& a, const In<float, -1, 8>& rays, double cos_tolerance, double tolerance,
+               Out<bool, -1> out) {
+                const auto r = as_rays(rays);
+                for (std::size_t i = 0; i < r.size(); ++i)
+                    out.data()[i] = a.covers(r[i], length_in_double(r[i].dir), cos_tolerance, tolerance);
+            },
+            "rays"_a, "cos_tolerance"_a, "tolerance"_a, "out"_a)
+        .def(
             "direction_at",
             [](const InfluenceArea& a, const In<float, -1, 3>& points, Out<float, -1, 3> out) {
                 const auto* p = reinterpret_cast<const Vec3*>(points.data());
@@ -265,6 +274,7 @@ NB_MODULE(_core, m) {
     m.attr("DISTRIBUTIONS") = names(kDistributionNames);
     m.attr("INDEX_KINDS") = names(kIndexKindNames);
     m.attr("INDEX_MAX_DEPTH") = IndexParams::kMaxDepth;
+    m.attr("SCENE_TOLERANCE") = Scene::kTolerance;
     m.attr("INDEX_MAX_RESOLUTION") = IndexParams::kMaxResolution;
     m.attr("RECORD_COLUMNS") = names(kRecordColumns);
     m.attr("SCENE_COUNTER_COLUMNS") = names(kSceneCounterColumns);

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import _core
 from .area import DISTRIBUTIONS, InfluenceArea, PlaneArea, PointArea
 from .errors import ParameterError, RayError
 from .rays import check_rays
@@ -259,26 +260,13 @@ def unit_directions(rays: np.ndarray) -> np.ndarray:
     return d
 
 
-def covers(area: InfluenceArea, rays: np.ndarray, affinity_deg: float, tolerance: float,
-           directions: np.ndarray | None = None, origins: np.ndarray | None = None) -> np.ndarray:
-    """Which rays the area covers, as a scene decides it: origin in the volume (within the
-    tolerance) and direction within the affinity of the area's there, or, for a point area,
-    origin at the eye and direction in the frustum. `directions` (unit) and `origins` (float32,
-    contiguous): the rays', when the caller has them."""
-    o = np.ascontiguousarray(rays[:, :3]) if origins is None else origins
-    d = unit_directions(rays) if directions is None else directions
-    inside = area.contains(o, slack=tolerance)
-    out = np.zeros(len(rays), dtype=bool)
-    if inside.any():
-        along = (area.direction_at(o[inside]).astype(np.float64) * d[inside]).sum(axis=1)
-        out[inside] = along >= np.cos(np.radians(affinity_deg))
-    if area.kind == "point":
-        f = area.frame
-        at_eye = np.flatnonzero((np.abs(o - f["origin"]) <= tolerance).all(axis=1))
-        e = d[at_eye]
-        z = e @ f["forward"]
-        w, h = area.window[2]
-        out[at_eye[(z > 0) & (np.abs(e @ f["right"]) <= w * z) & (np.abs(e @ f["up"]) <= h * z)]] = True
+def covers(area: InfluenceArea, rays: np.ndarray, affinity_deg: float, tolerance: float) -> np.ndarray:
+    """Which rays the area covers, by the rule a scene applies (InfluenceArea::covers in the
+    core): origin in the volume (within the tolerance) and direction within the affinity of the
+    area's there, or, for a point area, origin at the eye and direction in the frustum."""
+    rays = np.ascontiguousarray(rays, dtype=np.float32)
+    out = np.empty(len(rays), dtype=bool)
+    area._core.covers(rays, float(np.cos(np.radians(affinity_deg))), float(tolerance), out)
     return out
 
 
@@ -316,6 +304,7 @@ def fit_areas(rays: np.ndarray, max_areas: int = 8, affinity_deg: float = 5.0, m
     lengths = _lengths(part, d, extent)
     line_tolerance = 2e-5 * scale  # float32 origins sampled on a near plane meet the eye within this
     pad = 1e-5 * scale
+    tolerance = _core.SCENE_TOLERANCE * scale  # a scene's, for a mesh of this extent
     cos_affinity = np.cos(np.radians(affinity_deg))
     left = np.ones(len(part), dtype=bool)
     areas = []
@@ -332,14 +321,12 @@ def fit_areas(rays: np.ndarray, max_areas: int = 8, affinity_deg: float = 5.0, m
                 if use_pencil else _fit_plane(o[members], d[members], lengths[members], pad))
         if area is None:
             break
-        got = covers(area, part[idx], affinity_deg, 4e-7 * scale, d[idx])
+        got = covers(area, part[idx], affinity_deg, tolerance)
         if got.sum() < max(3, min_share * len(part)):
             break
         areas.append(area)
         left[idx[got]] = False
     assignment = np.full(n, -1, dtype=np.int32)
-    if areas:
-        origins, directions = np.ascontiguousarray(rays[:, :3]), unit_directions(rays)
-        for i, area in enumerate(areas):
-            assignment[(assignment < 0) & covers(area, rays, affinity_deg, 4e-7 * scale, directions, origins)] = i
+    for i, area in enumerate(areas):
+        assignment[(assignment < 0) & covers(area, rays, affinity_deg, tolerance)] = i
     return FittedAreas(areas, assignment)
