@@ -118,6 +118,13 @@ void InfluenceArea::finish_volume(std::array<DVec3, 8> corners, std::array<HalfS
             }
     corners_ = corners;
     planes_ = planes;
+    for (int k = 0; k < 8; ++k) {
+        const HalfSpace h = k < 6 ? planes[std::size_t(k)] : HalfSpace{{0, 0, 0}, kInf};
+        plane_lanes_.nx[k] = h.normal.x;
+        plane_lanes_.ny[k] = h.normal.y;
+        plane_lanes_.nz[k] = h.normal.z;
+        plane_lanes_.offset[k] = h.offset;
+    }
     edges_ = edges;
     edge_count_ = edge_count;
     bounds_ = Aabb{};
@@ -132,12 +139,6 @@ void InfluenceArea::finish_volume(std::array<DVec3, 8> corners, std::array<HalfS
 double InfluenceArea::alignment(const Ray& ray) const {
     const Vec3 v = direction_at(ray.org);
     return double(v.x) * ray.dir.x + double(v.y) * ray.dir.y + double(v.z) * ray.dir.z;
-}
-
-bool InfluenceArea::contains(const Vec3& p, double slack) const {
-    const DVec3 q = d3(p);
-    return std::all_of(planes_.begin(), planes_.end(),
-                       [&](const HalfSpace& h) { return dot(h.normal, q) <= h.offset + slack; });
 }
 
 double InfluenceArea::overlap(const Aabb& a, const Aabb& b, bool culled) const {

@@ -9,9 +9,13 @@
 
 namespace bvhlab {
 
-std::vector<std::uint32_t> radix_order(std::span<const std::uint32_t> keys, int bits) {
+std::vector<std::uint64_t> radix_sort(std::span<const std::uint32_t> keys, int bits) {
     const std::size_t n = keys.size();
-    const int passes = (bits + 7) / 8;
+    // As few passes as digits of at most 11 bits allow (a chunk's counts, 2^11 of them, stay in
+    // the first-level cache), the bits shared evenly among them.
+    const int passes = (bits + 10) / 11;
+    const int digit_bits = passes > 0 ? (bits + passes - 1) / passes : 0;
+    const std::size_t digits = std::size_t(1) << digit_bits;
     // (key, index) pairs, so that each pass reads and writes side by side. Each pass counts the
     // digits of every chunk, then each chunk writes its items from its own offsets: chunks in
     // order and items in order within a chunk, so the sort is stable for any number of chunks.
@@ -25,25 +29,33 @@ std::vector<std::uint32_t> radix_order(std::span<const std::uint32_t> keys, int 
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
         for (std::size_t i = r.begin(); i < r.end(); ++i) items[i] = std::uint64_t(keys[i]) << 32 | i;
     });
-    std::vector<std::array<std::uint32_t, 256>> offset(chunks);
+    std::vector<std::uint32_t> offset(chunks * digits);
+    const std::uint64_t mask = digits - 1;
     for (int p = 0; p < passes; ++p) {
-        const int shift = 32 + 8 * p;
+        const int shift = 32 + digit_bits * p;
         tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
-            offset[c].fill(0);
+            std::uint32_t* count = &offset[c * digits];
+            std::fill(count, count + digits, 0u);
             const auto r = chunk_range(c);
-            for (std::size_t i = r.begin(); i < r.end(); ++i) ++offset[c][items[i] >> shift & 255];
+            for (std::size_t i = r.begin(); i < r.end(); ++i) ++count[items[i] >> shift & mask];
         });
         std::uint32_t sum = 0;
-        for (int digit = 0; digit < 256; ++digit)
-            for (std::size_t c = 0; c < chunks; ++c) sum += std::exchange(offset[c][std::size_t(digit)], sum);
+        for (std::size_t digit = 0; digit < digits; ++digit)
+            for (std::size_t c = 0; c < chunks; ++c) sum += std::exchange(offset[c * digits + digit], sum);
         tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
+            std::uint32_t* to = &offset[c * digits];
             const auto r = chunk_range(c);
-            for (std::size_t i = r.begin(); i < r.end(); ++i) next[offset[c][items[i] >> shift & 255]++] = items[i];
+            for (std::size_t i = r.begin(); i < r.end(); ++i) next[to[items[i] >> shift & mask]++] = items[i];
         });
         std::swap(items, next);
     }
-    std::vector<std::uint32_t> order(n);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+    return items;
+}
+
+std::vector<std::uint32_t> radix_order(std::span<const std::uint32_t> keys, int bits) {
+    const std::vector<std::uint64_t> items = radix_sort(keys, bits);
+    std::vector<std::uint32_t> order(items.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items.size(), 4096), [&](const auto& r) {
         for (std::size_t i = r.begin(); i < r.end(); ++i) order[i] = std::uint32_t(items[i]);
     });
     return order;

@@ -155,12 +155,8 @@ Hit Scene::piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, Tra
 
 Scene::Slopes Scene::slopes(const Vec3& dir, std::size_t area) const {
     Slopes s;
-    const auto& planes = areas_[area]->planes();
-    for (std::size_t k = 0; k < planes.size(); ++k) {
-        const DVec3& n = planes[k].normal;
-        s.along[k] = n.x * dir.x + n.y * dir.y + n.z * dir.z;
-        s.inverse[k] = 1 / s.along[k];
-    }
+    s.along = areas_[area]->plane_lanes().dot(dir);
+    s.inverse = 1 / s.along;
     s.margin = 50 * tolerance_ / length(dir);
     return s;
 }
@@ -170,22 +166,21 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     // given: far more than any rounding of t_in and t_out), the local BVH holds every
     // triangle the ray can meet.
     // Where the ray's line leaves the volume (t_out) and, for a segment from behind the
-    // origin, where it enters it (t_in).
+    // origin, where it enters it (t_in): the planes it heads out of, and into.
+    using D = PlaneLanes::D;
+    const PlaneLanes& planes = areas_[area]->plane_lanes();
+    const D gap = PlaneLanes::load(planes.offset) - planes.dot(ray.org);
+    const D t = gap * slopes.inverse;
+    const D out = slopes.along > 0 ? t : PlaneLanes::broadcast(kInf);
+    const D in = slopes.along < 0 ? t : PlaneLanes::broadcast(-kInf);
+    // Outside a plane by more than the tolerance: a ray from a point area's eye.
+    const auto beyond = gap < -tolerance_;
     double t_in = -kInf, t_out = kInf;
-    // Outside a plane by more than the tolerance: a ray from a point area's eye (only scenes with
-    // point areas look).
     bool outside = false;
-    const auto& planes = areas_[area]->planes();
-    for (std::size_t k = 0; k < planes.size(); ++k) {
-        const double nd = slopes.along[k];
-        const bool skipped = nd == 0 || (nd < 0 && !(ray.tmin < 0));
-        if (skipped && eyes_.empty()) continue;
-        const HalfSpace& h = planes[k];
-        const double gap = h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
-        outside = outside || gap < -tolerance_;
-        if (skipped) continue;
-        if (nd > 0) t_out = std::min(t_out, gap * slopes.inverse[k]);
-        else t_in = std::max(t_in, gap * slopes.inverse[k]);
+    for (int k = 0; k < 6; ++k) {
+        t_out = std::min(t_out, out[k]);  // a NaN (0 * inf) bounds nothing
+        t_in = std::max(t_in, in[k]);
+        outside = outside || beyond[k] != 0;
     }
     const double margin = slopes.margin;
     Plan p;
@@ -195,9 +190,9 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     if (outside) t_in = 0;
     p.before = ray.tmin < 0 && ray.tmin < t_in - margin;
     p.in = p.before ? t_in - margin : double(ray.tmin);
-    const double out = std::min<double>(ray.tmax, t_out + margin);
+    const double out_end = std::min<double>(ray.tmax, t_out + margin);
     p.a = float(std::max<double>(ray.tmin, p.in));
-    p.b = float(std::min<double>(ray.tmax, out));
+    p.b = float(std::min<double>(ray.tmax, out_end));
     return p;
 }
 
@@ -251,14 +246,14 @@ template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 
-std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std::vector<std::int32_t>& area) const {
+std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int& shift) const {
     const std::size_t n = rays.size();
-    area.resize(n);
     // The key of a ray: its affine area (rays of no area last), then a Morton key of where it
     // crosses the area's window, on a 256 by 256 grid (fine enough for a few rays a cell).
     // Rays of no area keep the caller's order.
     const int area_bits = std::bit_width(areas_.size());
     const int window_bits = area_bits + 16 <= 32 ? 16 : 0;
+    shift = window_bits;
     const BitSpread spread(8, 2);
     std::vector<std::uint32_t> key(n);
     std::atomic<bool> all_valid = true;
@@ -272,7 +267,6 @@ std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std:
             valid &= valid_ray(rays[i]);
             LookupStats lookup;
             const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(rays[i]) : affine_area(rays[i], lookup);
-            area[i] = a;
             if (a < 0) {
                 key[i] = std::uint32_t(areas_.size()) << window_bits;
                 continue;
@@ -289,65 +283,66 @@ std::vector<std::uint32_t> Scene::coherent_order(std::span<const Ray> rays, std:
         if (!valid) all_valid = false;
     });
     if (!all_valid) validate_rays(rays);  // throws, naming the first bad ray
-    return radix_order(key, area_bits + window_bits);
+    return radix_sort(key, area_bits + window_bits);
 }
 
 template <Mode mode>
 void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const {
-    std::vector<std::int32_t> area;
-    const std::vector<std::uint32_t> order = coherent_order(rays, area);
+    int shift = 0;
+    const std::vector<std::uint64_t> order = coherent_order(rays, shift);
     const std::size_t n = rays.size();
+    const auto area_at = [&](std::size_t j) { return std::size_t(order[j] >> (32 + shift)); };
     // The rays in that order, side by side (one pass of scattered reads, many in flight at once,
     // rather than a cache miss at each ray as it is traced), and their answers likewise.
-    const std::span<const std::uint32_t> permutation(order);
+    const std::span<const std::uint64_t> permutation(order);
     const std::vector<Ray> sorted = gather(rays, permutation);
-    const std::vector<std::int32_t> sorted_area = gather(std::span<const std::int32_t>(area), permutation);
     std::vector<Hit> answers(n);
-    // Packets: up to kPacketSize consecutive rays of the order with the same area.
-    std::vector<std::uint32_t> packets;
-    for (std::size_t i = 0; i < n;) {
-        packets.push_back(std::uint32_t(i));
-        const std::int32_t a = sorted_area[i];
-        const std::size_t end = std::min(n, i + kPacketSize);
-        for (++i; i < end && sorted_area[i] == a; ++i) {}
-    }
-    packets.push_back(std::uint32_t(n));
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, packets.size() - 1, 16), [&](const auto& r) {
-        for (std::size_t k = r.begin(); k < r.end(); ++k) {
-            const std::uint32_t first = packets[k], count = packets[k + 1] - first;
-            const Ray* ray = &sorted[first];
-            Hit* hit = &answers[first];
-            const std::int32_t a = sorted_area[first];
-            const TriangleBvh* local = a < 0 ? nullptr : locals_[std::size_t(a)].get();
-            SceneRayStats unused;
+    // Blocks of the order, cut into packets: up to kPacketSize consecutive rays with the same area.
+    constexpr std::size_t kBlock = 1024;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (n + kBlock - 1) / kBlock), [&](const auto& r) {
+        SceneRayStats unused;
+        // A plane area's rays share their direction, and with it the slopes.
+        Slopes slope{};
+        std::size_t slope_area = areas_.size();
+        Vec3 slope_dir{};
+        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end;) {
+            const std::size_t a = area_at(j);
+            std::size_t count = 1;
+            while (count < kPacketSize && j + count < end && area_at(j + count) == a) ++count;
+            const TriangleBvh* local = a < areas_.size() ? locals_[a].get() : nullptr;
             if (!local || params_.compat_paper) {
-                for (std::uint32_t l = 0; l < count; ++l) hit[l] = trace<mode, NoStats>(ray[l], unused);
+                for (std::size_t l = j; l < j + count; ++l) answers[l] = trace<mode, NoStats>(sorted[l], unused);
+                j += count;
                 continue;
             }
             // Each ray's local part in one packet through the local BVH; a ray that reaches back
             // before the volume is traced alone.
             Ray lanes[kPacketSize];
             Plan plans[kPacketSize];
-            unsigned in_packet = 0;
-            // A plane area's rays share their direction, and with it the slopes.
-            Slopes slope = slopes(ray[0].dir, std::size_t(a));
+            unsigned in_packet = 0, alone = 0;
             for (std::uint32_t l = 0; l < count; ++l) {
-                const Vec3 &d = ray[l].dir, &e = ray[l > 0 ? l - 1 : 0].dir;
-                if (d.x != e.x || d.y != e.y || d.z != e.z) slope = slopes(d, std::size_t(a));
-                plans[l] = plan(ray[l], std::size_t(a), slope);
-                lanes[l] = ray[l];
+                const Ray& ray = sorted[j + l];
+                if (a != slope_area || ray.dir.x != slope_dir.x || ray.dir.y != slope_dir.y || ray.dir.z != slope_dir.z) {
+                    slope = slopes(ray.dir, a);
+                    slope_area = a;
+                    slope_dir = ray.dir;
+                }
+                plans[l] = plan(ray, a, slope);
+                lanes[l] = ray;
                 lanes[l].tmin = plans[l].a;
                 lanes[l].tmax = plans[l].b;
-                if (plans[l].before) hit[l] = trace<mode, NoStats>(ray[l], unused);
+                if (plans[l].before) alone |= 1u << l;
                 else if (plans[l].a <= plans[l].b) in_packet |= 1u << l;
             }
             Hit local_hits[kPacketSize];
             local->intersect_packet<mode>(lanes, in_packet, local_hits);
             for (std::uint32_t l = 0; l < count; ++l) {
-                if (plans[l].before) continue;
-                hit[l] = local_hits[l].found() ? local_hits[l]
-                                               : after_local<mode, NoStats>(ray[l], std::size_t(a), plans[l], unused);
+                Hit& hit = answers[j + l];
+                if (alone >> l & 1) hit = trace<mode, NoStats>(sorted[j + l], unused);
+                else if (local_hits[l].found()) hit = local_hits[l];
+                else hit = after_local<mode, NoStats>(sorted[j + l], a, plans[l], unused);
             }
+            j += count;
         }
     });
     scatter(std::span<const Hit>(answers), permutation, hits);

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <cstring>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,25 @@ struct DVec3 {
 struct HalfSpace {
     DVec3 normal;
     double offset = 0;
+};
+
+// A volume's six planes side by side, for the per-ray tests of a scene's batches (one vector
+// operation for all six): lanes 0-5 hold planes()[k], lanes 6 and 7 a plane every point passes
+// (normal 0, offset +inf). Plain arrays, so that no allocator needs to honour a vector's alignment.
+struct PlaneLanes {
+    using D = double __attribute__((vector_size(64)));
+    double nx[8], ny[8], nz[8], offset[8];
+
+    [[nodiscard]] static D load(const double* p) {
+        D v;
+        std::memcpy(&v, p, sizeof v);
+        return v;
+    }
+    [[nodiscard]] static D broadcast(double x) { return D{x, x, x, x, x, x, x, x}; }
+    // n . v of each plane, in HalfSpace's order of terms (x, then y, then z).
+    [[nodiscard]] D dot(const Vec3& v) const {
+        return load(nx) * double(v.x) + load(ny) * double(v.y) + load(nz) * double(v.z);
+    }
 };
 
 // An orthonormal frame: local coordinates of p are ((p - origin) . right, . up, . forward).
@@ -77,13 +97,19 @@ public:
     [[nodiscard]] const Frame& frame() const { return frame_; }
     [[nodiscard]] const std::array<DVec3, 8>& corners() const { return corners_; }
     [[nodiscard]] const std::array<HalfSpace, 6>& planes() const { return planes_; }
+    [[nodiscard]] const PlaneLanes& plane_lanes() const { return plane_lanes_; }
     [[nodiscard]] const Aabb& bounds() const { return bounds_; }
     // Half extents of the window rectangle, centred on 0.
     [[nodiscard]] double half_width() const { return half_w_; }
     [[nodiscard]] double half_height() const { return half_h_; }
 
     // Is p in the closed volume (or within `slack` of each of its planes)?
-    [[nodiscard]] bool contains(const Vec3& p, double slack = 0) const;
+    [[nodiscard]] bool contains(const Vec3& p, double slack = 0) const {
+        const auto in = plane_lanes_.dot(p) <= PlaneLanes::load(plane_lanes_.offset) + slack;
+        bool all = true;
+        for (int k = 0; k < 6; ++k) all = all && in[k] != 0;
+        return all;
+    }
     // How much two boxes' projections overlap: |pi(a) n pi(b)| / |pi(a) u pi(b)| in the window
     // plane (0 when both are empty), with `culled` after clipping both to the window.
     [[nodiscard]] double overlap(const Aabb& a, const Aabb& b, bool culled) const;
@@ -115,6 +141,7 @@ protected:
     double half_w_ = 0, half_h_ = 0;
     std::array<DVec3, 8> corners_{};
     std::array<HalfSpace, 6> planes_{};
+    PlaneLanes plane_lanes_{};
     std::array<DVec3, 6> edges_{};
     int edge_count_ = 0;
     Aabb bounds_;

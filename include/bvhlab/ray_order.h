@@ -35,26 +35,29 @@ private:
     std::vector<std::uint32_t> table_;
 };
 
-// `items` in `order`: out[j] = items[order[j]] (in parallel).
-template <class T>
-[[nodiscard]] std::vector<T> gather(std::span<const T> items, std::span<const std::uint32_t> order) {
+// `items` in `order`: out[j] = items[order[j]] (in parallel). An order of 64-bit items is one
+// of radix_sort's (key << 32 | index): its low 32 bits are the index.
+template <class T, class I>
+[[nodiscard]] std::vector<T> gather(std::span<const T> items, std::span<const I> order) {
     std::vector<T> out(order.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) out[j] = items[order[j]];
+        for (std::size_t j = r.begin(); j < r.end(); ++j) out[j] = items[std::uint32_t(order[j])];
     });
     return out;
 }
 
 // The inverse: out[order[j]] = items[j] (in parallel).
-template <class T>
-void scatter(std::span<const T> items, std::span<const std::uint32_t> order, std::span<T> out) {
+template <class T, class I>
+void scatter(std::span<const T> items, std::span<const I> order, std::span<T> out) {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) out[order[j]] = items[j];
+        for (std::size_t j = r.begin(); j < r.end(); ++j) out[std::uint32_t(order[j])] = items[j];
     });
 }
 
-// The permutation that sorts `keys` (each below 2^bits, bits <= 32), stable: a least
-// significant digit radix sort, eight bits a pass.
+// `keys` (each below 2^bits, bits <= 32) sorted, stable, as (key << 32 | index) pairs: a least
+// significant digit radix sort, as few passes as digits of at most 11 bits allow.
+[[nodiscard]] std::vector<std::uint64_t> radix_sort(std::span<const std::uint32_t> keys, int bits);
+// The permutation alone: order[j] is the index of the j-th smallest key.
 [[nodiscard]] std::vector<std::uint32_t> radix_order(std::span<const std::uint32_t> keys, int bits);
 
 // A Morton (Z-curve) order of the batch by origin and direction: each of the six coordinates is

@@ -108,10 +108,10 @@ private:
         float a, b;
         bool before;
     };
-    // A direction against an area's planes: n . d, its reciprocal, and the margin beyond the
-    // volume in units of t.
+    // A direction against an area's planes (PlaneLanes): n . d, its reciprocal, and the margin
+    // beyond the volume in units of t.
     struct Slopes {
-        double along[6], inverse[6];
+        PlaneLanes::D along, inverse;
         double margin;
     };
     [[nodiscard]] Slopes slopes(const Vec3& dir, std::size_t area) const;
@@ -125,9 +125,9 @@ private:
     template <Mode mode, class Counter>
     [[nodiscard]] Hit after_local(const Ray& ray, std::size_t area, const Plan& plan, SceneRayStats& stats) const;
     // The batch's rays grouped by affine area, each group along a Morton curve of where its
-    // rays cross the area's window; `area` gets each ray's affine area.
-    [[nodiscard]] std::vector<std::uint32_t> coherent_order(std::span<const Ray> rays,
-                                                           std::vector<std::int32_t>& area) const;
+    // rays cross the area's window: (key << 32 | index) pairs in that order, where key >> shift
+    // is the ray's affine area (area_count() for none).
+    [[nodiscard]] std::vector<std::uint64_t> coherent_order(std::span<const Ray> rays, int& shift) const;
     // A batch in coherent order, in packets (closest and any modes, no counters).
     template <Mode mode>
     void trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const;

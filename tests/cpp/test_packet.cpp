@@ -116,14 +116,23 @@ namespace {
 
 TEST(RayOrder, RadixOrderIsAStableSort) {
     std::mt19937 rng(9);
-    std::vector<std::uint32_t> keys(200000);  // several chunks
-    for (auto& k : keys) k = rng() % 70000;
-    const auto order = radix_order(keys, 17);
-    ASSERT_EQ(order.size(), keys.size());
-    for (std::size_t i = 1; i < order.size(); ++i) {
-        ASSERT_LE(keys[order[i - 1]], keys[order[i]]);
-        if (keys[order[i - 1]] == keys[order[i]]) {
-            ASSERT_LT(order[i - 1], order[i]);
+    // Every split into digits: one pass, passes of even and uneven digits, and all 32 bits.
+    for (const int bits : {0, 1, 8, 11, 12, 17, 22, 23, 32}) {
+        std::vector<std::uint32_t> keys(200000);  // several chunks
+        // Few distinct keys, so that ties are common.
+        const std::uint64_t range = std::min<std::uint64_t>(std::uint64_t(1) << bits, 70000);
+        const std::uint32_t high = bits >= 20 ? std::uint32_t((std::uint64_t(1) << bits) - range) : 0;
+        for (auto& k : keys) k = high + std::uint32_t(rng() % range);
+        const auto order = radix_order(keys, bits);
+        const auto pairs = radix_sort(keys, bits);
+        ASSERT_EQ(order.size(), keys.size());
+        for (std::size_t i = 0; i < order.size(); ++i) {
+            ASSERT_EQ(pairs[i], std::uint64_t(keys[order[i]]) << 32 | order[i]) << bits << " bits";
+            if (i == 0) continue;
+            ASSERT_LE(keys[order[i - 1]], keys[order[i]]) << bits << " bits";
+            if (keys[order[i - 1]] == keys[order[i]]) {
+                ASSERT_LT(order[i - 1], order[i]) << bits << " bits";
+            }
         }
     }
 }
