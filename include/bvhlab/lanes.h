@@ -27,6 +27,12 @@ struct Lanes<8> {
     using I = std::int32_t __attribute__((vector_size(32)));
 };
 
+template <>
+struct Lanes<16> {
+    using F = float __attribute__((vector_size(64)));
+    using I = std::int32_t __attribute__((vector_size(64)));
+};
+
 template <int N>
 [[nodiscard]] inline typename Lanes<N>::F load_lanes(const float* p) {
     typename Lanes<N>::F v;
@@ -38,7 +44,8 @@ template <int N>
 template <int N>
 [[nodiscard]] inline typename Lanes<N>::F splat(float x) {
     if constexpr (N == 4) return typename Lanes<4>::F{x, x, x, x};
-    else return typename Lanes<8>::F{x, x, x, x, x, x, x, x};
+    else if constexpr (N == 8) return typename Lanes<8>::F{x, x, x, x, x, x, x, x};
+    else return typename Lanes<16>::F{x, x, x, x, x, x, x, x, x, x, x, x, x, x, x, x};
 }
 
 // Lane by lane minimum and maximum (V: a Lanes<N>::F).
@@ -56,6 +63,9 @@ template <int N>
 [[nodiscard]] inline unsigned mask_bits(typename Lanes<N>::I m) {
 #if defined(__AVX__)
     if constexpr (N == 8) return unsigned(_mm256_movemask_ps(reinterpret_cast<__m256>(m)));
+#endif
+#if defined(__AVX512F__)
+    if constexpr (N == 16) return unsigned(_mm512_cmpneq_epi32_mask(reinterpret_cast<__m512i>(m), _mm512_setzero_si512()));
 #endif
 #if defined(__SSE__)
     if constexpr (N == 4) return unsigned(_mm_movemask_ps(reinterpret_cast<__m128>(m)));

@@ -84,7 +84,7 @@ public:
                    std::span<std::uint32_t> hit_counts = {}, int threads = 0,
                    RayOrder order = RayOrder::caller) const;
 
-    // Up to kPacketSize rays (`lanes`: which of rays[0..7] are given; validated by the
+    // Up to kPacketSize rays (`lanes`: which of rays[0..kPacketSize) are given; validated by the
     // caller), each ray's answer the one intersect<mode> gives it. Where the tree is wide, rays
     // that may share a packet (same_packet: one direction) are traced together, the others one
     // by one. Closest and any modes.

@@ -11,7 +11,7 @@
 namespace bvhlab {
 namespace {
 
-// Coherent packets: eight rays from nearby origins (or one origin) in nearby directions.
+// Coherent packets: kPacketSize rays from nearby origins (or one origin) in nearby directions.
 std::vector<Ray> coherent_rays(std::uint32_t seed, int packets, bool shared_origin, bool shared_direction) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<float> pos(-2.0f, 12.0f), dir(-1.0f, 1.0f), jitter(-0.05f, 0.05f), len(0.0f, 20.0f);
@@ -26,8 +26,9 @@ std::vector<Ray> coherent_rays(std::uint32_t seed, int packets, bool shared_orig
             Ray r{o, tmin, d, tmax};
             if (!shared_origin) r.org = o + Vec3{jitter(rng), jitter(rng), jitter(rng)};
             if (!shared_direction) r.dir = d + Vec3{jitter(rng), jitter(rng), jitter(rng)};
-            if (lane == 7 && p % 4 == 2) r.dir = Vec3{0, 0, 0} - r.dir;  // another signature in the packet
-            if (lane == 6 && p % 7 == 4) r.tmax = r.tmin;                 // an empty-length segment
+            // Another signature in the packet (at the end, and in the middle), an empty segment.
+            if ((lane == kPacketSize - 1 || lane == kPacketSize / 2) && p % 4 == 2) r.dir = Vec3{0, 0, 0} - r.dir;
+            if (lane == kPacketSize - 2 && p % 7 == 4) r.tmax = r.tmin;
             rays.push_back(r);
         }
     }
@@ -38,7 +39,8 @@ void expect_packets_match(const TriangleBvh& bvh, const std::vector<Ray>& rays, 
     int found = 0;
     for (std::size_t base = 0; base + kPacketSize <= rays.size(); base += kPacketSize) {
         // Every lane, and a sparse set of lanes.
-        for (const unsigned lanes : {0xffu, 0x5au, 0x01u}) {
+        constexpr unsigned all = (1u << kPacketSize) - 1;
+        for (const unsigned lanes : {all, 0x5a5au & all, 0x01u, 0x8001u & all}) {
             Hit closest[kPacketSize], any[kPacketSize];
             bvh.intersect_packet<Mode::closest>(&rays[base], lanes, closest);
             bvh.intersect_packet<Mode::any>(&rays[base], lanes, any);

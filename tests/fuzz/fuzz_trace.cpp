@@ -72,7 +72,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
             stats[i].triangle_tests != ref.triangle_tests)
             std::abort();  // a wrong answer
     }
-    // Packets of up to eight of the rays: each ray's answer as its single-ray traversal's.
+    // Packets of up to kPacketSize of the rays: each ray's answer as its single-ray traversal's.
     for (std::size_t base = 0; base < rays.size(); base += kPacketSize) {
         const std::size_t n = std::min<std::size_t>(kPacketSize, rays.size() - base);
         Ray lanes[kPacketSize];
