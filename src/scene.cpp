@@ -155,8 +155,13 @@ Hit Scene::piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, Tra
 
 Scene::Slopes Scene::slopes(const Vec3& dir, std::size_t area) const {
     Slopes s;
-    s.along = areas_[area]->plane_lanes().dot(dir);
-    s.inverse = 1 / s.along;
+    const auto& planes = areas_[area]->planes();
+    for (int k = 0; k < 6; ++k) {
+        const DVec3& n = planes[std::size_t(k)].normal;
+        s.along[k] = n.x * dir.x + n.y * dir.y + n.z * dir.z;
+        s.out |= unsigned(s.along[k] > 0) << k;
+        s.in |= unsigned(s.along[k] < 0) << k;
+    }
     s.margin = 50 * tolerance_ / length(dir);
     return s;
 }
@@ -165,23 +170,26 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     // While the ray is in the volume, and a little beyond (half the reach the local BVH was
     // given: far more than any rounding of t_in and t_out), the local BVH holds every
     // triangle the ray can meet.
-    // Where the ray's line leaves the volume (t_out) and, for a segment from behind the
-    // origin, where it enters it (t_in): the planes it heads out of, and into.
-    using D = PlaneLanes::D;
-    const PlaneLanes& planes = areas_[area]->plane_lanes();
-    const D gap = PlaneLanes::load(planes.offset) - planes.dot(ray.org);
-    const D t = gap * slopes.inverse;
-    const D out = slopes.along > 0 ? t : PlaneLanes::broadcast(kInf);
-    const D in = slopes.along < 0 ? t : PlaneLanes::broadcast(-kInf);
-    // Outside a plane by more than the tolerance: a ray from a point area's eye.
-    const auto beyond = gap < -tolerance_;
+    const auto& planes = areas_[area]->planes();
+    const auto gap = [&](int k) {
+        const HalfSpace& h = planes[std::size_t(k)];
+        return h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
+    };
+    // Where the ray's line leaves the volume (t_out: the planes it heads out of) and, for a
+    // segment from behind the origin, where it enters it (t_in: the planes it heads into).
     double t_in = -kInf, t_out = kInf;
-    bool outside = false;
-    for (int k = 0; k < 6; ++k) {
-        t_out = std::min(t_out, out[k]);  // a NaN (0 * inf) bounds nothing
-        t_in = std::max(t_in, in[k]);
-        outside = outside || beyond[k] != 0;
+    for (unsigned m = slopes.out; m != 0; m &= m - 1) {
+        const int k = std::countr_zero(m);
+        t_out = std::min(t_out, gap(k) / slopes.along[k]);
     }
+    for (unsigned m = ray.tmin < 0 ? slopes.in : 0u; m != 0; m &= m - 1) {
+        const int k = std::countr_zero(m);
+        t_in = std::max(t_in, gap(k) / slopes.along[k]);
+    }
+    // Outside a plane by more than the tolerance: a ray from a point area's eye (only scenes with
+    // point areas look; any other affine ray starts in the volume).
+    bool outside = false;
+    for (int k = 0; k < 6 && !eyes_.empty() && !outside; ++k) outside = gap(k) < -tolerance_;
     const double margin = slopes.margin;
     Plan p;
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a

@@ -108,10 +108,11 @@ private:
         float a, b;
         bool before;
     };
-    // A direction against an area's planes (PlaneLanes): n . d, its reciprocal, and the margin
-    // beyond the volume in units of t.
+    // A direction against an area's planes: n . d for each, the planes it heads out of (bits:
+    // n . d > 0) and into (n . d < 0), and the margin beyond the volume in units of t.
     struct Slopes {
-        PlaneLanes::D along, inverse;
+        double along[6];
+        unsigned out = 0, in = 0;
         double margin;
     };
     [[nodiscard]] Slopes slopes(const Vec3& dir, std::size_t area) const;
