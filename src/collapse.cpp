@@ -4,6 +4,7 @@
 // hand n's subtree to a wide parent as at most j children.
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
 
 #include <algorithm>
 #include <cmath>
@@ -38,9 +39,7 @@ public:
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nodes.size(), 1024), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) p_[i] = i == 1 ? 0.0 : probability(nodes[i].bounds());
         });
-        // Children follow their parents in the layout, so a reverse sweep is bottom up.
-        for (std::size_t i = nodes.size(); i-- > 0;)
-            if (i != 1) solve(std::uint32_t(i));
+        solve_below(0, 0);
         WideBvh<N> out;
         const Node& root = nodes[0];
         out.root = root;
@@ -60,6 +59,23 @@ private:
     // C(n, 1) (one child), else k: k children from the left subtree and j - k from the right.
     float& cost(std::uint32_t n, int j) { return cost_[std::size_t(n) * N + std::size_t(j - 1)]; }
     std::uint8_t& choice(std::uint32_t n, int j) { return choice_[std::size_t(n) * N + std::size_t(j - 1)]; }
+
+    // Node n once its subtree is solved, bottom up; the subtrees of the top levels in parallel
+    // (each node's entries are its own: the answer does not depend on the split of the work).
+    void solve_below(std::uint32_t n, int depth) {
+        const Node& node = bvh_.nodes[n];
+        if (!node.is_leaf()) {
+            const std::uint32_t l = node.first;
+            if (depth < kParallelLevels) {
+                tbb::parallel_invoke([&] { solve_below(l, depth + 1); }, [&] { solve_below(l + 1, depth + 1); });
+            } else {
+                solve_below(l, depth + 1);
+                solve_below(l + 1, depth + 1);
+            }
+        }
+        solve(n);
+    }
+    static constexpr int kParallelLevels = 10;
 
     void solve(std::uint32_t n) {
         const Node& node = bvh_.nodes[n];
