@@ -246,8 +246,8 @@ Polygon InfluenceArea::clipped_projection(const Aabb& box, double z_lo, double z
 }
 
 Point2 PlaneArea::window_point(const Ray& ray) const {
-    const DVec3 l = frame_.local(d3(ray.org));
-    return {l.x, l.y};
+    const DVec3 q = d3(ray.org) - frame_.origin;
+    return {dot(q, frame_.right), dot(q, frame_.up)};  // Frame::local's x and y
 }
 
 PlaneArea::PlaneArea(Vec3 center, Vec3 direction, float width, float height, float depth, Vec3 up)

@@ -105,7 +105,7 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     for (std::size_t k = 0; k < count && found < 0; ++k)
         if (affine_to(ray, candidates[k], len)) found = std::int32_t(candidates[k]);
     lookup.volume_tests += std::uint32_t(eyes_.size());
-    return eye_area_before(ray, found);
+    return eyes_.empty() ? found : eye_area_before(ray, found);
 }
 
 std::int32_t Scene::affine_area_directly(const Ray& ray) const {
@@ -116,7 +116,7 @@ std::int32_t Scene::affine_area_directly(const Ray& ray) const {
         if (len < 0) len = length_in_double(ray.dir);
         if (affine_to(ray, i, len)) found = std::int32_t(i);
     }
-    return eye_area_before(ray, found);
+    return eyes_.empty() ? found : eye_area_before(ray, found);
 }
 
 std::vector<std::uint32_t> Scene::point_areas(std::span<const InfluenceArea* const> areas) {
@@ -268,6 +268,10 @@ std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int&
     // For a few areas, testing each volume in turn is cheaper than any index's lookup (whose
     // answer it is: the areas whose volume holds the origin within the tolerance).
     const bool direct = areas_.size() <= kDirectAreas;
+    // Window coordinates to grid cells: 128 cells a half width, from the centre.
+    std::vector<Point2> cells_per_unit(areas_.size());
+    for (std::size_t a = 0; a < areas_.size(); ++a)
+        cells_per_unit[a] = {128 / areas_[a]->half_width(), 128 / areas_[a]->half_height()};
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         bool valid = true;
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
@@ -279,13 +283,13 @@ std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int&
                 key[i] = std::uint32_t(areas_.size()) << window_bits;
                 continue;
             }
-            const InfluenceArea& A = *areas_[std::size_t(a)];
-            const Point2 w = A.window_point(rays[i]);
-            const auto cell = [](double x, double half) {
-                const double f = (x / half + 1) * 128;
+            const Point2 w = areas_[std::size_t(a)]->window_point(rays[i]);
+            const Point2& scale = cells_per_unit[std::size_t(a)];
+            const auto cell = [](double x, double per_unit) {
+                const double f = x * per_unit + 128;
                 return f >= 0 && f < 256 ? std::uint32_t(f) : f >= 256 ? 255u : 0u;  // NaN: 0
             };
-            const std::uint32_t m = spread(cell(w.x, A.half_width())) | spread(cell(w.y, A.half_height())) << 1;
+            const std::uint32_t m = spread(cell(w.x, scale.x)) | spread(cell(w.y, scale.y)) << 1;
             key[i] = std::uint32_t(a) << window_bits | (window_bits ? m : 0);
         }
         if (!valid) all_valid = false;
