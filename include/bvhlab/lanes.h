@@ -3,6 +3,7 @@
 // one operation the extensions lack, a comparison's lanes as a bit mask.
 #pragma once
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 
@@ -56,6 +57,27 @@ template <class V>
 template <class V>
 [[nodiscard]] inline V lane_max(V a, V b) {
     return a > b ? a : b;
+}
+
+// The largest lane (no lane NaN), halving the vector: log2(N) steps, not a chain of N.
+template <int N>
+[[nodiscard]] inline float max_lane(typename Lanes<N>::F v) {
+    if constexpr (N == 4) {
+        return std::max(std::max(v[0], v[1]), std::max(v[2], v[3]));
+    } else {
+        typename Lanes<N / 2>::F lo, hi;
+        std::memcpy(&lo, &v, sizeof lo);
+        std::memcpy(&hi, reinterpret_cast<const char*>(&v) + sizeof lo, sizeof hi);
+        return max_lane<N / 2>(lane_max(lo, hi));
+    }
+}
+
+// v where bit i of `bits` is set, `fill` elsewhere.
+template <int N>
+[[nodiscard]] inline typename Lanes<N>::F select_lanes(unsigned bits, typename Lanes<N>::F v, float fill) {
+    typename Lanes<N>::I bit;
+    for (int i = 0; i < N; ++i) bit[i] = std::int32_t(1u << i);
+    return (bit & std::int32_t(bits)) != 0 ? v : splat<N>(fill);
 }
 
 // Bit i set where lane i of a comparison's result is true (all ones).

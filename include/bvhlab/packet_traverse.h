@@ -145,28 +145,25 @@ void traverse_packet(const WideBvh<N>& bvh, RayPacket& packet, Leaf&& leaf) {
     for (int lane = 0; lane < kPacketSize; ++lane)
         if (packet.lanes >> lane & 1) tmin = std::min(tmin, packet.tmin[lane]);
     // The farthest tmax of the active lanes: what the packet's interior tests and culling use.
-    const auto farthest = [&] {
-        float t = -kInf;
-        for (unsigned l = active; l != 0; l &= l - 1) t = std::max(t, packet.tmax[std::countr_zero(l)]);
-        return t;
-    };
+    const auto farthest = [&] { return max_lane<kPacketSize>(select_lanes<kPacketSize>(active, packet.tmax, -kInf)); };
     float tmax = farthest();
 
+    // Sixteen bytes, so that sorting a node's children moves little.
     struct Entry {
         std::uint32_t first, count;  // as TraversalEntry
         float t;                     // a lower bound on the lanes' entry distances
-        const WideNode<N>* parent;   // where a leaf's box is stored (slot `slot`)
-        int slot;
+        std::uint32_t where;         // where a leaf's box is stored: parent node * N + slot
     };
     Entry stack[kTraversalStackSize * (N - 1)];
     int size = 0;
-    Entry current{0, 0, tmin, nullptr, 0};
+    Entry current{0, 0, tmin, 0};
     const WideNode<N>* nodes = bvh.nodes.data();
     while (true) {
         if (current.count > 0) {
-            const WideNode<N>& p = *current.parent;
-            const float lo[3] = {p.bounds[0][current.slot], p.bounds[2][current.slot], p.bounds[4][current.slot]};
-            const float hi[3] = {p.bounds[1][current.slot], p.bounds[3][current.slot], p.bounds[5][current.slot]};
+            const WideNode<N>& p = nodes[current.where / N];
+            const std::uint32_t slot = current.where % N;
+            const float lo[3] = {p.bounds[0][slot], p.bounds[2][slot], p.bounds[4][slot]};
+            const float hi[3] = {p.bounds[1][slot], p.bounds[3][slot], p.bounds[5][slot]};
             const unsigned lanes = active & packet.meet(lo, hi);
             if (lanes != 0) {
                 const unsigned done = leaf(current.first, current.count, lanes);
@@ -183,7 +180,7 @@ void traverse_packet(const WideBvh<N>& bvh, RayPacket& packet, Leaf&& leaf) {
             const int base = size;
             for (; hit != 0; hit &= hit - 1) {
                 const int i = std::countr_zero(hit);
-                stack[size++] = {node.first[i], node.count[i], t[i], &node, i};
+                stack[size++] = {node.first[i], node.count[i], t[i], current.first * N + std::uint32_t(i)};
                 if (node.count[i] == 0) __builtin_prefetch(nodes + node.first[i]);
             }
             if constexpr (mode == Mode::closest) detail::sort_far_to_near(stack, base, size);
