@@ -162,11 +162,13 @@ Scene::Slopes Scene::slopes(const Vec3& dir, std::size_t area) const {
         s.out |= unsigned(s.along[k] > 0) << k;
         s.in |= unsigned(s.along[k] < 0) << k;
     }
-    s.margin = 50 * tolerance_ / length(dir);
+    s.margin = margin(dir);
     return s;
 }
 
-Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) const {
+double Scene::margin(const Vec3& dir) const { return 50 * tolerance_ / length(dir); }
+
+Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes* slopes) const {
     // While the ray is in the volume, and a little beyond (half the reach the local BVH was
     // given: far more than any rounding of t_in and t_out), the local BVH holds every
     // triangle the ray can meet.
@@ -178,25 +180,35 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes& slopes) 
     // Where the ray's line leaves the volume (t_out: the planes it heads out of) and, for a
     // segment from behind the origin, where it enters it (t_in: the planes it heads into).
     double t_in = -kInf, t_out = kInf;
-    for (unsigned m = slopes.out; m != 0; m &= m - 1) {
-        const int k = std::countr_zero(m);
-        t_out = std::min(t_out, gap(k) / slopes.along[k]);
-    }
-    for (unsigned m = ray.tmin < 0 ? slopes.in : 0u; m != 0; m &= m - 1) {
-        const int k = std::countr_zero(m);
-        t_in = std::max(t_in, gap(k) / slopes.along[k]);
+    const bool behind = ray.tmin < 0;
+    if (slopes) {
+        for (unsigned m = slopes->out; m != 0; m &= m - 1) {
+            const int k = std::countr_zero(m);
+            t_out = std::min(t_out, gap(k) / slopes->along[k]);
+        }
+        for (unsigned m = behind ? slopes->in : 0u; m != 0; m &= m - 1) {
+            const int k = std::countr_zero(m);
+            t_in = std::max(t_in, gap(k) / slopes->along[k]);
+        }
+    } else {
+        for (int k = 0; k < 6; ++k) {
+            const DVec3& n = planes[std::size_t(k)].normal;
+            const double along = n.x * ray.dir.x + n.y * ray.dir.y + n.z * ray.dir.z;
+            if (along > 0) t_out = std::min(t_out, gap(k) / along);
+            else if (behind && along < 0) t_in = std::max(t_in, gap(k) / along);
+        }
     }
     // Outside a plane by more than the tolerance: a ray from a point area's eye (only scenes with
     // point areas look; any other affine ray starts in the volume).
     bool outside = false;
     for (int k = 0; k < 6 && !eyes_.empty() && !outside; ++k) outside = gap(k) < -tolerance_;
-    const double margin = slopes.margin;
+    const double margin = slopes ? slopes->margin : this->margin(ray.dir);
     Plan p;
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume. From the eye, the local BVH
     // holds what lies before the near plane too: only a part behind the eye is before.
     if (outside) t_in = 0;
-    p.before = ray.tmin < 0 && ray.tmin < t_in - margin;
+    p.before = behind && ray.tmin < t_in - margin;
     p.in = p.before ? t_in - margin : double(ray.tmin);
     const double out_end = std::min<double>(ray.tmax, t_out + margin);
     p.a = float(std::max<double>(ray.tmin, p.in));
@@ -234,7 +246,7 @@ Hit Scene::trace(const Ray& ray, SceneRayStats& s) const {
         }
         return piece<mode, Counter>(global_.get(), ray, ray.tmin, ray.tmax, s.fallback);
     }
-    const Plan p = plan(ray, std::size_t(s.area), slopes(ray.dir, std::size_t(s.area)));
+    const Plan p = plan(ray, std::size_t(s.area));
     if (p.before) {  // the global BVH first, on the part before the volume
         const Hit hit = piece<mode, Counter>(global_.get(), ray, ray.tmin, float(std::min<double>(p.in, ray.tmax)),
                                              s.fallback);
@@ -313,10 +325,12 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
     constexpr std::size_t kBlock = 1024;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (n + kBlock - 1) / kBlock), [&](const auto& r) {
         SceneRayStats unused;
-        // A plane area's rays share their direction, and with it the slopes.
+        // A plane area's rays share their direction, and with it the slopes: made once a
+        // direction repeats (a point area's rays, each of its own direction, go without).
         Slopes slope{};
-        std::size_t slope_area = areas_.size();
-        Vec3 slope_dir{};
+        bool made = false;
+        std::size_t last_area = areas_.size();
+        Vec3 last_dir{};
         for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end;) {
             const std::size_t a = area_at(j);
             std::size_t count = 1;
@@ -334,12 +348,13 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
             unsigned in_packet = 0, alone = 0;
             for (std::uint32_t l = 0; l < count; ++l) {
                 const Ray& ray = sorted[j + l];
-                if (a != slope_area || ray.dir.x != slope_dir.x || ray.dir.y != slope_dir.y || ray.dir.z != slope_dir.z) {
-                    slope = slopes(ray.dir, a);
-                    slope_area = a;
-                    slope_dir = ray.dir;
-                }
-                plans[l] = plan(ray, a, slope);
+                const bool repeat = a == last_area && ray.dir.x == last_dir.x && ray.dir.y == last_dir.y &&
+                                    ray.dir.z == last_dir.z;
+                if (repeat && !made) slope = slopes(ray.dir, a);
+                made = repeat;
+                last_area = a;
+                last_dir = ray.dir;
+                plans[l] = plan(ray, a, repeat ? &slope : nullptr);
                 lanes[l] = ray;
                 lanes[l].tmin = plans[l].a;
                 lanes[l].tmax = plans[l].b;
