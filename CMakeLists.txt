@@ -41,6 +41,7 @@ add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
   src/scene.cpp
   src/toplevel.cpp
   src/triangle_bvh.cpp
+  src/visibility.cpp
   src/wide_bvh.cpp)
 add_library(bvhlab::bvhlab ALIAS bvhlab)
 configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/bvhlab/version.h @ONLY)

@@ -250,6 +250,11 @@ Point2 PlaneArea::window_point(const Ray& ray) const {
     return {dot(q, frame_.right), dot(q, frame_.up)};  // Frame::local's x and y
 }
 
+Ray PlaneArea::ray_through(Point2 w) const {
+    const DVec3 o = frame_.world({w.x, w.y, 0});
+    return {{float(o.x), float(o.y), float(o.z)}, 0.0f, direction_, float(depth_)};
+}
+
 PlaneArea::PlaneArea(Vec3 center, Vec3 direction, float width, float height, float depth, Vec3 up)
     : direction_(), depth_(depth) {
     check_positive(width, "width");
@@ -368,6 +373,15 @@ Point2 PointArea::window_point(const Ray& ray) const {
     const double z = dot(d, frame_.forward);
     if (!(z > 0)) return {0, 0};  // not toward the window
     return {dot(d, frame_.right) / z, dot(d, frame_.up) / z};
+}
+
+Ray PointArea::ray_through(Point2 w) const {
+    // From where the direction (w, 1) in the eye's frame crosses the near plane to the far plane.
+    const DVec3 d = frame_.right * w.x + frame_.up * w.y + frame_.forward;
+    const double n = norm(d);
+    const DVec3 o = frame_.origin + d * near_;
+    return {{float(o.x), float(o.y), float(o.z)}, 0.0f, {float(d.x / n), float(d.y / n), float(d.z / n)},
+            float((far_ - near_) * n)};
 }
 
 Polygon PointArea::projected_polygon(const Aabb& box, bool culled) const {

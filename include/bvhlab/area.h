@@ -80,6 +80,10 @@ public:
     // Where a ray of the area crosses the window, in window coordinates: a plane area's ray by
     // its origin, a point area's by its direction (for ordering rays; any ray gives a point).
     [[nodiscard]] virtual Point2 window_point(const Ray& ray) const = 0;
+    // The inverse: the area's ray through window point w, its segment cut to the volume as
+    // sample_rays cuts it (a plane area's from the rectangle to the depth; a point area's from
+    // the near plane to the far plane).
+    [[nodiscard]] virtual Ray ray_through(Point2 w) const = 0;
 
     // A scene's rule of which rays are an area's (Scene::affine_area), in three parts. The
     // alignment of a ray with the area's direction where it starts: direction_at(org) . dir, in
@@ -158,6 +162,7 @@ public:
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
     [[nodiscard]] Point2 window_point(const Ray& ray) const override;
+    [[nodiscard]] Ray ray_through(Point2 w) const override;
     [[nodiscard]] double depth() const { return depth_; }
 
 private:
@@ -178,6 +183,7 @@ public:
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
     [[nodiscard]] Point2 window_point(const Ray& ray) const override;
+    [[nodiscard]] Ray ray_through(Point2 w) const override;
     [[nodiscard]] bool from_eye(const Ray& ray, double tolerance) const override;
     [[nodiscard]] PointDistribution distribution() const { return distribution_; }
     [[nodiscard]] double near() const { return near_; }

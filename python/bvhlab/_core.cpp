@@ -9,6 +9,7 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/unique_ptr.h>
 
+#include <algorithm>
 #include <cstring>
 #include <optional>
 #include <span>
@@ -26,6 +27,7 @@
 #include "bvhlab/toplevel.h"
 #include "bvhlab/triangle_bvh.h"
 #include "bvhlab/version.h"
+#include "bvhlab/visibility.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -255,6 +257,44 @@ void bind_areas(nb::module_& m) {
         .def_prop_ro("fov_v", &PointArea::fov_v);
 }
 
+// An area's visibility over its window (visibility.h): its rays, depths and weights as numpy
+// arrays the caller allocates, and P_reach of many boxes.
+void bind_visibility(nb::module_& m) {
+    nb::class_<Visibility>(m, "Visibility")
+        .def(
+            "__init__",
+            [](Visibility* self, const InfluenceArea& area, const TriangleBvh& bvh, int resolution, int threads) {
+                nb::gil_scoped_release release;
+                new (self) Visibility(area, bvh, resolution, threads);
+            },
+            "area"_a, "bvh"_a, "resolution"_a, "threads"_a, nb::keep_alive<1, 2>())
+        .def(
+            "__init__",
+            [](Visibility* self, const InfluenceArea& area, const In<float, -1, 3>& vertices,
+               const In<std::uint32_t, -1, 3>& faces, int resolution, int threads) {
+                const Mesh mesh = as_mesh(vertices, faces);
+                nb::gil_scoped_release release;
+                new (self) Visibility(area, mesh, resolution, threads);
+            },
+            "area"_a, "vertices"_a, "faces"_a, "resolution"_a, "threads"_a, nb::keep_alive<1, 2>())
+        .def_prop_ro("resolution", &Visibility::resolution)
+        .def("depth", [](const Visibility& v, Out<float, -1> out) { std::ranges::copy(v.depth(), out.data()); }, "out"_a)
+        .def("weight", [](const Visibility& v, Out<double, -1> out) { std::ranges::copy(v.weight(), out.data()); },
+             "out"_a)
+        .def("rays", [](const Visibility& v, Out<float, -1, 8> out) {
+                std::memcpy(out.data(), v.rays().data(), v.rays().size() * sizeof(Ray));
+            }, "out"_a)
+        .def(
+            "reach",
+            [](const Visibility& v, const In<float, -1, 3>& lo, const In<float, -1, 3>& hi, Out<double, -1> out) {
+                const auto* l = reinterpret_cast<const Vec3*>(lo.data());
+                const auto* h = reinterpret_cast<const Vec3*>(hi.data());
+                nb::gil_scoped_release release;
+                for (std::size_t i = 0; i < lo.shape(0); ++i) out.data()[i] = v.reach({l[i], h[i]});
+            },
+            "lo"_a, "hi"_a, "out"_a);
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -287,6 +327,7 @@ NB_MODULE(_core, m) {
     m.attr("NODE_SIZE") = sizeof(Node);
     m.attr("FILE_FORMAT_VERSION") = kArchiveVersion;
     bind_areas(m);
+    bind_visibility(m);
 
     bind_enum<Heuristic>(m, "Heuristic", kHeuristicNames);
     bind_enum<Orientation>(m, "Orientation", kOrientationNames);
@@ -404,6 +445,14 @@ NB_MODULE(_core, m) {
                 return TriangleBvh::load(file, source);
             },
             "data"_a, "source"_a)
+        .def(
+            "reach_cost",
+            [](const TriangleBvh& b, const Visibility& v, float c_box, float c_tri, bool binary) {
+                nb::gil_scoped_release release;
+                const auto p = [&](const Aabb& box) { return v.reach(box); };
+                return binary ? b.bvh().predicted_cost({c_box, c_tri}, p) : b.predicted_cost({c_box, c_tri}, p);
+            },
+            "visibility"_a, "c_box"_a, "c_tri"_a, "binary"_a)
         .def(
             "pah_cost",
             [](const TriangleBvh& b, const InfluenceArea& area, float c_box, float c_tri, bool binary) {

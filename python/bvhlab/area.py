@@ -6,9 +6,11 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
+from .boxes import check_boxes
 from .errors import AreaError
 from .mesh import Mesh
 from .rays import make_rays
+from .visibility import Visibility
 
 DISTRIBUTIONS = _core.DISTRIBUTIONS
 
@@ -20,18 +22,6 @@ def _vec3(value, name: str) -> tuple[float, float, float]:
     if not np.all(np.isfinite(v)):
         raise AreaError(f"{name} must be finite, got {tuple(v)}")
     return tuple(float(x) for x in v)
-
-
-def _boxes(box_min, box_max) -> tuple[np.ndarray, np.ndarray, bool]:
-    lo = np.atleast_2d(np.asarray(box_min, dtype=np.float32))
-    hi = np.atleast_2d(np.asarray(box_max, dtype=np.float32))
-    if lo.shape != hi.shape or lo.ndim != 2 or lo.shape[1] != 3:
-        raise ValueError(f"box_min and box_max must both be (3,) or (k, 3), got {lo.shape} and {hi.shape}")
-    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        raise ValueError("box corners must be finite")
-    if np.any(lo > hi):
-        raise ValueError("box_min must not exceed box_max")
-    return np.ascontiguousarray(lo), np.ascontiguousarray(hi), np.ndim(box_min) == 1
 
 
 def _check_jitter(jitter_deg) -> None:
@@ -108,15 +98,22 @@ class InfluenceArea:
 
     def probability(self, box_min, box_max):
         """The exact share of this area's ray segments that meet the box (or each of k boxes)."""
-        lo, hi, single = _boxes(box_min, box_max)
+        lo, hi, single = check_boxes(box_min, box_max)
         out = np.empty(len(lo))
         self._core.probability(lo, hi, out)
         return float(out[0]) if single else out
 
+    def visibility(self, target, resolution: int = 256, threads: int | None = None):
+        """How far the area's rays get before their first hit, on a resolution x resolution
+        raster of its window, traced through `target` (a Bvh of the mesh, or the Mesh): a
+        bvhlab.visibility.Visibility, whose reach(box) is P_reach and which Bvh.cost(area,
+        query="closest") takes."""
+        return Visibility(self, target, resolution, threads)
+
     def projected_polygon(self, box_min, box_max, culled: bool = True) -> np.ndarray:
         """(m, 2) window-coordinate polygon of the box's part within the volume's depth range
         (clipped to the window when culled), counter-clockwise."""
-        lo, hi, _ = _boxes(box_min, box_max)
+        lo, hi, _ = check_boxes(box_min, box_max)
         return np.asarray(self._core.projected_polygon(lo[0], hi[0], culled)).reshape(-1, 2)
 
     def measure(self, polygon) -> float:
@@ -125,7 +122,7 @@ class InfluenceArea:
 
     def meets_box(self, box_min, box_max) -> bool:
         """Whether the volume meets the box (touching counts)."""
-        lo, hi, _ = _boxes(box_min, box_max)
+        lo, hi, _ = check_boxes(box_min, box_max)
         return bool(self._core.meets_box(lo[0], hi[0]))
 
     def select_triangles(self, mesh: Mesh) -> np.ndarray:

@@ -179,7 +179,8 @@ class Bvh:
     def c_tri(self) -> float:
         return self._params.c_tri
 
-    def cost(self, area=None, tree: str = "traced", probability=None) -> float:
+    def cost(self, area=None, tree: str = "traced", probability=None, query: str = "all", visibility=None,
+             resolution: int = 256) -> float:
         """Predicted cost of a ray that never stops early, the root's box test counted:
         C_box P(root) + sum of k C_box P(n) over interior nodes of k children + sum of
         C_tri |leaf| P(leaf). With P = SA(n) / SA(root) (no area) it is the SAH estimate; with an
@@ -187,10 +188,31 @@ class Bvh:
         expected all-hits cost of the area's own rays. `tree`: "traced" (the tree `intersect`
         traces, whose measured all-hits cost this predicts) or "binary" (the tree the builder
         made; the same for width 2). `probability`: a function fn(lo, hi) as build_bvh's
-        heuristic="custom" takes, in place of SA or the area's P."""
+        heuristic="custom" takes, in place of SA or the area's P.
+
+        query="closest" predicts the area's closest-hit cost instead: the same sum with
+        P_reach, the share of the area's rays that meet a node's box before their first hit,
+        from the area's `visibility` (area.visibility(self, resolution) when not given). It
+        leaves out the nodes a traversal meets past the first hit before it finds it, so it
+        is a little low (docs/visibility.md)."""
         if tree not in ("traced", "binary"):
             raise ParameterError(f"unknown tree '{tree}' (expected 'traced' or 'binary')")
         binary = tree == "binary"
+        if query not in ("all", "closest"):
+            raise ParameterError(f"unknown query '{query}' (expected 'all' or 'closest'; any-hit costs are not "
+                                 "predicted)")
+        if query == "closest":
+            if probability is not None:
+                raise ParameterError("query='closest' takes its probability from the visibility, not a function")
+            if visibility is None:
+                if area is None:
+                    raise ParameterError("query='closest' needs an area or its visibility")
+                visibility = area.visibility(self, resolution)
+            elif area is not None and visibility.area is not area:
+                raise ParameterError("the visibility is another area's")
+            return self._core.reach_cost(visibility._core, self._params.c_box, self._params.c_tri, binary)
+        if visibility is not None:
+            raise ParameterError("a visibility is for query='closest'")
         if probability is not None:
             if area is not None:
                 raise ParameterError("give an area or a probability function, not both")

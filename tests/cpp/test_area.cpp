@@ -57,3 +57,27 @@ TEST(Area, BadSettingsAreNamed) {
     EXPECT_THROW(PointArea({0, 0, 0}, {0, 0, 1}, 30, 30, 2, 1), std::invalid_argument);
     EXPECT_THROW((void)parse_distribution("cosine"), std::invalid_argument);
 }
+
+// ray_through is window_point's inverse, and its ray is the area's: in the volume, along the
+// area's direction there, its segment ending on the volume's far face.
+TEST(Area, RayThroughAWindowPointIsTheAreasRay) {
+    std::mt19937 rng(8);
+    std::uniform_real_distribution<double> u(-1, 1);
+    const PlaneArea plane({0, 0, -5}, {0.2f, 0.1f, 1}, 6, 5, 12);
+    const PointArea eye({0, 0, -5}, {0.2f, 0.1f, 1}, 70, 50, 1, 14);
+    for (const InfluenceArea* a : {static_cast<const InfluenceArea*>(&plane), static_cast<const InfluenceArea*>(&eye)}) {
+        for (int i = 0; i < 500; ++i) {
+            const Point2 w{u(rng) * a->half_width(), u(rng) * a->half_height()};
+            const Ray r = a->ray_through(w);
+            const Point2 back = a->window_point(r);
+            EXPECT_NEAR(back.x, w.x, 1e-5 * (1 + a->half_width()));
+            EXPECT_NEAR(back.y, w.y, 1e-5 * (1 + a->half_height()));
+            EXPECT_TRUE(a->contains(r.org, 1e-4));
+            const Vec3 end = r.org + r.dir * r.tmax;
+            EXPECT_TRUE(a->contains(end, 1e-3));
+            EXPECT_FALSE(a->contains(r.org + r.dir * (r.tmax * 1.01f)));  // the far face, not short of it
+            EXPECT_GT(a->alignment(r), 0.99999 * length(r.dir));
+            EXPECT_EQ(r.tmin, 0.0f);
+        }
+    }
+}

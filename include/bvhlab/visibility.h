@@ -1,0 +1,48 @@
+// An influence area's visibility: how far its rays get before their first hit, over its
+// window on a raster, and from it the share of the area's rays that reach a box before their
+// first hit (P_reach), the probability a closest-hit traversal's cost model takes in place of
+// the all-hits P (docs/visibility.md).
+#pragma once
+
+#include <vector>
+
+#include "bvhlab/area.h"
+#include "bvhlab/geometry.h"
+#include "bvhlab/triangle_bvh.h"
+
+namespace bvhlab {
+
+class Visibility {
+public:
+    // One ray through the centre of each of resolution x resolution cells of the area's window
+    // (InfluenceArea::ray_through), traced for its first hit through `bvh` (a BVH of the mesh
+    // the area's rays meet: any tree of it gives the same hits). Throws ParameterError for a
+    // resolution below 1 or above 4096.
+    Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int resolution, int threads = 0);
+    // The same through a default BVH of the mesh, built for it (Mesh::validate's errors).
+    Visibility(const InfluenceArea& area, const Mesh& mesh, int resolution, int threads = 0);
+
+    [[nodiscard]] int resolution() const { return resolution_; }
+    // Cell by cell, row by row (window y, then x): the cell's ray, its first hit's t (the
+    // segment's end, tmax, where it hits nothing), and its share of the area's rays (the area's
+    // measure of the cell; they sum to the measure of the window, 1).
+    [[nodiscard]] const std::vector<Ray>& rays() const { return rays_; }
+    [[nodiscard]] const std::vector<float>& depth() const { return depth_; }
+    [[nodiscard]] const std::vector<double>& weight() const { return weight_; }
+
+    // P_reach(box): the weight of the cells whose ray enters the box (BoxRay::enter, as the
+    // traversal tests it) no later than its first hit. An estimate of the share of the area's
+    // rays that meet the box before their first hit, as fine as the raster; a box that no
+    // cell's ray meets has none.
+    [[nodiscard]] double reach(const Aabb& box) const;
+
+private:
+    const InfluenceArea* area_;
+    int resolution_;
+    double cell_w_, cell_h_;  // a cell's size in window coordinates
+    std::vector<Ray> rays_;
+    std::vector<float> depth_;
+    std::vector<double> weight_;
+};
+
+}  // namespace bvhlab

@@ -1,0 +1,92 @@
+"""An area's visibility and the predicted closest-hit cost (docs/visibility.md)."""
+
+import numpy as np
+import pytest
+
+import bvhlab
+from bvhlab.fit import covers
+
+
+def areas_for(mesh):
+    lo, hi = mesh.bounds.astype(np.float64)
+    c, r = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
+    d = np.array([-0.48, -0.6, -0.64])
+    return {
+        "plane": bvhlab.PlaneArea(c - d * r * 1.1, d, size=(2 * r, 2 * r), depth=2.2 * r),
+        "point": bvhlab.PointArea(c - d * 2.5 * r, d, fov=(50, 50), near=0.5 * r, far=5 * r),
+        "solid_angle": bvhlab.PointArea(c - d * 2.5 * r, d, fov=(60, 40), near=0.5 * r, far=5 * r,
+                                        distribution="solid_angle"),
+        "angles": bvhlab.PointArea(c - d * 2.5 * r, d, fov=(60, 40), near=0.5 * r, far=5 * r, distribution="angles"),
+    }
+
+
+@pytest.fixture(scope="module")
+def bunny():
+    return bvhlab.load_mesh(bvhlab.scene_path("bunny"))
+
+
+@pytest.mark.parametrize("kind", ["plane", "point", "solid_angle", "angles"])
+def test_the_raster_is_the_areas_rays_and_their_first_hits(bunny, kind):
+    area = areas_for(bunny)[kind]
+    bvh = bvhlab.build_bvh(bunny)
+    vis = area.visibility(bvh, resolution=64)
+    assert vis.depth.shape == vis.weight.shape == (64, 64)
+    assert vis.weight.sum() == pytest.approx(1.0, abs=1e-9)
+    rays = vis.rays
+    # As the area's own sampled rays do (a point area's direction at a float origin on the near
+    # plane is off by a few hundredths of a degree).
+    assert covers(area, rays, 0.1, 1e-4 * np.abs(bunny.vertices).max()).all()
+    hits = bvh.intersect(rays)
+    np.testing.assert_array_equal(vis.depth.ravel(), np.where(hits.hit, hits.t, rays[:, 7]))
+    # Any tree of the mesh, or the mesh itself, gives the same depths.
+    other = area.visibility(bunny, resolution=64)
+    np.testing.assert_array_equal(other.depth, vis.depth)
+
+
+def test_reach_is_zero_behind_a_wall_and_p_in_front_of_everything():
+    # A wall at z = 0 facing rays along +z; one box behind it, one in front of it.
+    wall = bvhlab.Mesh(np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0]], dtype=np.float32),
+                       np.array([[0, 1, 2], [0, 2, 3]]))
+    area = bvhlab.PlaneArea((0, 0, -5), (0, 0, 1), size=(8, 8), depth=10)
+    vis = area.visibility(wall, resolution=128)
+    assert vis.reach((-1, -1, 1), (1, 1, 2)) == 0.0
+    front = ((-1, -1, -3), (1, 1, -2))
+    assert vis.reach(*front) == pytest.approx(area.probability(*front), rel=0.05)
+    # A box across the wall is reached by the rays that meet its front part.
+    assert vis.reach((-1, -1, -1), (1, 1, 1)) == pytest.approx(area.probability((-1, -1, -1), (1, 1, 1)), rel=0.05)
+    np.testing.assert_array_equal(vis.reach([[-1, -1, 1], [-1, -1, -3]], [[1, 1, 2], [1, 1, -2]]),
+                                  [0.0, vis.reach(*front)])
+
+
+@pytest.mark.parametrize("width", [2, 8])
+@pytest.mark.parametrize("kind", ["plane", "point"])
+def test_predicted_closest_hit_cost_is_a_little_below_the_measured(bunny, kind, width):
+    """The closest-hit cost of the area's own rays against the prediction from P_reach: the
+    prediction leaves out the nodes met past the first hit before it is found, so it is low,
+    by a few percent."""
+    area = areas_for(bunny)[kind]
+    bvh = bvhlab.build_bvh(bunny, width=width)
+    predicted = bvh.cost(area=area, query="closest", resolution=256)
+    measured = bvh.intersect(area.sample_rays(100_000, seed=4), mode="closest", stats=True).cost.mean()
+    assert 0.9 * measured <= predicted <= 1.01 * measured, (predicted, measured)
+    assert predicted < 0.7 * bvh.cost(area=area)  # closest hits stop early: far below all-hits
+
+
+def test_bad_settings_are_named(bunny):
+    area = areas_for(bunny)["plane"]
+    bvh = bvhlab.build_bvh(bunny)
+    with pytest.raises(bvhlab.ParameterError, match="resolution"):
+        area.visibility(bvh, resolution=0)
+    with pytest.raises(bvhlab.ParameterError, match="resolution"):
+        area.visibility(bvh, resolution=2.5)
+    with pytest.raises(bvhlab.ParameterError, match="Bvh or a Mesh"):
+        area.visibility("bunny")
+    with pytest.raises(bvhlab.ParameterError, match="unknown query"):
+        bvh.cost(area=area, query="any")
+    with pytest.raises(bvhlab.ParameterError, match="needs an area"):
+        bvh.cost(query="closest")
+    other = areas_for(bunny)["point"]
+    with pytest.raises(bvhlab.ParameterError, match="another area"):
+        bvh.cost(area=other, query="closest", visibility=area.visibility(bvh, resolution=8))
+    with pytest.raises(bvhlab.ParameterError, match="for query='closest'"):
+        bvh.cost(area=area, visibility=area.visibility(bvh, resolution=8))
