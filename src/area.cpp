@@ -368,6 +368,12 @@ Vec3 PointArea::direction_at(const Vec3& p) const {
     return {float(u.x), float(u.y), float(u.z)};
 }
 
+double PointArea::alignment(const Ray& ray) const {
+    const DVec3 w = d3(ray.org) - frame_.origin, d = d3(ray.dir);
+    const double n = norm(w);
+    return n > 0 ? dot(w, d) / n : dot(frame_.forward, d);
+}
+
 Point2 PointArea::window_point(const Ray& ray) const {
     const DVec3 d = d3(ray.dir);
     const double z = dot(d, frame_.forward);

@@ -166,12 +166,16 @@ Scene::Slopes Scene::slopes(const Vec3& dir, std::size_t area) const {
     return s;
 }
 
-double Scene::margin(const Vec3& dir) const { return 50 * tolerance_ / length(dir); }
+double Scene::margin(const Vec3& dir) const {
+    // 50 tolerances along the ray, by the largest component rather than the length (no square
+    // root): between 50 and 50 sqrt(3) < 100 tolerances, inside the reach the local BVH holds.
+    return 50 * tolerance_ / std::max({std::fabs(dir.x), std::fabs(dir.y), std::fabs(dir.z)});
+}
 
 Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes* slopes) const {
-    // While the ray is in the volume, and a little beyond (half the reach the local BVH was
-    // given: far more than any rounding of t_in and t_out), the local BVH holds every
-    // triangle the ray can meet.
+    // While the ray is in the volume, and a little beyond (the margin, short of the reach the
+    // local BVH was given and far more than any rounding of t_in and t_out), the local BVH
+    // holds every triangle the ray can meet.
     const auto& planes = areas_[area]->planes();
     const auto gap = [&](int k) {
         const HalfSpace& h = planes[std::size_t(k)];

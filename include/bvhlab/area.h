@@ -87,8 +87,9 @@ public:
 
     // A scene's rule of which rays are an area's (Scene::affine_area), in three parts. The
     // alignment of a ray with the area's direction where it starts: direction_at(org) . dir, in
-    // double (a ray of length |dir| within an angle a of it has alignment >= cos(a) |dir|).
-    [[nodiscard]] double alignment(const Ray& ray) const;
+    // double (a ray of length |dir| within an angle a of it has alignment >= cos(a) |dir|); a
+    // point area's from the unrounded direction from its eye.
+    [[nodiscard]] virtual double alignment(const Ray& ray) const;
     // Whether the ray starts at the area's eye (within `tolerance` on each axis) and points
     // inside the frustum: a point area's ray from its light. A plane area has no eye.
     [[nodiscard]] virtual bool from_eye(const Ray&, double /*tolerance*/) const { return false; }
@@ -185,6 +186,8 @@ public:
     [[nodiscard]] Point2 window_point(const Ray& ray) const override;
     [[nodiscard]] Ray ray_through(Point2 w) const override;
     [[nodiscard]] bool from_eye(const Ray& ray, double tolerance) const override;
+    // (org - eye) . dir / |org - eye| in double, without rounding the unit vector to float.
+    [[nodiscard]] double alignment(const Ray& ray) const override;
     [[nodiscard]] PointDistribution distribution() const { return distribution_; }
     [[nodiscard]] double near() const { return near_; }
     [[nodiscard]] double far() const { return far_; }
