@@ -4,20 +4,18 @@ import numpy as np
 import pytest
 
 import bvhlab
+from bvhlab.area import DISTRIBUTIONS
 from bvhlab.fit import covers
 
 
 def areas_for(mesh):
+    """A plane area and a point area of each distribution, looking down at the mesh."""
     lo, hi = mesh.bounds.astype(np.float64)
     c, r = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
-    d = np.array([-0.48, -0.6, -0.64])
-    return {
-        "plane": bvhlab.PlaneArea(c - d * r * 1.1, d, size=(2 * r, 2 * r), depth=2.2 * r),
-        "point": bvhlab.PointArea(c - d * 2.5 * r, d, fov=(50, 50), near=0.5 * r, far=5 * r),
-        "solid_angle": bvhlab.PointArea(c - d * 2.5 * r, d, fov=(60, 40), near=0.5 * r, far=5 * r,
-                                        distribution="solid_angle"),
-        "angles": bvhlab.PointArea(c - d * 2.5 * r, d, fov=(60, 40), near=0.5 * r, far=5 * r, distribution="angles"),
-    }
+    d = np.array([0.3, -0.5, -0.81])
+    eye = dict(eye=c - d * 2.2 * r, direction=d, near=0.4 * r, far=4 * r)
+    points = {kind: bvhlab.PointArea(fov=(55, 45), distribution=kind, **eye) for kind in DISTRIBUTIONS}
+    return {"plane": bvhlab.PlaneArea(c - d * 1.2 * r, d, size=(1.8 * r, 1.6 * r), depth=2.4 * r), **points}
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +23,7 @@ def bunny():
     return bvhlab.load_mesh(bvhlab.scene_path("bunny"))
 
 
-@pytest.mark.parametrize("kind", ["plane", "point", "solid_angle", "angles"])
+@pytest.mark.parametrize("kind", ["plane", "image", "solid_angle", "angles"])
 def test_the_raster_is_the_areas_rays_and_their_first_hits(bunny, kind):
     area = areas_for(bunny)[kind]
     bvh = bvhlab.build_bvh(bunny)
@@ -59,7 +57,7 @@ def test_reach_is_zero_behind_a_wall_and_p_in_front_of_everything():
 
 
 @pytest.mark.parametrize("width", [2, 8])
-@pytest.mark.parametrize("kind", ["plane", "point"])
+@pytest.mark.parametrize("kind", ["plane", "image"])
 def test_predicted_closest_hit_cost_is_a_little_below_the_measured(bunny, kind, width):
     """The closest-hit cost of the area's own rays against the prediction from P_reach: the
     prediction leaves out the nodes met past the first hit before it is found, so it is low,
@@ -85,7 +83,7 @@ def test_bad_settings_are_named(bunny):
         bvh.cost(area=area, query="any")
     with pytest.raises(bvhlab.ParameterError, match="needs an area"):
         bvh.cost(query="closest")
-    other = areas_for(bunny)["point"]
+    other = areas_for(bunny)["image"]
     with pytest.raises(bvhlab.ParameterError, match="another area"):
         bvh.cost(area=other, query="closest", visibility=area.visibility(bvh, resolution=8))
     with pytest.raises(bvhlab.ParameterError, match="for query='closest'"):
