@@ -425,17 +425,23 @@ NB_MODULE(_core, m) {
             "__init__",
             [](TriangleBvh* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
                const BuildParams& params, int threads, const InfluenceArea* area, Construction* record,
-               std::optional<In<std::uint32_t, -1>> subset, std::optional<nb::callable> probability) {
+               std::optional<In<std::uint32_t, -1>> subset, std::optional<nb::callable> probability,
+               const Visibility* visibility) {
                 const Mesh mesh = as_mesh(vertices, faces);
                 std::optional<std::span<const std::uint32_t>> faces_subset;
                 if (subset) faces_subset = std::span<const std::uint32_t>{subset->data(), subset->shape(0)};
-                // Made and dropped with the GIL held (it holds a Python object).
-                const BoxProbabilityFunction custom = probability ? python_probability(*probability) : nullptr;
+                // Made and dropped with the GIL held (it holds a Python object). An area's
+                // visibility gives P_reach in the core, box by box, without Python.
+                BoxProbabilityFunction custom = probability ? python_probability(*probability) : nullptr;
+                if (visibility)
+                    custom = [visibility](std::span<const Aabb> boxes, std::span<double> out) {
+                        for (std::size_t i = 0; i < boxes.size(); ++i) out[i] = visibility->reach(boxes[i]);
+                    };
                 nb::gil_scoped_release release;
                 new (self) TriangleBvh(mesh, params, threads, area, record, faces_subset, custom ? &custom : nullptr);
             },
             "vertices"_a, "faces"_a, "params"_a, "threads"_a, "area"_a.none(), "record"_a.none(), "subset"_a.none(),
-            "probability"_a.none() = nb::none())
+            "probability"_a.none() = nb::none(), "visibility"_a.none() = nb::none())
         .def("save", [](const TriangleBvh& b) { return as_bytes(b.save()); })
         .def_static(
             "load",

@@ -364,7 +364,8 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     `heuristic`: "sah" (surface area), "pah" (projected area under `area`, an influence
     area) or "custom": P(box) from `probability`, a function fn(lo, hi) that takes (k, 3)
     float32 arrays of box corners and returns k probabilities (the builder calls it in batches:
-    a heuristic prototyped in Python; docs/extending.md). `orientation`: "all" (every axis, the
+    a heuristic prototyped in Python; docs/extending.md), or an area's Visibility, whose P_reach
+    the core computes (docs/visibility.md). `orientation`: "all" (every axis, the
     cheapest split wins; the default), "longest" (LSPH) or "facing" (SPFH, needs `area`).
 
     Parameters, with bvhlab's defaults (the paper's names; `PAPER_PARAMETERS` has the paper's
@@ -411,9 +412,10 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     record = _core.Construction()
     start = time.perf_counter()
     try:
+        reach = probability._core if isinstance(getattr(probability, "_core", None), _core.Visibility) else None
+        function = checked_probability(probability) if probability is not None and reach is None else None
         core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads,
-                                 area._core if area is not None else None, record, subset,
-                                 checked_probability(probability) if probability is not None else None)
+                                 area._core if area is not None else None, record, subset, function, reach)
     except MeshError as e:
         raise MeshError(f"{mesh.name}: {e}") from e
     return Bvh(core, core_params, mesh, time.perf_counter() - start, heuristic, orientation, area, record)

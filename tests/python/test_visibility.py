@@ -88,3 +88,14 @@ def test_bad_settings_are_named(bunny):
         bvh.cost(area=other, query="closest", visibility=area.visibility(bvh, resolution=8))
     with pytest.raises(bvhlab.ParameterError, match="for query='closest'"):
         bvh.cost(area=area, visibility=area.visibility(bvh, resolution=8))
+
+
+def test_a_build_on_p_reach_in_the_core_is_the_one_a_python_function_makes():
+    mesh = bvhlab.load_mesh(bvhlab.scene_path("suzanne"))
+    vis = areas_for(mesh)["plane"].visibility(mesh, resolution=48)
+    for width in (2, 8):
+        core = bvhlab.build_bvh(mesh, heuristic="custom", probability=vis, width=width)
+        python = bvhlab.build_bvh(mesh, heuristic="custom", probability=vis.reach, width=width)
+        np.testing.assert_array_equal(core.nodes(), python.nodes())
+        assert core.cost(area=vis.area, query="closest", visibility=vis) == python.cost(
+            area=vis.area, query="closest", visibility=vis)
