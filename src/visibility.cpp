@@ -14,8 +14,8 @@ namespace bvhlab {
 
 Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int resolution, int threads)
     : area_(&area), resolution_(resolution) {
-    if (resolution < 1 || resolution > 4096)
-        throw ParameterError("visibility resolution must be in [1, 4096], got " + std::to_string(resolution));
+    if (resolution < 1 || resolution > 2048)
+        throw ParameterError("visibility resolution must be in [1, 2048], got " + std::to_string(resolution));
     const std::size_t cells = std::size_t(resolution) * std::size_t(resolution);
     cell_w_ = 2 * area.half_width() / resolution;
     cell_h_ = 2 * area.half_height() / resolution;

@@ -17,7 +17,7 @@ public:
     // One ray through the centre of each of resolution x resolution cells of the area's window
     // (InfluenceArea::ray_through), traced for its first hit through `bvh` (a BVH of the mesh
     // the area's rays meet: any tree of it gives the same hits). Throws ParameterError for a
-    // resolution below 1 or above 4096.
+    // resolution below 1 or above 2048 (4 million cell rays).
     Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int resolution, int threads = 0);
     // The same through a default BVH of the mesh, built for it (Mesh::validate's errors).
     Visibility(const InfluenceArea& area, const Mesh& mesh, int resolution, int threads = 0);

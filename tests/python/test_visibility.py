@@ -77,6 +77,10 @@ def test_bad_settings_are_named(bunny):
         area.visibility(bvh, resolution=0)
     with pytest.raises(bvhlab.ParameterError, match="resolution"):
         area.visibility(bvh, resolution=2.5)
+    with pytest.raises(bvhlab.ParameterError, match=r"\[1, 2048\], got 4096"):
+        area.visibility(bvh, resolution=4096)
+    with pytest.raises(bvhlab.ParameterError, match="threads"):
+        area.visibility(bvh, resolution=8, threads=0)
     with pytest.raises(bvhlab.ParameterError, match="Bvh or a Mesh"):
         area.visibility("bunny")
     with pytest.raises(bvhlab.ParameterError, match="unknown query"):
