@@ -128,6 +128,7 @@ test-viewer: install system-browser
 bench: install
 	$(PY) bench/vs_embree.py
 	$(PY) bench/files_and_fitting.py
+	$(PY) bench/closest_cost.py
 
 clean:
 	rm -rf build out viewer/dist
