@@ -4,8 +4,8 @@
 #include "bvhlab/lanes.h"
 
 #include <algorithm>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 #include <string>

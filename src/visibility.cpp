@@ -19,22 +19,38 @@ Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int re
     const std::size_t cells = std::size_t(resolution) * std::size_t(resolution);
     cell_w_ = 2 * area.half_width() / resolution;
     cell_h_ = 2 * area.half_height() / resolution;
-    rays_.resize(cells);
+    box_rays_.resize(cells, BoxRay(Ray{}));
     depth_.resize(cells);
     weight_.resize(cells);
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const auto& r) {
             for (std::size_t c = r.begin(); c < r.end(); ++c) {
-                const double x0 = -area.half_width() + double(c % std::size_t(resolution)) * cell_w_;
-                const double y0 = -area.half_height() + double(c / std::size_t(resolution)) * cell_h_;
-                rays_[c] = area.ray_through({x0 + cell_w_ / 2, y0 + cell_h_ / 2});
+                const auto [x0, y0] = cell_corner(c);
+                const Ray ray = cell_ray(c);
+                box_rays_[c] = BoxRay(ray);
                 weight_[c] = area.measure({{x0, y0}, {x0 + cell_w_, y0}, {x0 + cell_w_, y0 + cell_h_}, {x0, y0 + cell_h_}});
                 NoStats none;
-                const Hit hit = bvh.intersect<Mode::closest>(rays_[c], none);
-                depth_[c] = hit.found() ? hit.t : rays_[c].tmax;
+                const Hit hit = bvh.intersect<Mode::closest>(ray, none);
+                depth_[c] = hit.found() ? hit.t : ray.tmax;
             }
         });
     });
+}
+
+Point2 Visibility::cell_corner(std::size_t c) const {
+    const std::size_t n = std::size_t(resolution_);
+    return {-area_->half_width() + double(c % n) * cell_w_, -area_->half_height() + double(c / n) * cell_h_};
+}
+
+Ray Visibility::cell_ray(std::size_t c) const {
+    const Point2 corner = cell_corner(c);
+    return area_->ray_through({corner.x + cell_w_ / 2, corner.y + cell_h_ / 2});
+}
+
+std::vector<Ray> Visibility::rays() const {
+    std::vector<Ray> out(depth_.size());
+    for (std::size_t c = 0; c < out.size(); ++c) out[c] = cell_ray(c);
+    return out;
 }
 
 Visibility::Visibility(const InfluenceArea& area, const Mesh& mesh, int resolution, int threads)
@@ -64,8 +80,7 @@ double Visibility::reach(const Aabb& box) const {
     for (int j = j0; j <= j1; ++j)
         for (int i = i0; i <= i1; ++i) {
             const std::size_t c = std::size_t(j) * std::size_t(resolution_) + std::size_t(i);
-            const Ray& r = rays_[c];
-            if (BoxRay(r).enter(corners, r.tmin, depth_[c]) != kInf) reached += weight_[c];
+            if (box_rays_[c].enter(corners, 0.0f, depth_[c]) != kInf) reached += weight_[c];  // tmin 0: ray_through
         }
     return reached;
 }

@@ -26,9 +26,10 @@ struct HalfSpace {
     double offset = 0;
 };
 
-// A volume's six planes side by side, for the per-ray tests of a scene's batches (one vector
-// operation for all six): lanes 0-5 hold planes()[k], lanes 6 and 7 a plane every point passes
-// (normal 0, offset +inf). Plain arrays, so that no allocator needs to honour a vector's alignment.
+// A volume's six planes side by side, for `contains` (one vector operation for all six, on
+// every ray of a scene's batch): lanes 0-5 hold planes()[k], lanes 6 and 7 a plane every point
+// passes (normal 0, offset +inf). Plain arrays, so that no allocator needs to honour a vector's
+// alignment.
 struct PlaneLanes {
     using D = double __attribute__((vector_size(64)));
     double nx[8], ny[8], nz[8], offset[8];
@@ -38,7 +39,6 @@ struct PlaneLanes {
         std::memcpy(&v, p, sizeof v);
         return v;
     }
-    [[nodiscard]] static D broadcast(double x) { return D{x, x, x, x, x, x, x, x}; }
     // n . v of each plane, in HalfSpace's order of terms (x, then y, then z).
     [[nodiscard]] D dot(const Vec3& v) const {
         return load(nx) * double(v.x) + load(ny) * double(v.y) + load(nz) * double(v.z);
@@ -102,7 +102,6 @@ public:
     [[nodiscard]] const Frame& frame() const { return frame_; }
     [[nodiscard]] const std::array<DVec3, 8>& corners() const { return corners_; }
     [[nodiscard]] const std::array<HalfSpace, 6>& planes() const { return planes_; }
-    [[nodiscard]] const PlaneLanes& plane_lanes() const { return plane_lanes_; }
     [[nodiscard]] const Aabb& bounds() const { return bounds_; }
     // Half extents of the window rectangle, centred on 0.
     [[nodiscard]] double half_width() const { return half_w_; }

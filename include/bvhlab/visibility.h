@@ -17,7 +17,7 @@ public:
     // One ray through the centre of each of resolution x resolution cells of the area's window
     // (InfluenceArea::ray_through), traced for its first hit through `bvh` (a BVH of the mesh
     // the area's rays meet: any tree of it gives the same hits). Throws ParameterError for a
-    // resolution below 1 or above 2048 (4 million cell rays).
+    // resolution below 1 or above 2048 (4 million cell rays, about 300 MB).
     Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int resolution, int threads = 0);
     // The same through a default BVH of the mesh, built for it (Mesh::validate's errors).
     Visibility(const InfluenceArea& area, const Mesh& mesh, int resolution, int threads = 0);
@@ -26,7 +26,7 @@ public:
     // Cell by cell, row by row (window y, then x): the cell's ray, its first hit's t (the
     // segment's end, tmax, where it hits nothing), and its share of the area's rays (the area's
     // measure of the cell; they sum to the measure of the window, 1).
-    [[nodiscard]] const std::vector<Ray>& rays() const { return rays_; }
+    [[nodiscard]] std::vector<Ray> rays() const;
     [[nodiscard]] const std::vector<float>& depth() const { return depth_; }
     [[nodiscard]] const std::vector<double>& weight() const { return weight_; }
 
@@ -37,10 +37,15 @@ public:
     [[nodiscard]] double reach(const Aabb& box) const;
 
 private:
+    // Cell c's lower left corner in window coordinates, and the ray through its centre.
+    [[nodiscard]] Point2 cell_corner(std::size_t c) const;
+    [[nodiscard]] Ray cell_ray(std::size_t c) const;
+
     const InfluenceArea* area_;
     int resolution_;
     double cell_w_, cell_h_;  // a cell's size in window coordinates
-    std::vector<Ray> rays_;
+    // Each cell ray's box test, set up once for every box `reach` is asked about.
+    std::vector<BoxRay> box_rays_;
     std::vector<float> depth_;
     std::vector<double> weight_;
 };

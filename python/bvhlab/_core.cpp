@@ -282,7 +282,8 @@ void bind_visibility(nb::module_& m) {
         .def("weight", [](const Visibility& v, Out<double, -1> out) { std::ranges::copy(v.weight(), out.data()); },
              "out"_a)
         .def("rays", [](const Visibility& v, Out<float, -1, 8> out) {
-                std::memcpy(out.data(), v.rays().data(), v.rays().size() * sizeof(Ray));
+                const std::vector<Ray> rays = v.rays();
+                std::memcpy(out.data(), rays.data(), rays.size() * sizeof(Ray));
             }, "out"_a)
         .def(
             "reach",

@@ -13,6 +13,7 @@ from .area import area_from_spec
 from .errors import MeshError, ParameterError, SavedFileError
 from .mesh import Mesh
 from .rays import check_rays
+from .threads import check_threads as _threads
 
 # The choices and names the core knows, read from it (each is listed once, in C++).
 MODES = _core.MODES
@@ -40,7 +41,6 @@ def answers(raw: np.ndarray) -> dict[str, np.ndarray]:
     return dict(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
 
 
-MAX_THREADS = 4096  # the core's limit (src/parallel.h)
 ORDERS = _core.ORDERS
 
 
@@ -52,13 +52,6 @@ def check_order(order: object) -> None:
     if order not in ORDERS:
         raise ParameterError(f"unknown order {order!r} (expected {_choices(ORDERS)})")
 
-
-def _threads(threads: int | None) -> int:
-    if threads is None:
-        return 0
-    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= MAX_THREADS:
-        raise ValueError(f"threads must be an integer in [1, {MAX_THREADS}] or None (all cores), got {threads!r}")
-    return int(threads)
 
 
 @dataclass

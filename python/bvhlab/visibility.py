@@ -11,6 +11,7 @@ from . import _core
 from .boxes import check_boxes
 from .errors import MeshError, ParameterError
 from .mesh import Mesh
+from .threads import check_threads
 
 
 class Visibility:
@@ -31,10 +32,7 @@ class Visibility:
             raise ParameterError(f"area must be an InfluenceArea, got {type(area).__name__}")
         if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)):
             raise ParameterError(f"resolution must be an integer, got {resolution!r}")
-        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
-                                    or threads < 1):
-            raise ParameterError(f"threads must be a positive integer or None (all cores), got {threads!r}")
-        nthreads = 0 if threads is None else int(threads)
+        nthreads = check_threads(threads)
         self.area = area
         if isinstance(target, Mesh):
             try:
