@@ -162,11 +162,11 @@ Scene::Slopes Scene::slopes(const Vec3& dir, std::size_t area) const {
         s.out |= unsigned(s.along[k] > 0) << k;
         s.in |= unsigned(s.along[k] < 0) << k;
     }
-    s.margin = margin(dir);
+    s.margin = margin_along(dir);
     return s;
 }
 
-double Scene::margin(const Vec3& dir) const {
+double Scene::margin_along(const Vec3& dir) const {
     // 50 tolerances along the ray, by the largest component rather than the length (no square
     // root): between 50 and 50 sqrt(3) < 100 tolerances, inside the reach the local BVH holds.
     return 50 * tolerance_ / std::max({std::fabs(dir.x), std::fabs(dir.y), std::fabs(dir.z)});
@@ -206,7 +206,7 @@ Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes* slopes) 
     // point areas look; any other affine ray starts in the volume).
     bool outside = false;
     for (int k = 0; k < 6 && !eyes_.empty() && !outside; ++k) outside = gap(k) < -tolerance_;
-    const double margin = slopes ? slopes->margin : this->margin(ray.dir);
+    const double margin = slopes ? slopes->margin : margin_along(ray.dir);
     Plan p;
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume. From the eye, the local BVH

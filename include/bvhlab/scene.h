@@ -116,7 +116,7 @@ private:
         double margin;
     };
     [[nodiscard]] Slopes slopes(const Vec3& dir, std::size_t area) const;
-    [[nodiscard]] double margin(const Vec3& dir) const;
+    [[nodiscard]] double margin_along(const Vec3& dir) const;
     // The plan of a ray affine to `area`, from the slopes of its direction when given.
     [[nodiscard]] Plan plan(const Ray& ray, std::size_t area, const Slopes* slopes = nullptr) const;
     template <Mode mode, class Counter>
