@@ -37,6 +37,7 @@ add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
   src/polygon.cpp
   src/ray_order.cpp
   src/reference.cpp
+  src/reinsert.cpp
   src/save.cpp
   src/scene.cpp
   src/toplevel.cpp

@@ -1,5 +1,5 @@
 // Times bvhlab against Embree 3 on one mesh and one ray set, in one process and one harness:
-// build (rtcCommitScene, medium quality, against the TriangleBvh constructor of the given
+// build (rtcCommitScene, medium quality unless asked otherwise, against the TriangleBvh constructor of the given
 // width) and single-ray closest-hit queries (rtcIntersect1 against TriangleBvh::intersect; also
 // Embree's coherent stream, rtcIntersect1M with the coherent flag, on the same rays).
 // Input: a binary file written by bench/vs_embree.py. Output: one JSON object on stdout.
@@ -64,12 +64,14 @@ struct Embree {
     RTCDevice device;
     RTCScene scene = nullptr;
 
-    Embree(const Input& input, int threads) {
+    Embree(const Input& input, int threads, RTCBuildQuality quality) {
         const std::string config = "threads=" + std::to_string(threads);
         device = rtcNewDevice(threads > 0 ? config.c_str() : nullptr);
         if (!device) throw std::runtime_error("rtcNewDevice failed");
         scene = rtcNewScene(device);
+        rtcSetSceneBuildQuality(scene, quality);
         RTCGeometry geom = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+        rtcSetGeometryBuildQuality(geom, quality);
         auto* vb = static_cast<float*>(rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3,
                                                                3 * sizeof(float), input.vertices.size()));
         std::copy_n(&input.vertices[0].x, 3 * input.vertices.size(), vb);
@@ -142,7 +144,10 @@ void trace_all(const std::vector<Ray>& rays, std::vector<Hit>& hits, Query&& que
 
 int main(int argc, char** argv) {
     if (argc < 3) {
-        std::fprintf(stderr, "usage: %s INPUT THREADS [REPEATS [WIDTH [COLLAPSE_NODE_COST COLLAPSE_LEAF_SIZE]]]\n",
+        std::fprintf(stderr,
+                     "usage: %s INPUT THREADS [REPEATS [NAME=VALUE ...]]\n"
+                     "  width=2|4|8 collapse_node_cost=C collapse_leaf_size=N optimize=ROUNDS (bvhlab's build)\n"
+                     "  embree_quality=low|medium|high (Embree's build)\n",
                      argv[0]);
         return 2;
     }
@@ -150,10 +155,22 @@ int main(int argc, char** argv) {
     const int threads = std::stoi(argv[2]);
     const int repeats = argc > 3 ? std::stoi(argv[3]) : 5;
     BuildParams params;
-    if (argc > 4) params.width = std::stoi(argv[4]);
-    if (argc > 6) {
-        params.collapse.node_cost = std::stod(argv[5]);
-        params.collapse.max_leaf_size = std::stoi(argv[6]);
+    RTCBuildQuality quality = RTC_BUILD_QUALITY_MEDIUM;
+    for (int i = 4; i < argc; ++i) {
+        const std::string arg = argv[i];
+        const std::size_t eq = arg.find('=');
+        const std::string name = arg.substr(0, eq), value = eq == std::string::npos ? "" : arg.substr(eq + 1);
+        if (name == "width") params.width = std::stoi(value);
+        else if (name == "collapse_node_cost") params.collapse.node_cost = std::stod(value);
+        else if (name == "collapse_leaf_size") params.collapse.max_leaf_size = std::stoi(value);
+        else if (name == "optimize") params.optimize = std::stoi(value);
+        else if (name == "embree_quality" && value == "low") quality = RTC_BUILD_QUALITY_LOW;
+        else if (name == "embree_quality" && value == "medium") quality = RTC_BUILD_QUALITY_MEDIUM;
+        else if (name == "embree_quality" && value == "high") quality = RTC_BUILD_QUALITY_HIGH;
+        else {
+            std::fprintf(stderr, "unknown option %s\n", arg.c_str());
+            return 2;
+        }
     }
     const Mesh mesh{input.vertices, input.faces};
     tbb::task_arena arena(threads > 0 ? threads : tbb::task_arena::automatic);
@@ -166,7 +183,7 @@ int main(int argc, char** argv) {
     // Embree's build is rtcCommitScene alone, without device and buffer set-up.
     std::vector<double> commits;
     for (int i = 0; i < repeats; ++i) {
-        Embree e(input, threads);
+        Embree e(input, threads, quality);
         const auto start = Clock::now();
         arena.execute([&] { e.commit(); });
         commits.push_back(std::chrono::duration<double>(Clock::now() - start).count());
@@ -175,7 +192,7 @@ int main(int argc, char** argv) {
     build_embree = commits[commits.size() / 2];
 
     const TriangleBvh bvh(mesh, params, threads);
-    Embree embree(input, threads);
+    Embree embree(input, threads, quality);
     embree.commit();
     // The two tracers take turns, so that a change in the machine's load hits both alike.
     std::vector<double> ours_s, theirs_s, stream_s, occluded_s;

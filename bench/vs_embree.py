@@ -74,7 +74,9 @@ def ray_sets(mesh: bvhlab.Mesh, count: int) -> dict[str, np.ndarray]:
     }
 
 
-def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int, width: int | None = None) -> dict:
+def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int, width: int | None = None,
+             **options) -> dict:
+    """One harness run; `options` are its NAME=VALUE settings (optimize, embree_quality)."""
     with tempfile.NamedTemporaryFile(suffix=".bin", delete=False) as f:
         np.array([len(mesh.vertices), len(mesh.faces), len(rays)], dtype=np.uint64).tofile(f)
         mesh.vertices.tofile(f)
@@ -82,7 +84,8 @@ def run_case(mesh: bvhlab.Mesh, rays: np.ndarray, threads: int, repeats: int, wi
         rays.tofile(f)
         path = f.name
     try:
-        args = [str(EXE), path, str(threads), str(repeats)] + ([str(width)] if width else [])
+        settings = ({"width": width} if width else {}) | options
+        args = [str(EXE), path, str(threads), str(repeats)] + [f"{k}={v}" for k, v in settings.items()]
         out = subprocess.run(args, check=True, capture_output=True, text=True)
     finally:
         os.unlink(path)

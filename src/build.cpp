@@ -16,6 +16,7 @@
 
 #include "parallel.h"
 #include "simd.h"
+#include "bvhlab/reinsert.h"
 #include "bvhlab/traverse.h"
 
 namespace bvhlab {
@@ -550,6 +551,52 @@ private:
     std::vector<NodeRecord> records_;  // by temporary index, when an observer listens
 };
 
+// Keeps what the builder says of each node, to tell an observer of the tree after the
+// optimisation: a node the builder made keeps its strategy and split plane; its box, primitive
+// count, depth and probabilities are those it has now.
+class NodeRecorder final : public BuildObserver {
+public:
+    void on_node(const NodeInfo& info) override {
+        if (info.index >= built_.size()) built_.resize(info.index + 1);
+        built_[info.index] = info;
+    }
+
+    void replay(const Bvh& bvh, std::span<const std::uint32_t> origin,
+                const std::function<double(const Aabb&)>& probability, const CostConstants& costs,
+                BuildObserver& observer) const {
+        // Primitives below each node: children follow their parents in the layout.
+        std::vector<std::uint32_t> below(bvh.nodes.size(), 0);
+        for (std::size_t i = bvh.nodes.size(); i-- > 0;) {
+            const Node& n = bvh.nodes[i];
+            if (i != 1) below[i] = n.is_leaf() ? n.count : below[n.first] + below[n.first + 1];
+        }
+        bvh.for_each_node([&](std::uint32_t index, int depth) {
+            const Node& n = bvh.nodes[index];
+            NodeInfo info;
+            if (origin[index] != kReinsertedNode) {
+                info = built_[origin[index]];
+            } else {
+                info.strategy = SplitStrategy::reinsertion;
+            }
+            info.index = index;
+            info.depth = depth;
+            info.bounds = n.bounds();
+            info.count = below[index];
+            info.leaf = n.is_leaf();
+            info.p_father = probability(info.bounds);
+            if (!info.leaf) {
+                info.p_left = probability(bvh.nodes[n.first].bounds());
+                info.p_right = probability(bvh.nodes[n.first + 1].bounds());
+                info.split_cost = costs.leaf(below[n.first], info.p_left) + costs.leaf(below[n.first + 1], info.p_right);
+            }
+            observer.on_node(info);
+        });
+    }
+
+private:
+    std::vector<NodeInfo> built_;  // by the index in the tree as built
+};
+
 }  // namespace
 
 std::function<double(const Aabb&)> build_probability(const BuildParams& params, const InfluenceArea* area,
@@ -578,6 +625,7 @@ void BuildParams::validate() const {
     positive_int("max_leaf_size", max_leaf_size, max_triangles_per_leaf, 1 << 30);
     positive_int("max_levels", max_levels, 1, kTraversalStackSize - 8);
     positive_int("max_non_fallback_levels", max_non_fallback_levels, 0, 1 << 30);
+    positive_int("optimize", optimize, 0, 1 << 20);
     non_negative("max_leaf_cost", max_leaf_cost);
     non_negative("max_leaf_area", max_leaf_area);
     non_negative("max_leaf_hit_probability", max_leaf_hit_probability);
@@ -622,18 +670,27 @@ Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const Influenc
                 return a;
             });
         const bool record = observer != nullptr;
+        // With the optimisation, the observer hears of the optimised tree's nodes.
+        NodeRecorder recorder;
+        BuildObserver* heard = params.optimize > 0 && observer ? &recorder : observer;
         const SahProbability sah{1.0 / std::max(double(box.half_area()), 1e-300)};
         // A heuristic is a probability type and one line here.
         switch (params.heuristic) {
             case Heuristic::pah:
                 bvh = Builder(boxes, params, area, AreaProbability{area, params.sah_weight, sah}, record)
-                          .run(box, centroids, observer);
+                          .run(box, centroids, heard);
                 break;
             case Heuristic::custom:
-                bvh = Builder(boxes, params, area, FunctionProbability{custom}, record).run(box, centroids, observer);
+                bvh = Builder(boxes, params, area, FunctionProbability{custom}, record).run(box, centroids, heard);
                 break;
-            case Heuristic::sah: bvh = Builder(boxes, params, area, sah, record).run(box, centroids, observer); break;
+            case Heuristic::sah: bvh = Builder(boxes, params, area, sah, record).run(box, centroids, heard); break;
         }
+        if (params.optimize == 0) return;
+        const auto probability = build_probability(params, area, aabb(box), custom);
+        const ReinsertionResult result = reinsert(bvh, probability, params.costs, params.optimize, params.max_levels);
+        if (!observer) return;
+        recorder.replay(bvh, result.origin, probability, params.costs, *observer);
+        observer->on_finish(bvh);
     });
     return bvh;
 }

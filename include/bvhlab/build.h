@@ -48,8 +48,10 @@ enum class SplitStrategy : std::uint8_t {
     heuristic,  // the cost under the chosen heuristic and orientations
     fallback,   // SAH on the longest axis (past max_non_fallback_levels, or no acceptable orientation)
     median,     // object median: the centroids cannot be binned apart
+    reinsertion,  // made by the optimisation after the build: the new parent of a moved subtree
 };
-inline constexpr std::array<const char*, 4> kSplitStrategyNames = {"leaf", "heuristic", "fallback", "median"};
+inline constexpr std::array<const char*, 5> kSplitStrategyNames = {"leaf", "heuristic", "fallback", "median",
+                                                                   "reinsertion"};
 
 struct BuildParams {
     Heuristic heuristic = Heuristic::sah;
@@ -70,6 +72,9 @@ struct BuildParams {
     // towards SAH (0: pure PAH). Predicted costs stay pure PAH.
     float sah_weight = 0;
     CostConstants costs;
+    // Rounds of reinsertion after the top-down build (reinsert.h): subtrees moved where the
+    // build's own P says the tree costs less. 0: off.
+    int optimize = 0;
     std::size_t parallel_threshold = 4096;  // nodes at least this large bin and recurse in parallel
     // Children per node of the tree that is traced: 2 (the built tree itself), or 4 or 8 (the
     // built tree collapsed into a wide one, see wide_bvh.h). The default is the fastest here.

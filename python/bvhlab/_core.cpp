@@ -364,6 +364,7 @@ NB_MODULE(_core, m) {
     field("excellent_children_father_hit_probability_ratio",
           &BuildParams::excellent_children_father_hit_probability_ratio);
     field("sah_weight", &BuildParams::sah_weight);
+    field("optimize", &BuildParams::optimize);
     property(
         "c_box", [](const BuildParams& p) { return p.costs.c_box; }, [](BuildParams& p, float v) { p.costs.c_box = v; });
     property(

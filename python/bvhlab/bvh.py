@@ -369,7 +369,9 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     `max_non_fallback_levels` 100, `split_plane_quality_threshold` 0.4,
     `acceptable_children_father_hit_probability_ratio` 1.3,
     `excellent_children_father_hit_probability_ratio` 0.9, `sah_weight` 0 (PAH only: build with
-    (1 - w) P_area + w SA/SA_root, a regularisation towards SAH), `c_box` 1.0, `c_tri` 1.2,
+    (1 - w) P_area + w SA/SA_root, a regularisation towards SAH), `optimize` 0 (rounds of
+    reinsertion after the build: subtrees moved where the build's own P says the tree costs
+    less; 3 takes most of the gain, docs/design.md), `c_box` 1.0, `c_tri` 1.2,
     `parallel_threshold` 4096. `threads=None` uses all cores; the tree is the same for every
     thread count.
 

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "bvhlab/build.h"
+#include "bvhlab/reinsert.h"
 #include "bvhlab/triangle_bvh.h"
 #include "random_scene.h"
 
@@ -185,4 +186,112 @@ TEST(Build, PahAndSpfhNeedAnArea) {
     BuildParams params;
     params.heuristic = Heuristic::pah;
     EXPECT_THROW((void)build(boxes, params, nullptr, 1), std::invalid_argument);
+}
+
+TEST(Reinsert, LowersTheCostByWhatItReportsAndKeepsTheTreeWellFormed) {
+    const PlaneArea area({5, 5, -2}, {0.2f, 0.1f, 1}, 8, 8, 20);
+    std::size_t moves = 0;
+    for (std::uint32_t seed = 1; seed <= 12; ++seed) {
+        const auto soup = test::random_soup(seed, 200 + 150 * int(seed), seed % 2 ? 1.0f : 3.0f);
+        const Boxes in = boxes_of(soup);
+        for (const Heuristic h : {Heuristic::sah, Heuristic::pah}) {
+            BuildParams params;
+            params.heuristic = h;
+            params.bins = 4 + int(seed % 5);  // coarse bins leave room for moves
+            params.max_triangles_per_leaf = 1 + int(seed % 3);
+            Bvh bvh = build(in.boxes, params, &area, 1);
+            const auto probability = build_probability(params, &area, bvh.nodes[0].bounds());
+            const double built = bvh.predicted_cost(params.costs, probability);
+            const ReinsertionResult r = reinsert(bvh, probability, params.costs, 1 + int(seed % 4), params.max_levels);
+            check_invariants(bvh, in, params);
+            EXPECT_NEAR(r.cost_before, built, 1e-9 * built);
+            EXPECT_NEAR(r.cost_after, bvh.predicted_cost(params.costs, probability), 1e-9 * built);
+            EXPECT_LE(r.cost_after, r.cost_before);
+            if (r.moves > 0) {
+                EXPECT_LT(r.cost_after, r.cost_before) << "seed " << seed;
+            }
+            moves += r.moves;
+            ASSERT_EQ(r.origin.size(), bvh.nodes.size());
+            EXPECT_EQ(r.origin[0], 0u) << "the root stays";
+        }
+    }
+    EXPECT_GT(moves, 0u);
+}
+
+// Many small triangles and a few large ones, as in an architectural scene: a binned build
+// leaves room for moves.
+test::Soup mixed_soup(std::uint32_t seed, int small, int large) {
+    test::Soup soup = test::random_soup(seed, small, 0.3f);
+    const test::Soup big = test::random_soup(seed + 1, large, 8.0f);
+    const auto base = std::uint32_t(soup.vertices.size());
+    soup.vertices.insert(soup.vertices.end(), big.vertices.begin(), big.vertices.end());
+    for (const Face& f : big.faces) soup.faces.push_back({f[0] + base, f[1] + base, f[2] + base});
+    return soup;
+}
+
+TEST(Reinsert, NoLeafEndsBelowTheLevelLimit) {
+    const auto soup = mixed_soup(5, 3000, 60);
+    const Boxes in = boxes_of(soup);
+    std::size_t moves = 0;  // of trees as deep as their limit
+    int unbounded_deeper = 0;  // trees that would end deeper without the limit
+    for (const int limit : {10, 12, 14}) {
+        BuildParams params;
+        params.max_triangles_per_leaf = 1;
+        params.max_levels = limit;
+        params.max_leaf_size = 1 << 20;
+        Bvh bvh = build(in.boxes, params, nullptr, 1);
+        const bool full = bvh.depth() == limit;
+        const auto probability = build_probability(params, nullptr, bvh.nodes[0].bounds());
+        Bvh unlimited = bvh;
+        (void)reinsert(unlimited, probability, params.costs, 8, 100);
+        unbounded_deeper += unlimited.depth() > limit;
+        const ReinsertionResult r = reinsert(bvh, probability, params.costs, 8, params.max_levels);
+        EXPECT_LE(bvh.depth(), limit);
+        check_invariants(bvh, in, params);
+        if (full) moves += r.moves;
+    }
+    EXPECT_GT(moves, 0u);
+    EXPECT_GT(unbounded_deeper, 0);
+}
+
+TEST(Reinsert, BuildWithOptimizeIsTheSameForAnyThreadCountAndTellsTheObserver) {
+    const auto soup = test::random_soup(8, 20000);
+    const Boxes in = boxes_of(soup);
+    const PlaneArea area({5, 5, -2}, {0, 0, 1}, 12, 12, 20);
+    for (const Heuristic h : {Heuristic::sah, Heuristic::pah}) {
+        BuildParams params;
+        params.heuristic = h;
+        params.optimize = 2;
+        params.parallel_threshold = 256;
+        Counting observer;
+        const Bvh bvh = build(in.boxes, params, &area, 4, &observer);
+        const Bvh one = build(in.boxes, params, &area, 1);
+        EXPECT_TRUE(same_tree(bvh, one));
+        check_invariants(bvh, in, params);
+        EXPECT_EQ(observer.finished, 1);
+        ASSERT_EQ(observer.nodes.size(), bvh.node_count());
+        std::vector<std::uint32_t> order;
+        bvh.for_each_node([&](std::uint32_t i, int) { order.push_back(i); });
+        const auto probability = build_probability(params, &area, bvh.nodes[0].bounds());
+        std::vector<std::uint32_t> count_of(bvh.nodes.size());
+        for (const NodeInfo& n : observer.nodes) count_of[n.index] = n.count;
+        std::size_t moved = 0;
+        for (std::size_t k = 0; k < order.size(); ++k) {
+            const NodeInfo& n = observer.nodes[k];
+            const Node& node = bvh.nodes[order[k]];
+            EXPECT_EQ(n.index, order[k]);
+            EXPECT_EQ(n.leaf, node.is_leaf());
+            EXPECT_EQ(n.p_father, probability(node.bounds()));
+            EXPECT_EQ(n.bounds.lo.x, node.lo.x);
+            if (node.is_leaf()) EXPECT_EQ(n.count, node.count);
+            else EXPECT_EQ(n.count, count_of[node.first] + count_of[node.first + 1]);
+            moved += n.strategy == SplitStrategy::reinsertion;
+        }
+        EXPECT_GT(moved, 0u);
+        EXPECT_EQ(observer.nodes[0].count, in.boxes.size());
+        BuildParams plain = params;
+        plain.optimize = 0;
+        const Bvh built = build(in.boxes, plain, &area, 1);
+        EXPECT_LT(bvh.predicted_cost(params.costs, probability), built.predicted_cost(params.costs, probability));
+    }
 }

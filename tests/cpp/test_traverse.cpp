@@ -32,6 +32,7 @@ TEST_P(TraverseRandom, EveryModeAgreesWithBruteForce) {
     params.width = std::get<1>(GetParam());
     params.collapse.max_leaf_size = 1 + int(seed % 5);
     params.collapse.node_cost = 0.5 * seed;
+    params.optimize = int(seed % 3);
     const TriangleBvh bvh(soup.mesh(), params, 1);
     ASSERT_EQ(bvh.width(), params.width);
     std::vector<Hit> closest(rays.size()), any(rays.size()), all(rays.size());
