@@ -31,6 +31,7 @@ add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
   src/archive.cpp
   src/area.cpp
   src/build.cpp
+  src/clip.cpp
   src/bvh.cpp
   src/collapse.cpp
   src/mesh.cpp

@@ -146,7 +146,8 @@ int main(int argc, char** argv) {
     if (argc < 3) {
         std::fprintf(stderr,
                      "usage: %s INPUT THREADS [REPEATS [NAME=VALUE ...]]\n"
-                     "  width=2|4|8 collapse_node_cost=C collapse_leaf_size=N optimize=ROUNDS (bvhlab's build)\n"
+                     "  width=2|4|8 collapse_node_cost=C collapse_leaf_size=N optimize=ROUNDS spatial_splits=0|1\n"
+                     "  spatial_alpha=A (bvhlab's build)\n"
                      "  embree_quality=low|medium|high (Embree's build)\n",
                      argv[0]);
         return 2;
@@ -164,6 +165,8 @@ int main(int argc, char** argv) {
         else if (name == "collapse_node_cost") params.collapse.node_cost = std::stod(value);
         else if (name == "collapse_leaf_size") params.collapse.max_leaf_size = std::stoi(value);
         else if (name == "optimize") params.optimize = std::stoi(value);
+        else if (name == "spatial_splits") params.spatial_splits = std::stoi(value) != 0;
+        else if (name == "spatial_alpha") params.spatial_alpha = std::stof(value);
         else if (name == "embree_quality" && value == "low") quality = RTC_BUILD_QUALITY_LOW;
         else if (name == "embree_quality" && value == "medium") quality = RTC_BUILD_QUALITY_MEDIUM;
         else if (name == "embree_quality" && value == "high") quality = RTC_BUILD_QUALITY_HIGH;

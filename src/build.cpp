@@ -10,6 +10,7 @@
 #include <limits>
 #include <chrono>
 #include <memory>
+#include <optional>
 #include <utility>
 #include <stdexcept>
 #include <vector>
@@ -170,10 +171,12 @@ template <class Probability>
 class Builder {
 public:
     Builder(std::span<const Aabb> boxes, const BuildParams& params, const InfluenceArea* area, Probability probability,
-            bool record)
-        : params_(params), area_(area), probability_(probability), refs_(boxes.size()),
-          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * boxes.size())) {
-        if (record) records_.resize(2 * boxes.size());
+            bool record, const ReferenceSplitter* splitter)
+        : params_(params), area_(area), probability_(probability),
+          splitter_(params.spatial_splits ? splitter : nullptr), primitives_(boxes.size()),
+          refs_(capacity(boxes.size(), params, splitter_)),
+          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * refs_.size())) {
+        if (record) records_.resize(2 * refs_.size());
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 refs_[i].box = Box4(boxes[i]);
@@ -184,23 +187,29 @@ public:
 
     Bvh run(const Box4& box, const Box4& centroids, BuildObserver* observer) {
         Bvh bvh;
-        build(0, 0, std::uint32_t(refs_.size()), box, centroids, 0);
+        root_p_ = probability_(box);
+        build(0, 0, std::uint32_t(primitives_), std::uint32_t(refs_.size()), box, centroids, 0);
         flatten(bvh, observer);
-        bvh.prim_ids.resize(refs_.size());
-        for (std::size_t i = 0; i < refs_.size(); ++i) bvh.prim_ids[i] = refs_[i].id();
         if (observer) observer->on_finish(bvh);
         return bvh;
     }
 
 private:
+    // Reference slots: one per primitive, and the budget's for duplicates.
+    static std::size_t capacity(std::size_t n, const BuildParams& params, const ReferenceSplitter* splitter) {
+        return n + (splitter ? std::size_t(double(params.reference_budget) * double(n)) : 0);
+    }
+
     struct Choice {
         Candidate split;
         SplitStrategy strategy = SplitStrategy::heuristic;
         int tried = 0;
     };
 
-    void build(std::uint32_t index, std::uint32_t begin, std::uint32_t end, const Box4& box, const Box4& centroids,
-               int depth) {
+    // Node `index` over the references [begin, end), with room for its subtree's duplicated
+    // references up to `limit` (spatial splits; without them limit == end).
+    void build(std::uint32_t index, std::uint32_t begin, std::uint32_t end, std::uint32_t limit, const Box4& box,
+               const Box4& centroids, int depth) {
         const Clock clock;
         TmpNode& node = tmp_[index];
         node.lo = box.lo;
@@ -221,32 +230,61 @@ private:
             return;
 
         const bool fits = n <= std::uint32_t(params_.max_leaf_size);
+        // A split is worth making unless the node fits a leaf that costs no more.
+        const auto worth = [&](double split_cost) {
+            return params_.always_split || !fits || costs.leaf(n, p_father) > costs.interior(2, p_father) + split_cost;
+        };
         const V4 spread = centroids.hi - centroids.lo;
-        std::uint32_t mid = 0;
+        const int nb = bins_for(n, params_.bins);
         Box4 left_box, right_box, left_c, right_c;
         Choice choice;
+        std::optional<BinMap> map;
+        const Binning* binning = nullptr;
+        thread_local Binning scratch;
+        std::unique_ptr<Binning> large;
         if (spread[0] > 0.0f || spread[1] > 0.0f || spread[2] > 0.0f) {
-            const int nb = bins_for(n, params_.bins);
-            const BinMap map(centroids, nb);
-            thread_local Binning scratch;
-            std::unique_ptr<Binning> large;
-            const Binning& binning = bin(begin, end, map, scratch, large);
-            choice = choose(binning, n, box, spread, p_father, depth);
+            map.emplace(centroids, nb);
+            binning = &bin(begin, end, *map, scratch, large);
+            choice = choose(*binning, n, box, spread, p_father, depth);
             if (choice.split.valid()) {
-                const double split_cost = costs.interior(2, p_father) + choice.split.cost;
-                if (!params_.always_split && fits && costs.leaf(n, p_father) <= split_cost) return;
-                const Bin* bins = &binning.bins[std::size_t(choice.split.axis) * nb];
+                const Bin* bins = &binning->bins[std::size_t(choice.split.axis) * nb];
                 for (int b = 0; b < nb; ++b) (b <= choice.split.bin ? left_box : right_box).extend(bins[b].box);
-                mid = partition(begin, end, map, choice.split, left_c, right_c);
             }
         }
-        if (mid == 0) {  // the centroids cannot be told apart
+        const bool object = choice.split.valid();
+        const double object_cost = object ? choice.split.cost : kInf;
+        std::uint32_t right = 0, nl = 0, nr = 0;  // where the right child's references start; the counts
+        if (splitter_ && limit - begin > n && (object ? choice.strategy == SplitStrategy::heuristic &&
+                                                            overlapping(left_box, right_box)
+                                                      : true)) {
+            const unsigned axes = !object || params_.orientation == Orientation::all ? 7u : 1u << choice.split.axis;
+            const Candidate spatial = spatial_split(begin, end, box, nb, axes);
+            if (spatial.valid() && spatial.cost < object_cost) {
+                if (!worth(spatial.cost)) return;
+                Box4 sl, sr, slc, src;
+                right = spatial_partition(begin, end, limit, box, spatial, nl, nr, sl, sr, slc, src);
+                if (right != 0) {
+                    choice = {spatial, SplitStrategy::spatial, choice.tried};
+                    left_box = sl, right_box = sr, left_c = slc, right_c = src;
+                }
+            }
+        }
+        if (right == 0 && object) {
+            if (!worth(object_cost)) return;
+            const std::uint32_t mid = partition(begin, end, *map, choice.split, left_c, right_c);
+            right = place_right(begin, mid, end, limit);
+            nl = mid - begin, nr = end - mid;
+        }
+        if (right == 0) {  // the centroids cannot be told apart
             if (fits) return;
             choice = {};
             choice.strategy = SplitStrategy::median;
-            mid = median_split(begin, end, centroids, left_box, right_box, left_c, right_c);
+            left_box = right_box = left_c = right_c = Box4{};
+            const std::uint32_t mid = median_split(begin, end, centroids, left_box, right_box, left_c, right_c);
+            right = place_right(begin, mid, end, limit);
+            nl = mid - begin, nr = end - mid;
         }
-        node.split = mid;
+        node.split = right;
         if (!records_.empty()) {
             NodeRecord& r = records_[index];
             r.strategy = choice.strategy;
@@ -255,19 +293,40 @@ private:
             if (choice.strategy == SplitStrategy::median) {
                 r.split.p_left = probability_(left_box);
                 r.split.p_right = probability_(right_box);
-                r.split.cost = c_tri * (r.split.p_left * (mid - begin) + r.split.p_right * (end - mid));
+                r.split.cost = c_tri * (r.split.p_left * nl + r.split.p_right * nr);
             }
             r.seconds = clock.seconds();
         }
 
-        auto left = [&] { build(2 * mid, begin, mid, left_box, left_c, depth + 1); };
-        auto right = [&] { build(2 * mid + 1, mid, end, right_box, right_c, depth + 1); };
+        auto build_left = [&] { build(2 * right, begin, begin + nl, right, left_box, left_c, depth + 1); };
+        auto build_right = [&] { build(2 * right + 1, right, right + nr, limit, right_box, right_c, depth + 1); };
         if (n >= params_.parallel_threshold) {
-            tbb::parallel_invoke(left, right);
+            tbb::parallel_invoke(build_left, build_right);
         } else {
-            left();
-            right();
+            build_left();
+            build_right();
         }
+    }
+
+    // Whether an object split's children overlap enough for spatial splits to be weighed: P of
+    // their boxes' intersection over P of the root above spatial_alpha.
+    bool overlapping(const Box4& a, const Box4& b) const {
+        const Box4 both(vmax(a.lo, b.lo), vmin(a.hi, b.hi));
+        for (int k = 0; k < 3; ++k)
+            if (!(both.lo[k] <= both.hi[k])) return false;
+        return probability_(both) > double(params_.spatial_alpha) * root_p_;
+    }
+
+    // The right child's references [mid, end) moved up so that each child has room for its
+    // share of the free slots up to `limit` (in proportion to its references); returns where
+    // they start. No move without spatial splits. Every interior node's right child starts at
+    // a different slot, so the children's temporary indices (2 right, 2 right + 1) are unique.
+    std::uint32_t place_right(std::uint32_t begin, std::uint32_t mid, std::uint32_t end, std::uint32_t limit) {
+        const std::uint64_t nl = mid - begin, n = end - begin, spare = (limit - begin) - n;
+        const auto right = std::uint32_t(mid + spare * nl / n);
+        if (right != mid)
+            std::copy_backward(refs_.begin() + mid, refs_.begin() + end, refs_.begin() + (right + (end - mid)));
+        return right;
     }
 
     // Bins of all three axes. Small nodes are the many: they use one thread's scratch. (A
@@ -440,6 +499,178 @@ private:
         return order;
     }
 
+    // Spatial bins of one axis: the clipped parts of the references in each, and how many
+    // references start and end in each. Merging is exact, as for Binning.
+    struct SpatialBinning {
+        int n = 0;
+        unsigned axes = 0;
+        std::array<Box4, 3 * kMaxBins> box;
+        std::array<std::uint32_t, 3 * kMaxBins> enter, exit;
+        void reset(int count, unsigned which) {
+            n = count;
+            axes = which;
+            for (int i = 0; i < 3 * n; ++i) box[i] = Box4{}, enter[i] = exit[i] = 0;
+        }
+        void merge(const SpatialBinning& o) {
+            for (int i = 0; i < 3 * n; ++i) {
+                box[i].extend(o.box[i]);
+                enter[i] += o.enter[i];
+                exit[i] += o.exit[i];
+            }
+        }
+    };
+
+    // The position of plane b (between spatial bins b and b + 1) on an axis of the node's box.
+    static float plane(const Box4& box, int axis, int b, int nb) {
+        return box.lo[axis] + (box.hi[axis] - box.lo[axis]) * (float(b + 1) / float(nb));
+    }
+
+    // Chopped binning: a reference that spans several bins adds to each the part of its box
+    // between the bin's planes. (Clipping the primitive itself to every bin, as Stich et al.
+    // do, made the build 3x slower for 1% of the tree's cost on Sponza; the split that is made
+    // clips the primitive exactly, spatial_partition.)
+    void spatial_bin_range(SpatialBinning& sb, const Box4& box, std::uint32_t begin, std::uint32_t end) const {
+        const int nb = sb.n;
+        for (int k = 0; k < 3; ++k) {
+            if (!(sb.axes >> k & 1u)) continue;
+            const float lo = box.lo[k], scale = float(nb) / (box.hi[k] - box.lo[k]);
+            Box4* bins = &sb.box[std::size_t(k) * nb];
+            std::array<float, kMaxBins> planes;
+            for (int b = 0; b + 1 < nb; ++b) planes[b] = plane(box, k, b, nb);
+            for (std::uint32_t i = begin; i < end; ++i) {
+                const PrimRef& r = refs_[i];
+                const int first = std::clamp(int((r.box.lo[k] - lo) * scale), 0, nb - 1);
+                const int last = std::clamp(int((r.box.hi[k] - lo) * scale), first, nb - 1);
+                ++sb.enter[std::size_t(k) * nb + first];
+                ++sb.exit[std::size_t(k) * nb + last];
+                Box4 part(xyz(r.box.lo), r.box.hi);
+                for (int b = first; b <= last; ++b) {
+                    Box4 slab = part;
+                    if (b > first) slab.lo[k] = planes[b - 1];
+                    if (b < last) slab.hi[k] = planes[b];
+                    bins[b].extend(slab);
+                }
+            }
+        }
+    }
+
+    // The cheapest spatial split on the given axes (bits), under the heuristic.
+    Candidate spatial_split(std::uint32_t begin, std::uint32_t end, const Box4& box, int nb, unsigned axes) const {
+        for (int k = 0; k < 3; ++k)
+            if (!(box.hi[k] > box.lo[k])) axes &= ~(1u << k);
+        if (axes == 0) return {};
+        thread_local SpatialBinning local;
+        std::unique_ptr<SpatialBinning> large;
+        const SpatialBinning* sb = &local;
+        if (end - begin < params_.parallel_threshold) {
+            local.reset(nb, axes);
+            spatial_bin_range(local, box, begin, end);
+        } else {
+            auto identity = std::make_unique<SpatialBinning>();
+            identity->reset(nb, axes);
+            large = std::make_unique<SpatialBinning>(tbb::parallel_reduce(
+                tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), *identity,
+                [&](const tbb::blocked_range<std::uint32_t>& r, SpatialBinning acc) {
+                    spatial_bin_range(acc, box, r.begin(), r.end());
+                    return acc;
+                },
+                [](SpatialBinning a, const SpatialBinning& b) {
+                    a.merge(b);
+                    return a;
+                }));
+            sb = large.get();
+        }
+        Candidate best;
+        const double c_tri = params_.costs.c_tri;
+        for (int k = 0; k < 3; ++k) {
+            if (!(axes >> k & 1u)) continue;
+            const Box4* bins = &sb->box[std::size_t(k) * nb];
+            const std::uint32_t* enter = &sb->enter[std::size_t(k) * nb];
+            const std::uint32_t* exit = &sb->exit[std::size_t(k) * nb];
+            std::array<BoxCorners, 2 * kMaxBins> children;
+            std::array<std::uint32_t, kMaxBins> left_n, right_n;
+            std::array<int, kMaxBins> planes;
+            Box4 acc;
+            std::uint32_t count = 0;
+            std::array<BoxCorners, kMaxBins> right;
+            std::array<std::uint32_t, kMaxBins> right_count;
+            for (int b = nb - 1; b > 0; --b) {
+                acc.extend(bins[b]);
+                count += exit[b];
+                right[b] = {acc.lo, acc.hi};
+                right_count[b] = count;
+            }
+            int weighed = 0;
+            acc = Box4{};
+            count = 0;
+            for (int b = 0; b < nb - 1; ++b) {
+                acc.extend(bins[b]);
+                count += enter[b];
+                if (count == 0 || right_count[b + 1] == 0) continue;
+                planes[weighed] = b;
+                left_n[weighed] = count;
+                right_n[weighed] = right_count[b + 1];
+                children[2 * weighed] = {acc.lo, acc.hi};
+                children[2 * weighed + 1] = right[b + 1];
+                ++weighed;
+            }
+            std::array<double, 2 * kMaxBins> p;
+            probabilities(probability_, std::span<const BoxCorners>(children.data(), 2 * weighed),
+                          std::span<double>(p.data(), 2 * weighed));
+            for (int i = 0; i < weighed; ++i) {
+                const double cost = c_tri * (p[2 * i] * left_n[i] + p[2 * i + 1] * right_n[i]);
+                if (cost < best.cost) best = {k, planes[i], cost, p[2 * i], p[2 * i + 1]};
+            }
+        }
+        return best;
+    }
+
+    // Splits the references at the spatial split's plane: those wholly on one side go there,
+    // those across it are clipped to both sides. Returns where the right child's references
+    // start (see place_right), or 0 when the split would leave a side empty or the references
+    // would not fit below `limit`.
+    std::uint32_t spatial_partition(std::uint32_t begin, std::uint32_t end, std::uint32_t limit, const Box4& box,
+                                    const Candidate& split, std::uint32_t& nl, std::uint32_t& nr, Box4& left_box,
+                                    Box4& right_box, Box4& left_c, Box4& right_c) {
+        thread_local std::vector<PrimRef> left, right;
+        left.clear();
+        right.clear();
+        const int k = split.axis;
+        const float position = plane(box, k, split.bin, bins_for(end - begin, params_.bins));
+        const auto add = [](std::vector<PrimRef>& side, std::uint32_t id, const Aabb& part) {
+            PrimRef& r = side.emplace_back();
+            r.box = Box4(part);
+            set_lane_bits(r.box.lo, 3, id);
+        };
+        for (std::uint32_t i = begin; i < end; ++i) {
+            const PrimRef& r = refs_[i];
+            if (r.box.hi[k] <= position) {
+                left.push_back(r);
+            } else if (r.box.lo[k] >= position) {
+                right.push_back(r);
+            } else {
+                Aabb l, rr;
+                (*splitter_)(r.id(), aabb(r.box), k, position, l, rr);
+                if (l.empty() && rr.empty()) {  // nothing of it in the box: keep it whole
+                    left.push_back(r);
+                    continue;
+                }
+                if (!l.empty()) add(left, r.id(), l);
+                if (!rr.empty()) add(right, r.id(), rr);
+            }
+        }
+        nl = std::uint32_t(left.size());
+        nr = std::uint32_t(right.size());
+        if (nl == 0 || nr == 0 || std::uint64_t(nl) + nr > limit - begin) return 0;
+        const std::uint64_t spare = (limit - begin) - (std::uint64_t(nl) + nr);
+        const auto first_right = std::uint32_t(begin + nl + spare * nl / (std::uint64_t(nl) + nr));
+        std::copy(left.begin(), left.end(), refs_.begin() + begin);
+        std::copy(right.begin(), right.end(), refs_.begin() + first_right);
+        for (const PrimRef& r : left) left_box.extend(r.box), left_c.extend(r.key());
+        for (const PrimRef& r : right) right_box.extend(r.box), right_c.extend(r.key());
+        return first_right;
+    }
+
     // Moves the primitives left of the split plane to the front (in order) and the others to
     // the back (in reverse order); returns the first right index. Branch-free, through a scratch
     // buffer: which side a primitive goes is data, and mispredicted branches would cost more
@@ -487,11 +718,12 @@ private:
     }
 
     // Lays the temporary tree out depth first: each sibling pair is emitted when its parent
-    // is reached, so a left subtree follows its pair directly. The observer hears of each
-    // node here, in that order.
+    // is reached, so a left subtree follows its pair directly, and the leaves' primitives in
+    // leaf order. The observer hears of each node here, in that order.
     void flatten(Bvh& bvh, BuildObserver* observer) const {
         auto& out = bvh.nodes;
         out.reserve(2 * refs_.size());
+        bvh.prim_ids.reserve(primitives_);
         out.resize(2);
         struct Item {
             std::uint32_t tmp, out;
@@ -507,8 +739,9 @@ private:
             node.hi = {t.hi[0], t.hi[1], t.hi[2]};
             if (observer) observer->on_node(info(item.tmp, item.out, item.depth));
             if (t.split == 0) {
-                node.first = t.begin;
+                node.first = std::uint32_t(bvh.prim_ids.size());
                 node.count = t.end - t.begin;
+                for (std::uint32_t i = t.begin; i < t.end; ++i) bvh.prim_ids.push_back(refs_[i].id());
                 continue;
             }
             const auto pair = std::uint32_t(out.size());
@@ -546,7 +779,10 @@ private:
     const BuildParams& params_;
     const InfluenceArea* area_;
     Probability probability_;
-    std::vector<PrimRef> refs_;
+    const ReferenceSplitter* splitter_;  // with spatial splits
+    std::size_t primitives_;
+    double root_p_ = 0;
+    std::vector<PrimRef> refs_;  // in leaf ranges, with free slots between them (spatial splits)
     std::unique_ptr<TmpNode[]> tmp_;
     std::vector<NodeRecord> records_;  // by temporary index, when an observer listens
 };
@@ -587,7 +823,8 @@ public:
             if (!info.leaf) {
                 info.p_left = probability(bvh.nodes[n.first].bounds());
                 info.p_right = probability(bvh.nodes[n.first + 1].bounds());
-                info.split_cost = costs.leaf(below[n.first], info.p_left) + costs.leaf(below[n.first + 1], info.p_right);
+                info.split_cost =
+                    costs.leaf(below[n.first], info.p_left) + costs.leaf(below[n.first + 1], info.p_right);
             }
             observer.on_node(info);
         });
@@ -626,6 +863,9 @@ void BuildParams::validate() const {
     positive_int("max_levels", max_levels, 1, kTraversalStackSize - 8);
     positive_int("max_non_fallback_levels", max_non_fallback_levels, 0, 1 << 30);
     positive_int("optimize", optimize, 0, 1 << 20);
+    non_negative("spatial_alpha", spatial_alpha);
+    if (!(reference_budget >= 0 && reference_budget <= 16))
+        fail("reference_budget", "must be in [0, 16], got " + std::to_string(reference_budget));
     non_negative("max_leaf_cost", max_leaf_cost);
     non_negative("max_leaf_area", max_leaf_area);
     non_negative("max_leaf_hit_probability", max_leaf_hit_probability);
@@ -640,13 +880,17 @@ void BuildParams::validate() const {
 }
 
 Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const InfluenceArea* area, int threads,
-          BuildObserver* observer, const BoxProbabilityFunction* custom) {
+          BuildObserver* observer, const BoxProbabilityFunction* custom, const ReferenceSplitter* splitter) {
     params.validate();
+    if (params.spatial_splits && (splitter == nullptr || !*splitter))
+        throw ParameterError("build: spatial splits need a reference splitter (TriangleBvh gives one)");
     if ((params.heuristic == Heuristic::pah || params.orientation == Orientation::facing) && !area)
         throw ParameterError("build: PAH and SPFH (orientation 'facing') need an influence area");
     if (params.heuristic == Heuristic::custom && (custom == nullptr || !*custom))
         throw ParameterError("build: heuristic 'custom' needs a probability function");
-    if (boxes.size() >= (std::size_t(1) << 31)) throw MeshError("build: too many primitives");
+    if (boxes.size() >= (std::size_t(1) << 31) ||
+        (params.spatial_splits && double(boxes.size()) * (1.0 + params.reference_budget) >= double(1u << 31)))
+        throw MeshError("build: too many primitives");
     Bvh bvh;
     if (boxes.empty()) {
         if (observer) observer->on_finish(bvh);
@@ -677,13 +921,16 @@ Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const Influenc
         // A heuristic is a probability type and one line here.
         switch (params.heuristic) {
             case Heuristic::pah:
-                bvh = Builder(boxes, params, area, AreaProbability{area, params.sah_weight, sah}, record)
+                bvh = Builder(boxes, params, area, AreaProbability{area, params.sah_weight, sah}, record, splitter)
                           .run(box, centroids, heard);
                 break;
             case Heuristic::custom:
-                bvh = Builder(boxes, params, area, FunctionProbability{custom}, record).run(box, centroids, heard);
+                bvh = Builder(boxes, params, area, FunctionProbability{custom}, record, splitter)
+                          .run(box, centroids, heard);
                 break;
-            case Heuristic::sah: bvh = Builder(boxes, params, area, sah, record).run(box, centroids, heard); break;
+            case Heuristic::sah:
+                bvh = Builder(boxes, params, area, sah, record, splitter).run(box, centroids, heard);
+                break;
         }
         if (params.optimize == 0) return;
         const auto probability = build_probability(params, area, aabb(box), custom);

@@ -102,13 +102,14 @@ TriangleBvh TriangleBvh::load(ArchiveReader& in) {
     in.array(b.packets_, "triangle packets");
     b.timings_ = in.value<BuildTimings>("build timings");
     b.check_structure(in);
+    b.mark_shared();
     return b;
 }
 
 void TriangleBvh::check_structure(const ArchiveReader& in) const {
-    if (bvh_.prim_ids.size() != triangle_count_) in.fail("primitive indices do not match the triangle count");
+    if (bvh_.prim_ids.size() < triangle_count_) in.fail("fewer primitive indices than triangles");
     check_binary(in, bvh_);
-    if (width_ == 2 && tris_.size() != triangle_count_) in.fail("the triangles do not match the triangle count");
+    if (width_ == 2 && tris_.size() != bvh_.prim_ids.size()) in.fail("the triangles do not match the primitive indices");
     if (width_ == 4 && (wide4_.empty() != bvh_.empty() || !wide8_.empty()))
         in.fail("a width-4 tree without its 4-wide nodes");
     if (width_ == 8 && (wide8_.empty() != bvh_.empty() || !wide4_.empty()))

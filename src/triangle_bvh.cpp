@@ -9,6 +9,7 @@
 #include <stdexcept>
 #include <type_traits>
 
+#include "bvhlab/clip.h"
 #include "parallel.h"
 
 namespace bvhlab {
@@ -52,7 +53,12 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     }
     timings_.prepare = seconds_since(start);
     start = Clock::now();
-    bvh_ = build(boxes, params, area, threads, observer, custom);
+    // Spatial splits clip references to the triangles themselves.
+    const ReferenceSplitter splitter = [&](std::uint32_t prim, const Aabb& box, int axis, float position, Aabb& left,
+                                           Aabb& right) {
+        split_triangle(mesh.triangle(faces.empty() ? face_of(prim) : faces[prim]), box, axis, position, left, right);
+    };
+    bvh_ = build(boxes, params, area, threads, observer, custom, params.spatial_splits ? &splitter : nullptr);
     timings_.tree = seconds_since(start);
     start = Clock::now();
     tris_.resize(bvh_.prim_ids.size());
@@ -65,7 +71,8 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
         });
     });
     timings_.reorder = seconds_since(start);
-    triangle_count_ = tris_.size();
+    triangle_count_ = boxes.size();
+    mark_shared();
     start = Clock::now();
     width_ = params.width;
     if (width_ > 2 && !bvh_.empty()) {
@@ -109,6 +116,16 @@ void TriangleBvh::pack_leaves(WideBvh<N>& wide) {
         }
     }
     tris_ = {};
+}
+
+void TriangleBvh::mark_shared() {
+    shared_.clear();
+    if (bvh_.prim_ids.size() == triangle_count_) return;
+    std::vector<std::uint32_t> ids = bvh_.prim_ids;
+    std::sort(ids.begin(), ids.end());
+    for (std::size_t i = 1; i < ids.size(); ++i)
+        if (ids[i] == ids[i - 1] && (shared_.empty() || shared_.back() != std::int32_t(ids[i])))
+            shared_.push_back(std::int32_t(ids[i]));
 }
 
 std::size_t TriangleBvh::traced_node_count() const {

@@ -49,9 +49,18 @@ enum class SplitStrategy : std::uint8_t {
     fallback,   // SAH on the longest axis (past max_non_fallback_levels, or no acceptable orientation)
     median,     // object median: the centroids cannot be binned apart
     reinsertion,  // made by the optimisation after the build: the new parent of a moved subtree
+    spatial,    // a spatial split under the heuristic: primitives across the plane go to both sides
 };
-inline constexpr std::array<const char*, 5> kSplitStrategyNames = {"leaf", "heuristic", "fallback", "median",
-                                                                   "reinsertion"};
+inline constexpr std::array<const char*, 6> kSplitStrategyNames = {"leaf",        "heuristic", "fallback",
+                                                                   "median",      "reinsertion", "spatial"};
+
+// For spatial splits: the boxes of the parts of primitive `prim` either side of the plane
+// x[axis] = position, within `box` (the part of the primitive a reference stands for). Each
+// must hold every point of the primitive inside `box` on its side (rounded outwards: a box
+// that missed a sliver of the primitive would make the tree miss hits there); a side the
+// primitive does not reach is an empty box. The builder calls it from its worker threads.
+using ReferenceSplitter =
+    std::function<void(std::uint32_t prim, const Aabb& box, int axis, float position, Aabb& left, Aabb& right)>;
 
 struct BuildParams {
     Heuristic heuristic = Heuristic::sah;
@@ -72,6 +81,14 @@ struct BuildParams {
     // towards SAH (0: pure PAH). Predicted costs stay pure PAH.
     float sah_weight = 0;
     CostConstants costs;
+    // Spatial splits (Stich, Friedrich and Dietrich 2009): where the best object split's children
+    // overlap by more than spatial_alpha (P of the overlap over P of the root), planes that cut
+    // primitives are weighed too, and the primitives they cut are referenced on both sides,
+    // clipped to each; at most reference_budget * n extra references in all. Needs a
+    // ReferenceSplitter (TriangleBvh gives one).
+    bool spatial_splits = false;
+    float spatial_alpha = 1e-3f;  // Stich et al.'s 1e-5 took twice the time for no gain (docs/design.md)
+    float reference_budget = 1.0f;
     // Rounds of reinsertion after the top-down build (reinsert.h): subtrees moved where the
     // build's own P says the tree costs less. 0: off.
     int optimize = 0;
@@ -122,8 +139,10 @@ public:
 // Builds the binary tree over `boxes` (`width` is TriangleBvh's business); primitives go left
 // or right by the centre of their box. PAH and SPFH need the influence area, Heuristic::custom
 // the function. The result is the same for every thread count; `threads` <= 0 means all cores.
+// With params.spatial_splits a primitive may be referenced by several leaves (prim_ids then
+// repeats it); `splitter` clips references.
 [[nodiscard]] Bvh build(std::span<const Aabb> boxes, const BuildParams& params = {},
                         const InfluenceArea* area = nullptr, int threads = 0, BuildObserver* observer = nullptr,
-                        const BoxProbabilityFunction* custom = nullptr);
+                        const BoxProbabilityFunction* custom = nullptr, const ReferenceSplitter* splitter = nullptr);
 
 }  // namespace bvhlab

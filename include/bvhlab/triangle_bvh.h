@@ -1,6 +1,7 @@
 // A BVH over a triangle mesh: the tree plus the triangles in leaf order, and the queries.
 #pragma once
 
+#include <algorithm>
 #include <bit>
 #include <cstdint>
 #include <optional>
@@ -52,6 +53,8 @@ public:
     [[nodiscard]] const WideBvh<8>& wide8() const { return wide8_; }
     [[nodiscard]] const BuildTimings& timings() const { return timings_; }
     [[nodiscard]] std::size_t triangle_count() const { return triangle_count_; }
+    // Leaf slots: the triangle count, plus the references spatial splits duplicated.
+    [[nodiscard]] std::size_t reference_count() const { return bvh_.prim_ids.size(); }
     [[nodiscard]] std::size_t memory_bytes() const {
         return bvh_.memory_bytes() + wide4_.memory_bytes() + wide8_.memory_bytes() +
                tris_.size() * sizeof(Triangle) + packets_.size() * sizeof(TrianglePacket);
@@ -106,22 +109,32 @@ private:
     void check_structure(const ArchiveReader& in) const;
 
     // What a query keeps of its hits: the nearest (ties to the smaller index), or the first.
+    // In all mode a face several leaves reference (`shared`, sorted) is counted once.
     template <Mode mode>
     struct Record {
         Hit hit;
         std::uint32_t hits = 0;
+        const std::vector<std::int32_t>* shared = nullptr;
+        std::vector<std::int32_t> counted;  // shared faces hit so far
         // A hit of face `prim`; true when the traversal may stop.
         bool operator()(float t, float u, float v, std::int32_t prim, float& tmax) {
             if constexpr (mode == Mode::any) {
                 hit = {t, prim, u, v};
                 return true;
             }
-            if constexpr (mode == Mode::all) ++hits;
+            if constexpr (mode == Mode::all) hits += first_count(prim);
             if (t < hit.t || (t == hit.t && prim < hit.prim)) {
                 hit = {t, prim, u, v};
                 if constexpr (mode == Mode::closest) tmax = t;
             }
             return false;
+        }
+        // 1 unless `prim` is shared and already counted.
+        std::uint32_t first_count(std::int32_t prim) {
+            if (!shared || shared->empty() || !std::binary_search(shared->begin(), shared->end(), prim)) return 1;
+            if (std::find(counted.begin(), counted.end(), prim) != counted.end()) return 0;
+            counted.push_back(prim);
+            return 1;
         }
     };
     // A ray set up for triangles, made at its first leaf: most rays of a wide camera never reach one.
@@ -160,6 +173,7 @@ private:
     template <Mode mode, class Tree, class Stats>
     [[nodiscard]] Hit intersect(const Tree& tree, const Ray& ray, Stats& stats, std::uint32_t* hit_count) const {
         Record<mode> record;
+        if constexpr (mode == Mode::all) record.shared = &shared_;
         // A binary tree's leaves hold single triangles: no packet test to set up.
         std::optional<std::conditional_t<std::is_same_v<Tree, Bvh>, TriangleRay, LeafRay>> shear;
         traverse<mode>(tree, ray, stats, [&](std::uint32_t first, std::uint32_t count, float& tmax) {
@@ -189,6 +203,8 @@ private:
 
     template <int N>
     void pack_leaves(WideBvh<N>& wide);
+    // shared_ from the leaves' references.
+    void mark_shared();
 
     Bvh bvh_;
     int width_ = 2;
@@ -198,6 +214,8 @@ private:
     // For width 4 and 8: the wide tree's leaves point here (first packet; count triangles).
     std::vector<TrianglePacket, AlignedAllocator<TrianglePacket, 64>> packets_;
     std::size_t triangle_count_ = 0;
+    // The faces more than one leaf slot references (spatial splits), in increasing order.
+    std::vector<std::int32_t> shared_;
     BuildTimings timings_;
 };
 

@@ -364,6 +364,9 @@ NB_MODULE(_core, m) {
     field("excellent_children_father_hit_probability_ratio",
           &BuildParams::excellent_children_father_hit_probability_ratio);
     field("sah_weight", &BuildParams::sah_weight);
+    field("spatial_splits", &BuildParams::spatial_splits);
+    field("spatial_alpha", &BuildParams::spatial_alpha);
+    field("reference_budget", &BuildParams::reference_budget);
     field("optimize", &BuildParams::optimize);
     property(
         "c_box", [](const BuildParams& p) { return p.costs.c_box; }, [](BuildParams& p, float v) { p.costs.c_box = v; });
@@ -484,6 +487,7 @@ NB_MODULE(_core, m) {
         .def_prop_ro("leaf_count", [](const TriangleBvh& b) { return b.bvh().leaf_count(); })
         .def_prop_ro("depth", [](const TriangleBvh& b) { return b.bvh().depth(); })
         .def_prop_ro("triangle_count", &TriangleBvh::triangle_count)
+        .def_prop_ro("reference_count", &TriangleBvh::reference_count)
         .def_prop_ro("width", &TriangleBvh::width)
         .def_prop_ro("traced_node_count", &TriangleBvh::traced_node_count)
         .def_prop_ro("traced_leaf_count", &TriangleBvh::traced_leaf_count)

@@ -161,6 +161,12 @@ class Bvh:
         return self._core.triangle_count
 
     @property
+    def reference_count(self) -> int:
+        """Leaf slots: triangle_count, plus the references spatial splits duplicated (a
+        triangle cut by a split plane is referenced on both sides; `prim_ids()` repeats it)."""
+        return self._core.reference_count
+
+    @property
     def memory_bytes(self) -> int:
         return self._core.memory_bytes
 
@@ -245,7 +251,7 @@ class Bvh:
 
     def prim_ids(self) -> np.ndarray:
         """Face index of each leaf slot, in leaf order."""
-        out = np.empty(self.triangle_count, dtype=np.uint32)
+        out = np.empty(self.reference_count, dtype=np.uint32)
         self._core.copy_prim_ids(out)
         return out
 
@@ -369,7 +375,10 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     `max_non_fallback_levels` 100, `split_plane_quality_threshold` 0.4,
     `acceptable_children_father_hit_probability_ratio` 1.3,
     `excellent_children_father_hit_probability_ratio` 0.9, `sah_weight` 0 (PAH only: build with
-    (1 - w) P_area + w SA/SA_root, a regularisation towards SAH), `optimize` 0 (rounds of
+    (1 - w) P_area + w SA/SA_root, a regularisation towards SAH), `spatial_splits` False
+    (planes that cut triangles are weighed where object splits overlap by more than
+    `spatial_alpha` 1e-3 of the root's P; cut triangles are referenced on both sides, at most
+    `reference_budget` 1.0 x the triangles more: `reference_count`), `optimize` 0 (rounds of
     reinsertion after the build: subtrees moved where the build's own P says the tree costs
     less; 3 takes most of the gain, docs/design.md), `c_box` 1.0, `c_tri` 1.2,
     `parallel_threshold` 4096. `threads=None` uses all cores; the tree is the same for every

@@ -1,9 +1,13 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <random>
 #include <vector>
 
 #include "bvhlab/build.h"
+#include "bvhlab/clip.h"
 #include "bvhlab/reinsert.h"
 #include "bvhlab/triangle_bvh.h"
 #include "random_scene.h"
@@ -294,4 +298,107 @@ TEST(Reinsert, BuildWithOptimizeIsTheSameForAnyThreadCountAndTellsTheObserver) {
         const Bvh built = build(in.boxes, plain, &area, 1);
         EXPECT_LT(bvh.predicted_cost(params.costs, probability), built.predicted_cost(params.costs, probability));
     }
+}
+
+TEST(Spatial, TriangleSplitHoldsEachSideWhole) {
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<float> u(-5.0f, 5.0f), w(0.0f, 1.0f);
+    for (int trial = 0; trial < 4000; ++trial) {
+        const float scale = trial % 7 == 0 ? 1e6f : 1.0f;  // large coordinates, crossings near zero
+        const Triangle tri{
+            {u(rng) * scale, u(rng), u(rng)}, {u(rng), u(rng) * scale, u(rng)}, {u(rng), u(rng), u(rng)}};
+        Aabb box = tri.bounds();
+        box.lo = box.lo + (box.hi - box.lo) * (0.3f * w(rng));  // a part of it, as a reference after splits
+        const int axis = trial % 3;
+        const float position = box.lo[axis] + (box.hi[axis] - box.lo[axis]) * w(rng);
+        Aabb left, right;
+        split_triangle(tri, box, axis, position, left, right);
+        EXPECT_TRUE(left.empty() || (left.hi[axis] <= position && box.contains(left)));
+        EXPECT_TRUE(right.empty() || (right.lo[axis] >= position && box.contains(right)));
+        // Points of the triangle inside the box lie in the box of their side.
+        for (int k = 0; k < 200; ++k) {
+            double a = w(rng), b = w(rng);
+            if (a + b > 1) a = 1 - a, b = 1 - b;
+            Vec3 p;
+            for (int c = 0; c < 3; ++c)
+                p[c] = float(tri.v0[c] + a * (double(tri.v1[c]) - tri.v0[c]) + b * (double(tri.v2[c]) - tri.v0[c]));
+            if (!box.contains(Aabb{p, p})) continue;
+            EXPECT_TRUE((p[axis] <= position ? left : right).contains(Aabb{p, p})) << "trial " << trial;
+        }
+    }
+}
+
+namespace {
+
+// Builds over the mixed soup's triangles with spatial splits.
+Bvh spatial_build(const test::Soup& soup, const BuildParams& params, int threads, BuildObserver* observer = nullptr) {
+    const Mesh mesh = soup.mesh();
+    const Boxes in = boxes_of(soup);
+    const ReferenceSplitter splitter = [&](std::uint32_t prim, const Aabb& box, int axis, float position, Aabb& l,
+                                           Aabb& r) { split_triangle(mesh.triangle(prim), box, axis, position, l, r); };
+    return build(in.boxes, params, nullptr, threads, observer, nullptr, &splitter);
+}
+
+}  // namespace
+
+TEST(Spatial, DuplicatesWithinTheBudgetAndTheSameTreeForAnyThreadCount) {
+    const auto soup = mixed_soup(9, 20000, 200);
+    const Boxes in = boxes_of(soup);
+    for (const float budget : {0.0f, 0.05f, 1.0f}) {
+        BuildParams params;
+        params.spatial_splits = true;
+        params.reference_budget = budget;
+        params.parallel_threshold = 512;
+        Counting observer;
+        const Bvh bvh = spatial_build(soup, params, 4, &observer);
+        const Bvh one = spatial_build(soup, params, 1);
+        EXPECT_TRUE(same_tree(bvh, one)) << budget;
+        const std::size_t n = in.boxes.size();
+        EXPECT_LE(bvh.prim_ids.size(), n + std::size_t(budget * float(n)));
+        std::size_t spatial = 0;
+        for (const NodeInfo& info : observer.nodes) spatial += info.strategy == SplitStrategy::spatial;
+        if (budget == 0.0f) {
+            EXPECT_EQ(bvh.prim_ids.size(), n);
+            EXPECT_EQ(spatial, 0u);
+        } else {
+            EXPECT_GT(bvh.prim_ids.size(), n);
+            EXPECT_GT(spatial, 0u);
+        }
+        // Every primitive is referenced; a leaf holds a primitive once; the leaves' boxes lie
+        // inside the primitives' (clipped references) and within their parents'.
+        std::vector<int> seen(n);
+        bvh.for_each_node([&](std::uint32_t i, int) {
+            const Node& node = bvh.nodes[i];
+            if (!node.is_leaf()) {
+                EXPECT_TRUE(node.bounds().contains(bvh.nodes[node.first].bounds()));
+                EXPECT_TRUE(node.bounds().contains(bvh.nodes[node.first + 1].bounds()));
+                return;
+            }
+            std::vector<std::uint32_t> ids(bvh.prim_ids.begin() + node.first,
+                                           bvh.prim_ids.begin() + node.first + node.count);
+            std::sort(ids.begin(), ids.end());
+            EXPECT_EQ(std::adjacent_find(ids.begin(), ids.end()), ids.end());
+            for (const std::uint32_t id : ids) ++seen[id];
+        });
+        for (std::size_t p = 0; p < n; ++p) EXPECT_GE(seen[p], 1) << p;
+        BuildParams plain = params;
+        plain.spatial_splits = false;
+        const Bvh object = build(in.boxes, plain, nullptr, 1);
+        if (budget > 0) {
+            EXPECT_LT(bvh.sah_cost(params.costs), object.sah_cost(params.costs));
+        }
+    }
+}
+
+TEST(Spatial, NeedsASplitterAndCheckedParameters) {
+    const auto soup = test::random_soup(1, 100);
+    const Boxes in = boxes_of(soup);
+    BuildParams params;
+    params.spatial_splits = true;
+    EXPECT_THROW((void)build(in.boxes, params, nullptr, 1), ParameterError);
+    params.reference_budget = -1;
+    EXPECT_THROW(params.validate(), ParameterError);
+    params.reference_budget = 1;
+    params.spatial_alpha = std::nanf("");
+    EXPECT_THROW(params.validate(), ParameterError);
 }

@@ -33,6 +33,8 @@ TEST_P(TraverseRandom, EveryModeAgreesWithBruteForce) {
     params.collapse.max_leaf_size = 1 + int(seed % 5);
     params.collapse.node_cost = 0.5 * seed;
     params.optimize = int(seed % 3);
+    params.spatial_splits = seed % 4 != 1;
+    params.reference_budget = 0.25f * float(seed % 5);
     const TriangleBvh bvh(soup.mesh(), params, 1);
     ASSERT_EQ(bvh.width(), params.width);
     std::vector<Hit> closest(rays.size()), any(rays.size()), all(rays.size());

@@ -44,6 +44,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     params.max_leaf_size = params.max_triangles_per_leaf + (config >> 3) % 6;
     params.collapse.max_leaf_size = 1 + (config >> 4) % 8;
     params.parallel_threshold = 8;
+    params.spatial_splits = (nr >> 5) & 1;  // the ray count's high bits: spatial splits, reinsertion
+    params.optimize = nr >> 6;
     const Mesh mesh{vertices, faces};
     std::optional<TriangleBvh> bvh;
     try {

@@ -18,3 +18,13 @@ def quad_mesh():
     """Two triangles sharing the diagonal of the unit square in z = 0."""
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=np.float32)
     return bvhlab.Mesh(v, np.array([[0, 1, 2], [0, 2, 3]]))
+
+
+def mixed_mesh(seed=3, small=2500, large=40):
+    """Many small triangles and a few large ones (as in an architectural scene): a binned
+    build leaves room for moves."""
+    rng = np.random.default_rng(seed)
+    corners = rng.uniform(0, 10, (small + large, 1, 3))
+    size = np.r_[np.full(small, 0.3), np.full(large, 6.0)][:, None, None]
+    tris = corners + rng.uniform(-1, 1, (small + large, 3, 3)) * size
+    return bvhlab.Mesh(tris.reshape(-1, 3), np.arange(3 * (small + large)).reshape(-1, 3), name="mixed")

@@ -3,20 +3,10 @@ P, the PAH identity on the optimised tree, records, determinism and bad values."
 
 import numpy as np
 import pytest
+from conftest import mixed_mesh
 
 import bvhlab
 from bvhlab.errors import ParameterError
-
-
-def mixed_mesh(seed=3, small=2500, large=40):
-    """Many small triangles and a few large ones (as in an architectural scene): a binned
-    build leaves room for moves."""
-    rng = np.random.default_rng(seed)
-    corners = rng.uniform(0, 10, (small + large, 1, 3))
-    size = np.r_[np.full(small, 0.3), np.full(large, 6.0)][:, None, None]
-    tris = corners + rng.uniform(-1, 1, (small + large, 3, 3)) * size
-    return bvhlab.Mesh(tris.reshape(-1, 3), np.arange(3 * (small + large)).reshape(-1, 3), name="mixed")
-
 
 AREA = bvhlab.PlaneArea((5, 5, -3), (0.2, 0.1, 1), size=(8, 8), depth=20)
 
