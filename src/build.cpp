@@ -879,6 +879,22 @@ void BuildParams::validate() const {
     collapse.validate();
 }
 
+BuildParams BuildParams::preset(Quality quality) {
+    BuildParams params;
+    switch (quality) {
+        case Quality::fast:
+            params.bins = 8;
+            params.max_triangles_per_leaf = 4;
+            break;
+        case Quality::medium: break;
+        case Quality::high:
+            params.spatial_splits = true;
+            params.optimize = 3;
+            break;
+    }
+    return params;
+}
+
 Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const InfluenceArea* area, int threads,
           BuildObserver* observer, const BoxProbabilityFunction* custom, const ReferenceSplitter* splitter) {
     params.validate();

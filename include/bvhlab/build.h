@@ -62,6 +62,12 @@ inline constexpr std::array<const char*, 6> kSplitStrategyNames = {"leaf",      
 using ReferenceSplitter =
     std::function<void(std::uint32_t prim, const Aabb& box, int axis, float position, Aabb& left, Aabb& right)>;
 
+// Presets of the build's speed against the tree's quality, as Embree's build qualities: `fast`
+// (8 bins, leaves of up to 4 primitives), `medium` (the defaults), `high` (spatial splits and 3
+// rounds of reinsertion). docs/design.md gives what each measured.
+enum class Quality { fast, medium, high };
+inline constexpr std::array<const char*, 3> kQualityNames = {"fast", "medium", "high"};
+
 struct BuildParams {
     Heuristic heuristic = Heuristic::sah;
     Orientation orientation = Orientation::all;
@@ -106,6 +112,9 @@ struct BuildParams {
 
     // Throws ParameterError naming the offending field and value.
     void validate() const;
+
+    // The default parameters with a quality preset's changes.
+    [[nodiscard]] static BuildParams preset(Quality quality);
 };
 
 // What an observer learns of each node (in depth-first order, after the build).

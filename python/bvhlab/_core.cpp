@@ -312,6 +312,7 @@ NB_MODULE(_core, m) {
     m.attr("HEURISTICS") = names(kHeuristicNames);
     m.attr("ORIENTATIONS") = names(kOrientationNames);
     m.attr("STRATEGIES") = names(kSplitStrategyNames);
+    m.attr("QUALITIES") = names(kQualityNames);
     m.attr("DISTRIBUTIONS") = names(kDistributionNames);
     m.attr("INDEX_KINDS") = names(kIndexKindNames);
     m.attr("INDEX_MAX_DEPTH") = IndexParams::kMaxDepth;
@@ -348,6 +349,14 @@ NB_MODULE(_core, m) {
         .def_rw("heuristic", &BuildParams::heuristic)
         .def_rw("orientation", &BuildParams::orientation)
         .def_prop_ro_static("default_width", [](nb::handle) { return BuildParams::kDefaultWidth; })
+        .def_static(
+            "preset",
+            [](const std::string& quality) {
+                for (std::size_t i = 0; i < kQualityNames.size(); ++i)
+                    if (quality == kQualityNames[i]) return BuildParams::preset(Quality(i));
+                throw ParameterError("unknown quality '" + quality + "' (expected 'fast', 'medium' or 'high')");
+            },
+            "quality"_a)
         .def("validate", &BuildParams::validate);
     field("bins", &BuildParams::bins);
     field("max_triangles_per_leaf", &BuildParams::max_triangles_per_leaf);

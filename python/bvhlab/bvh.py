@@ -31,6 +31,8 @@ PAPER_PARAMETERS = dict(
     max_leaf_hit_probability=0.0,
 )
 STRATEGIES = _core.STRATEGIES
+# Build presets, as Embree's build qualities (include/bvhlab/build.h).
+QUALITIES = _core.QUALITIES
 # The binary node as the core lays it out (include/bvhlab/bvh.h).
 NODE_DTYPE = np.dtype({"names": [f[0] for f in _core.NODE_FIELDS], "formats": [f[1] for f in _core.NODE_FIELDS],
                        "offsets": [f[2] for f in _core.NODE_FIELDS], "itemsize": _core.NODE_SIZE})
@@ -124,6 +126,12 @@ class Bvh:
 
     def __reduce__(self):
         return bvh_from_bytes, (self.to_bytes(),)
+
+    @property
+    def params(self) -> dict:
+        """The build parameters by name (BUILD_PARAMETERS), as the quality preset and the
+        arguments made them."""
+        return build_params_dict(self._params)
 
     @property
     def width(self) -> int:
@@ -330,9 +338,14 @@ def load_bvh(path) -> Bvh:
     return bvh_from_bytes(saved.read(path), str(path))
 
 
-def make_build_params(heuristic: str = "sah", orientation: str | None = None, area=None, **params):
-    """Checked core build parameters: (BuildParams, heuristic, orientation). Unknown names,
-    wrong types and bad values raise errors that name the parameter."""
+def make_build_params(heuristic: str = "sah", orientation: str | None = None, area=None, *,
+                      quality: str | None = None, **params):
+    """Checked core build parameters: (BuildParams, heuristic, orientation), from `quality`'s
+    preset (QUALITIES; "medium", the defaults, when None) and the parameters given, which
+    override it. Unknown names, wrong types and bad values raise errors that name the
+    parameter."""
+    if quality is not None and quality not in QUALITIES:
+        raise ParameterError(f"unknown quality {quality!r} (expected {_choices(QUALITIES)})")
     if heuristic not in HEURISTICS:
         raise ParameterError(f"unknown heuristic '{heuristic}' (available: {', '.join(HEURISTICS)})")
     orientation = orientation or "all"
@@ -340,7 +353,7 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
         raise ParameterError(f"unknown orientation '{orientation}' (available: {', '.join(ORIENTATIONS)})")
     if area is not None and not hasattr(area, "_core"):
         raise TypeError(f"area must be a bvhlab.PlaneArea or PointArea, got {type(area).__name__}")
-    core_params = _core.BuildParams()
+    core_params = _core.BuildParams.preset(quality or "medium")
     core_params.heuristic = getattr(_core.Heuristic, heuristic)
     core_params.orientation = getattr(_core.Orientation, orientation)
     for key, value in params.items():
@@ -357,7 +370,7 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
 
 
 def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *, orientation: str | None = None,
-              area=None, triangles=None, probability=None, **params) -> Bvh:
+              area=None, triangles=None, probability=None, quality: str | None = None, **params) -> Bvh:
     """Builds a BVH over `mesh`, or over the faces listed in `triangles`.
 
     `heuristic`: "sah" (surface area), "pah" (projected area under `area`, an influence
@@ -384,6 +397,10 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     `parallel_threshold` 4096. `threads=None` uses all cores; the tree is the same for every
     thread count.
 
+    `quality` ("fast", "medium" or "high"; default "medium") starts from a preset, as Embree's
+    build qualities: "fast" builds with 8 bins and leaves of up to 4 triangles, "high" with
+    spatial splits and 3 rounds of reinsertion; parameters given override it.
+
     `width` (2, 4 or 8; default `DEFAULT_WIDTH`, the fastest on this CPU): children per node of
     the tree that is traced. For 4 and 8 the binary tree is collapsed into a wide one under the
     probability that built it (SA, or the area's P), weighing `collapse_node_cost` (a wide node's
@@ -396,7 +413,7 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     """
     if not isinstance(mesh, Mesh):
         raise TypeError(f"mesh must be a bvhlab.Mesh (see bvhlab.load_mesh), got {type(mesh).__name__}")
-    core_params, heuristic, orientation = make_build_params(heuristic, orientation, area, **params)
+    core_params, heuristic, orientation = make_build_params(heuristic, orientation, area, quality=quality, **params)
     if (heuristic == "custom") != (probability is not None):
         raise ParameterError("heuristic 'custom' takes its P from probability=fn, and probability= needs "
                              f"heuristic='custom' (got heuristic {heuristic!r}"

@@ -141,12 +141,25 @@ def test_overrides_and_sweeps(tmp_path):
     (("[experiment]", "[experimnt]\n[experiment]"), r"exp\.toml: experimnt: unknown key"),
     (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", bins = 1 }'),
      r"builds\.pah\.local: build parameter 'bins' must be in \[2, 256\]"),
+    (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", quality = "best" }'),
+     r"builds\.pah\.local\.quality: unknown value 'best'"),
+    (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", reference_budget = 20.0 }'),
+     r"builds\.pah\.local: build parameter 'reference_budget' must be in \[0, 16\]"),
 ])
 def test_schema_errors_name_the_file_and_key(tmp_path, edit, where):
     old, new = edit
     assert old in SMALL
     with pytest.raises(ExperimentError, match=where):
         Experiment.from_toml(write(tmp_path, SMALL.replace(old, new, 1)))
+
+
+def test_builds_take_a_quality_preset_and_the_modern_builder_parameters(tmp_path):
+    text = SMALL.replace('local = { heuristic = "pah", orientation = "all" }',
+                         'local = { heuristic = "pah", orientation = "all", quality = "high", optimize = 1 }')
+    r = Experiment.from_toml(write(tmp_path, text), {"cases.rays.count": 2000}).run(progress=False)
+    assert len(r.results) > 0
+    spec = Experiment.from_toml(write(tmp_path, text)).specs[0]
+    assert spec.builds["pah"]["local"]["quality"] == "high" and spec.builds["pah"]["local"]["optimize"] == 1
 
 
 def test_camera_and_random_ray_casters(tmp_path):

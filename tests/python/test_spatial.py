@@ -71,3 +71,24 @@ def test_bad_spatial_settings_are_named():
         bvhlab.build_bvh(mesh, spatial_splits=True, reference_budget=-0.5)
     with pytest.raises(ParameterError, match="spatial_alpha"):
         bvhlab.build_bvh(mesh, spatial_splits=True, spatial_alpha=float("nan"))
+
+
+def test_quality_presets():
+    mesh = mixed_mesh(seed=10)
+    fast = bvhlab.build_bvh(mesh, quality="fast")
+    medium = bvhlab.build_bvh(mesh, quality="medium")
+    high = bvhlab.build_bvh(mesh, quality="high")
+    default = bvhlab.build_bvh(mesh)
+    assert fast.params["bins"] == 8 and fast.params["max_triangles_per_leaf"] == 4
+    assert medium.params == default.params
+    assert high.params["spatial_splits"] and high.params["optimize"] == 3
+    assert high.cost(tree="binary") < medium.cost(tree="binary")
+    # Parameters given override the preset.
+    assert bvhlab.build_bvh(mesh, quality="high", optimize=0).params["optimize"] == 0
+    with pytest.raises(ParameterError, match="quality"):
+        bvhlab.build_bvh(mesh, quality="ultra")
+    scene = bvhlab.Scene(mesh, [AREA], local={"quality": "high"})
+    rays = AREA.sample_rays(2000, seed=11)
+    want, _ = bvhlab.brute_force_intersect(mesh, rays)
+    got = scene.trace(rays)
+    assert np.array_equal(got.prim, want.prim) and np.array_equal(got.t, want.t)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .. import _core
 from ..area import DISTRIBUTIONS, PlaneArea, PointArea
-from ..bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, make_build_params
+from ..bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, QUALITIES, make_build_params
 from ..errors import AreaError, ParameterError
 from ..mesh import scene_path
 from ..rays import RAY_FILE_SUFFIXES
@@ -219,7 +219,7 @@ def _check_rays(check, key, spec, seed, base: Path):
 
 def _check_bvh_params(check, key, spec, default_heuristic):
     check.table(key, spec)
-    check.keys(key, spec, {"heuristic", "orientation", *BUILD_PARAMETERS})
+    check.keys(key, spec, {"heuristic", "orientation", "quality", *BUILD_PARAMETERS})
     out = dict(spec)
     # Experiments study the cost model of the binary tree (the paper's) unless told otherwise.
     out["width"] = check.integer(f"{key}.width", spec.get("width", 2), lo=2, hi=8)
@@ -227,9 +227,11 @@ def _check_bvh_params(check, key, spec, default_heuristic):
     out["heuristic"] = check.string(f"{key}.heuristic", spec.get("heuristic", default_heuristic),
                                     [h for h in HEURISTICS if h != "custom"])
     out["orientation"] = check.string(f"{key}.orientation", spec.get("orientation", "all"), list(ORIENTATIONS))
+    if "quality" in spec:
+        out["quality"] = check.string(f"{key}.quality", spec["quality"], list(QUALITIES))
     defaults = _core.BuildParams()  # each parameter's type is the core's
     for name, value in spec.items():
-        if name in ("heuristic", "orientation", "width"):
+        if name in ("heuristic", "orientation", "width", "quality"):
             continue
         kind = type(getattr(defaults, name))
         if kind is bool:
