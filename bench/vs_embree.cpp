@@ -146,6 +146,7 @@ int main(int argc, char** argv) {
     if (argc < 3) {
         std::fprintf(stderr,
                      "usage: %s INPUT THREADS [REPEATS [NAME=VALUE ...]]\n"
+                     "  quality=fast|medium|high (first: a preset the others change)\n"
                      "  width=2|4|8 collapse_node_cost=C collapse_leaf_size=N optimize=ROUNDS spatial_splits=0|1\n"
                      "  spatial_alpha=A (bvhlab's build)\n"
                      "  embree_quality=low|medium|high (Embree's build)\n",
@@ -161,7 +162,10 @@ int main(int argc, char** argv) {
         const std::string arg = argv[i];
         const std::size_t eq = arg.find('=');
         const std::string name = arg.substr(0, eq), value = eq == std::string::npos ? "" : arg.substr(eq + 1);
-        if (name == "width") params.width = std::stoi(value);
+        if (name == "quality" && value == "fast") params = BuildParams::preset(Quality::fast);
+        else if (name == "quality" && value == "medium") params = BuildParams::preset(Quality::medium);
+        else if (name == "quality" && value == "high") params = BuildParams::preset(Quality::high);
+        else if (name == "width") params.width = std::stoi(value);
         else if (name == "collapse_node_cost") params.collapse.node_cost = std::stod(value);
         else if (name == "collapse_leaf_size") params.collapse.max_leaf_size = std::stoi(value);
         else if (name == "optimize") params.optimize = std::stoi(value);

@@ -8,19 +8,19 @@ builds of the same triangles.
 With no meshes it uses the bundled Suzanne, Stanford bunny and Crytek Sponza. The ray sets:
 two orthographic grids and a perspective camera that frame each mesh's silhouette (coherent;
 most rays hit), and rays from uniform points of the bounds in uniform directions (random).
-The trace table (`trace`) prints medians (each run times bvhlab and Embree in turns) and the bvhlab/Embree
-ratios per width (build: lower is better, Embree's medium-quality rtcCommitScene; Mrays/s:
-higher is better, Embree's rtcIntersect1), the share of rays that hit, and how many rays
-bvhlab answers wrongly (rays whose hits differ from Embree's are settled by brute force over
-every triangle).
+The trace table (`trace`) prints medians (each run times bvhlab and Embree in turns) and the
+bvhlab/Embree ratios per width (build: lower is better, Embree's medium-quality
+rtcCommitScene; Mrays/s: higher is better, Embree's rtcIntersect1), the share of rays that hit,
+and how many rays bvhlab answers wrongly (rays whose hits differ from Embree's are settled by
+brute force over every triangle).
 
-The quality table (`quality`) puts bvhlab's build with `--optimize` rounds of reinsertion (3
-by default) against Embree's high-quality build (spatial splits; RTC_BUILD_QUALITY_HIGH), one
-thread, on the perspective camera's rays and the random rays, beside both default builds:
-build times, Mrays/s and the traced trees' SAH costs.
+The quality table (`quality`) puts bvhlab's quality="high" build (spatial splits, reinsertion)
+against Embree's high-quality build (spatial splits; RTC_BUILD_QUALITY_HIGH), one thread, on the
+perspective camera's rays and the random rays, beside both medium builds: build times, Mrays/s
+and the traced trees' SAH costs.
 
-The scene table (`scene`) traces each area's own rays through a specialised Scene (one local PAH BVH
-for the area, the global SAH BVH for what is left) with segments cut to the volume and
+The scene table (`scene`) traces each area's own rays through a specialised Scene (one local
+PAH BVH for the area, the global SAH BVH for what is left) with segments cut to the volume and
 extended to infinity: Scene.trace gets the rays in the order they were sampled (its coherent
 ordering is part of the time), Embree the better of that order and a Morton order for
 rtcIntersect1 and the Morton order for its coherent stream (rtcIntersect1M, coherent flag,
@@ -28,14 +28,14 @@ rtcIntersect1 and the Morton order for its coherent stream (rtcIntersect1M, cohe
 alone, the share resolved locally, and the answers that differ from the global BVH's, with
 and without counters (must be 0).
 
-The workload table (`workloads`) runs the two workloads of bvhlab.workloads (shadow rays toward two lights
-over the bunny, any hit; a heliostat field's sun rays, closest hit, and its blocking rays
-traced from the receiver, any hit): the global BVH alone (its faster order), the scene of
+The workload table (`workloads`) runs the two workloads of bvhlab.workloads (shadow rays
+toward two lights over the bunny, any hit; a heliostat field's sun rays, closest hit, and its
+blocking rays traced from the receiver, any hit): the global BVH alone (its faster order), the scene of
 every area fit_areas finds, Scene.from_rays (the areas whose break-even pays), and Embree
 (rtcIntersect1 for closest hits, rtcOccluded1 for any hits, on a Morton order of the rays).
 
-The PAH table (`pah`) times PAH + SPFH builds against SAH builds over the same triangles (those that
-meet a plane and a point area framing each mesh), and gives both trees' predicted cost under
+The PAH table (`pah`) times PAH + SPFH builds against SAH builds over the same triangles (those
+that meet a plane and a point area framing each mesh), and gives both trees' predicted cost under
 the area (the expected all-hits cost of its rays).
 """
 
@@ -303,14 +303,15 @@ def trace_table(paths: list[Path], args, console: Console) -> int:
 
 
 def quality_table(paths: list[Path], args, console: Console) -> int:
-    """bvhlab's build with `optimize` rounds of reinsertion against Embree's high-quality build
-    (spatial splits), and both against their default builds, one thread, on a camera's rays
-    (coherent) and random rays: build times, Mrays/s, the ratios and the trees' SAH costs."""
-    rounds = args.optimize
-    table = Table(title=f"bvhlab optimize={rounds} against Embree's high-quality build, width {args.widths[-1]}, "
-                        f"one thread (median of {args.repeats})")
-    for col in ("mesh", "tris", "rays", "build ms", "build ms opt", "Embree ms", "Embree high ms", "build opt/high",
-                "Mrays/s", "Mrays/s opt", "Embree", "Embree high", "opt/high", "opt/Embree", "SAH", "SAH opt",
+    """bvhlab's quality="high" build (spatial splits, reinsertion) against Embree's high-quality
+    build (spatial splits), and both against their medium builds, one thread, on a camera's
+    rays (coherent) and random rays: build times, Mrays/s, the ratios and the traced trees'
+    SAH costs."""
+    width = args.widths[-1]
+    table = Table(title=f"bvhlab quality high against Embree's high-quality build, width {width}, one thread "
+                        f"(median of {args.repeats})")
+    for col in ("mesh", "tris", "rays", "build ms", "build ms high", "Embree ms", "Embree high ms", "build high/high",
+                "Mrays/s", "Mrays/s high", "Embree", "Embree high", "high/high", "high/Embree", "SAH", "SAH high",
                 "wrong"):
         table.add_column(col, justify="right" if col not in ("mesh", "rays") else "left")
     worst = 0
@@ -320,22 +321,23 @@ def quality_table(paths: list[Path], args, console: Console) -> int:
             sets = ray_sets(mesh, args.rays)
             for name in ("perspective", "random"):
                 status.update(f"{path.name}: {name}")
-                plain = run_case(mesh, sets[name], 1, args.repeats, args.widths[-1], embree_quality="medium")
-                high = run_case(mesh, sets[name], 1, args.repeats, args.widths[-1], optimize=rounds,
-                                embree_quality="high")
-                worst = max(worst, plain["wrong"], high["wrong"])
-                mrays = [r["rays"] / r[k] / 1e6 for r, k in ((plain, "trace_bvhlab_s"), (high, "trace_bvhlab_s"),
-                                                               (plain, "trace_embree_s"), (high, "trace_embree_s"))]
+                runs = [run_case(mesh, sets[name], 1, args.repeats, width, quality=q, embree_quality=q)
+                        for q in ("medium", "high")]
+                medium, high = runs
+                worst = max(worst, medium["wrong"], high["wrong"])
+                mrays = [r["rays"] / r[k] / 1e6 for r, k in ((medium, "trace_bvhlab_s"), (high, "trace_bvhlab_s"),
+                                                               (medium, "trace_embree_s"), (high, "trace_embree_s"))]
                 table.add_row(
                     path.name, str(mesh.triangle_count), name,
-                    *[f"{r[k] * 1e3:.1f}" for r, k in ((plain, "build_bvhlab_s"), (high, "build_bvhlab_s"),
-                                                        (plain, "build_embree_s"), (high, "build_embree_s"))],
+                    *[f"{r[k] * 1e3:.1f}" for r, k in ((medium, "build_bvhlab_s"), (high, "build_bvhlab_s"),
+                                                        (medium, "build_embree_s"), (high, "build_embree_s"))],
                     f"{high['build_bvhlab_s'] / high['build_embree_s']:.2f}x",
                     *[f"{m:.2f}" for m in mrays], f"{mrays[1] / mrays[3]:.2f}x", f"{mrays[1] / mrays[2]:.2f}x",
-                    f"{plain['sah_cost']:.2f}", f"{high['sah_cost']:.2f}", str(max(plain["wrong"], high["wrong"])))
+                    f"{medium['sah_cost']:.2f}", f"{high['sah_cost']:.2f}", str(worst))
     console.print(table)
-    console.print("opt: bvhlab with reinsertion; Embree high: RTC_BUILD_QUALITY_HIGH (spatial splits). opt/high: "
-                  "Mrays/s of the two; opt/Embree: against Embree's medium build. SAH: the traced tree's cost.")
+    console.print("high: bvhlab quality='high' (spatial splits, 3 rounds of reinsertion) and Embree's "
+                  "RTC_BUILD_QUALITY_HIGH; high/high: their Mrays/s; high/Embree: bvhlab's high against Embree's "
+                  "medium build. SAH: the traced tree's cost (bvhlab's medium and high builds).")
     return worst
 
 
@@ -349,7 +351,6 @@ def main() -> int:
     parser.add_argument("--repeats", type=int, default=5, help="runs per measurement (the median is shown)")
     parser.add_argument("--widths", type=int, nargs="+", default=[2, 4, 8], choices=[2, 4, 8],
                         help="tree widths to time (default: 2 4 8)")
-    parser.add_argument("--optimize", type=int, default=3, help="reinsertion rounds of the quality table (default 3)")
     parser.add_argument("--skip", nargs="*", default=[], choices=TABLES, help="tables to leave out")
     parser.add_argument("--only", nargs="*", default=[], choices=TABLES, help="the tables to print (default: all)")
     args = parser.parse_args()
