@@ -371,19 +371,28 @@ private:
     // The cheapest plane on one axis under P. An empty bin adds a plane that splits exactly
     // as its neighbour does, so it is passed over (and P, dear under PAH, is not evaluated).
     template <class P>
-    Candidate sweep(const Binning& binning, int axis, std::uint32_t n, const P& probability) const {
-        const int nb = binning.n;
-        const Bin* bins = &binning.bins[std::size_t(axis) * nb];
-        // The children of each plane b (between bins b and b + 1): what lies right of it, then
-        // the planes worth weighing (a plane after an empty bin repeats the one before it; one
-        // with everything on the left splits nothing) with both children's boxes.
+    Candidate sweep(const Binning& binning, int axis, const P& probability) const {
+        const Bin* bins = &binning.bins[std::size_t(axis) * binning.n];
+        const auto count = [&](int b) { return bins[b].count; };
+        return cheapest_plane(
+            axis, binning.n, [&](int b) -> const Box4& { return bins[b].box; }, count, count, probability);
+    }
+
+    // The cheapest of the planes between nb bins on `axis` under P: plane b (between bins b and
+    // b + 1) has the bins 0..b on its left, with the references that start there (enter), and
+    // the bins b + 1.. on its right, with those that end there (exit); for object bins both
+    // are the bin's count. Planes after a bin with nothing in it repeat the one before (passed
+    // over), and planes with no reference on a side split nothing.
+    template <class BoxOf, class Enter, class Exit, class P>
+    Candidate cheapest_plane(int axis, int nb, const BoxOf& box_of, const Enter& enter, const Exit& exit,
+                             const P& probability) const {
         std::array<BoxCorners, kMaxBins> right;
         std::array<std::uint32_t, kMaxBins> right_n;
         Box4 acc;
         std::uint32_t count = 0;
         for (int b = nb - 1; b > 0; --b) {
-            count += bins[b].count;
-            acc.extend(bins[b].box);
+            count += exit(b);
+            acc.extend(box_of(b));
             right[b] = {acc.lo, acc.hi};
             right_n[b] = count;
         }
@@ -394,10 +403,12 @@ private:
         acc = Box4{};
         count = 0;
         for (int b = 0; b < nb - 1; ++b) {
-            if (bins[b].count == 0) continue;
-            acc.extend(bins[b].box);
-            count += bins[b].count;
-            if (count == n) break;
+            const Box4& box = box_of(b);
+            if (!(box.lo[axis] <= box.hi[axis])) continue;
+            acc.extend(box);
+            count += enter(b);
+            if (right_n[b + 1] == 0) break;
+            if (count == 0) continue;
             planes[weighed] = b;
             left_n[weighed] = count;
             children[2 * weighed] = {acc.lo, acc.hi};
@@ -427,7 +438,7 @@ private:
                 for (int k = 0; k < 3; ++k) {
                     if (!(spread[k] > 0.0f)) continue;
                     ++choice.tried;
-                    const Candidate c = sweep(binning, k, n, probability_);
+                    const Candidate c = sweep(binning, k, probability_);
                     if (c.cost < choice.split.cost) choice.split = c;
                 }
                 if (choice.split.valid()) return choice;
@@ -438,7 +449,7 @@ private:
                     const int k = order[i];
                     if (!(spread[k] > 0.0f)) continue;
                     ++choice.tried;
-                    const Candidate c = sweep(binning, k, n, probability_);
+                    const Candidate c = sweep(binning, k, probability_);
                     if (c.cost < choice.split.cost) choice.split = c;
                     if (!choice.split.valid()) continue;
                     const double q = (choice.split.p_left + choice.split.p_right) / p_father;
@@ -460,7 +471,7 @@ private:
         choice.split = {};
         for (const int k : axes) {
             if (!(spread[k] > 0.0f)) continue;
-            choice.split = sweep(binning, k, n, sah);
+            choice.split = sweep(binning, k, sah);
             if (!choice.split.valid()) continue;
             // Costs and probabilities are reported under the build's heuristic.
             const Bin* bins = &binning.bins[std::size_t(k) * binning.n];
@@ -581,46 +592,13 @@ private:
             sb = large.get();
         }
         Candidate best;
-        const double c_tri = params_.costs.c_tri;
         for (int k = 0; k < 3; ++k) {
             if (!(axes >> k & 1u)) continue;
-            const Box4* bins = &sb->box[std::size_t(k) * nb];
-            const std::uint32_t* enter = &sb->enter[std::size_t(k) * nb];
-            const std::uint32_t* exit = &sb->exit[std::size_t(k) * nb];
-            std::array<BoxCorners, 2 * kMaxBins> children;
-            std::array<std::uint32_t, kMaxBins> left_n, right_n;
-            std::array<int, kMaxBins> planes;
-            Box4 acc;
-            std::uint32_t count = 0;
-            std::array<BoxCorners, kMaxBins> right;
-            std::array<std::uint32_t, kMaxBins> right_count;
-            for (int b = nb - 1; b > 0; --b) {
-                acc.extend(bins[b]);
-                count += exit[b];
-                right[b] = {acc.lo, acc.hi};
-                right_count[b] = count;
-            }
-            int weighed = 0;
-            acc = Box4{};
-            count = 0;
-            for (int b = 0; b < nb - 1; ++b) {
-                acc.extend(bins[b]);
-                count += enter[b];
-                if (count == 0 || right_count[b + 1] == 0) continue;
-                planes[weighed] = b;
-                left_n[weighed] = count;
-                right_n[weighed] = right_count[b + 1];
-                children[2 * weighed] = {acc.lo, acc.hi};
-                children[2 * weighed + 1] = right[b + 1];
-                ++weighed;
-            }
-            std::array<double, 2 * kMaxBins> p;
-            probabilities(probability_, std::span<const BoxCorners>(children.data(), 2 * weighed),
-                          std::span<double>(p.data(), 2 * weighed));
-            for (int i = 0; i < weighed; ++i) {
-                const double cost = c_tri * (p[2 * i] * left_n[i] + p[2 * i + 1] * right_n[i]);
-                if (cost < best.cost) best = {k, planes[i], cost, p[2 * i], p[2 * i + 1]};
-            }
+            const std::size_t at = std::size_t(k) * nb;
+            const Candidate c = cheapest_plane(
+                k, nb, [&](int b) -> const Box4& { return sb->box[at + b]; }, [&](int b) { return sb->enter[at + b]; },
+                [&](int b) { return sb->exit[at + b]; }, probability_);
+            if (c.cost < best.cost) best = c;
         }
         return best;
     }

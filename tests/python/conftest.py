@@ -28,3 +28,15 @@ def mixed_mesh(seed=3, small=2500, large=40):
     size = np.r_[np.full(small, 0.3), np.full(large, 6.0)][:, None, None]
     tris = corners + rng.uniform(-1, 1, (small + large, 3, 3)) * size
     return bvhlab.Mesh(tris.reshape(-1, 3), np.arange(3 * (small + large)).reshape(-1, 3), name="mixed")
+
+
+def assert_brute_force_answers(bvh, mesh, rays):
+    """Closest, any and all hits (with each ray's count of hit triangles) as brute force gives them."""
+    for mode in ("closest", "any", "all"):
+        want, count = bvhlab.brute_force_intersect(mesh, rays, mode="closest" if mode == "any" else mode)
+        got = bvh.intersect(rays, mode=mode)
+        assert np.array_equal(got.hit, want.hit), mode
+        if mode != "any":
+            assert np.array_equal(got.prim, want.prim) and np.array_equal(got.t, want.t), mode
+        if mode == "all":
+            assert np.array_equal(got.hit_count, count), "each triangle hit counts once"

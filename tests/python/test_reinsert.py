@@ -3,7 +3,7 @@ P, the PAH identity on the optimised tree, records, determinism and bad values."
 
 import numpy as np
 import pytest
-from conftest import mixed_mesh
+from conftest import assert_brute_force_answers, mixed_mesh
 
 import bvhlab
 from bvhlab.errors import ParameterError
@@ -21,14 +21,7 @@ def test_optimised_trees_cost_less_and_answer_as_brute_force(heuristic, width):
     area = AREA if heuristic == "pah" else None
     assert bvh.cost(area=area, tree="binary") < plain.cost(area=area, tree="binary")
     rays = np.concatenate([bvhlab.rays.random_in_bounds(mesh.bounds, 1500, seed=4), AREA.sample_rays(1500, seed=5)])
-    for mode in ("closest", "any", "all"):
-        want, count = bvhlab.brute_force_intersect(mesh, rays, mode="closest" if mode == "any" else mode)
-        got = bvh.intersect(rays, mode=mode, stats=mode == "all")
-        assert np.array_equal(got.hit, want.hit)
-        if mode != "any":
-            assert np.array_equal(got.prim, want.prim) and np.array_equal(got.t, want.t)
-        if mode == "all":
-            assert np.array_equal(got.hit_count, count)
+    assert_brute_force_answers(bvh, mesh, rays)
 
 
 @pytest.mark.parametrize("width", [2, 8])

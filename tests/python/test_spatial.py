@@ -3,7 +3,7 @@ per ray), the PAH identity, the budget, records, determinism, saved trees and ba
 
 import numpy as np
 import pytest
-from conftest import mixed_mesh
+from conftest import assert_brute_force_answers, mixed_mesh
 
 import bvhlab
 from bvhlab.errors import ParameterError
@@ -19,14 +19,7 @@ def test_spatial_trees_answer_as_brute_force(heuristic, width):
     bvh = bvhlab.build_bvh(mesh, heuristic=heuristic, area=area, width=width, spatial_splits=True, optimize=width % 3)
     assert bvh.reference_count > bvh.triangle_count
     rays = np.concatenate([bvhlab.rays.random_in_bounds(mesh.bounds, 1500, seed=6), AREA.sample_rays(1500, seed=7)])
-    for mode in ("closest", "any", "all"):
-        want, count = bvhlab.brute_force_intersect(mesh, rays, mode="closest" if mode == "any" else mode)
-        got = bvh.intersect(rays, mode=mode, stats=mode == "all")
-        assert np.array_equal(got.hit, want.hit)
-        if mode != "any":
-            assert np.array_equal(got.prim, want.prim) and np.array_equal(got.t, want.t)
-        if mode == "all":
-            assert np.array_equal(got.hit_count, count), "a triangle in several leaves is counted once"
+    assert_brute_force_answers(bvh, mesh, rays)
 
 
 @pytest.mark.parametrize("width", [2, 8])
