@@ -342,17 +342,26 @@ private:
         }
         auto identity = std::make_unique<Binning>();
         identity->reset(nb);
-        large = std::make_unique<Binning>(tbb::parallel_reduce(
-            tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), *identity,
-            [&](const tbb::blocked_range<std::uint32_t>& r, Binning acc) {
-                bin_range(acc, map, r.begin(), r.end());
+        large = reduce_bins(begin, end, *identity,
+                            [&](Binning& acc, std::uint32_t b, std::uint32_t e) { bin_range(acc, map, b, e); });
+        return *large;
+    }
+
+    // The bins of [begin, end) by a parallel reduction from `identity` (empty bins): exact
+    // merges, so the same bins for any split of the work.
+    template <class Bins, class Fill>
+    static std::unique_ptr<Bins> reduce_bins(std::uint32_t begin, std::uint32_t end, const Bins& identity,
+                                             const Fill& fill) {
+        return std::make_unique<Bins>(tbb::parallel_reduce(
+            tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), identity,
+            [&](const tbb::blocked_range<std::uint32_t>& r, Bins acc) {
+                fill(acc, r.begin(), r.end());
                 return acc;
             },
-            [](Binning a, const Binning& b) {
+            [](Bins a, const Bins& b) {
                 a.merge(b);
                 return a;
             }));
-        return *large;
     }
 
     void bin_range(Binning& binning, const BinMap& map, std::uint32_t begin, std::uint32_t end) const {
@@ -579,16 +588,9 @@ private:
         } else {
             auto identity = std::make_unique<SpatialBinning>();
             identity->reset(nb, axes);
-            large = std::make_unique<SpatialBinning>(tbb::parallel_reduce(
-                tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), *identity,
-                [&](const tbb::blocked_range<std::uint32_t>& r, SpatialBinning acc) {
-                    spatial_bin_range(acc, box, r.begin(), r.end());
-                    return acc;
-                },
-                [](SpatialBinning a, const SpatialBinning& b) {
-                    a.merge(b);
-                    return a;
-                }));
+            large = reduce_bins(begin, end, *identity, [&](SpatialBinning& acc, std::uint32_t b, std::uint32_t e) {
+                spatial_bin_range(acc, box, b, e);
+            });
             sb = large.get();
         }
         Candidate best;
