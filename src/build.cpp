@@ -864,7 +864,7 @@ BuildParams BuildParams::preset(Quality quality) {
     switch (quality) {
         case Quality::fast:
             params.bins = 8;
-            params.max_triangles_per_leaf = 4;
+            params.max_triangles_per_leaf = 8;
             break;
         case Quality::medium: break;
         case Quality::high:

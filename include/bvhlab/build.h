@@ -63,7 +63,7 @@ using ReferenceSplitter =
     std::function<void(std::uint32_t prim, const Aabb& box, int axis, float position, Aabb& left, Aabb& right)>;
 
 // Presets of the build's speed against the tree's quality, as Embree's build qualities: `fast`
-// (8 bins, leaves of up to 4 primitives), `medium` (the defaults), `high` (spatial splits and 3
+// (8 bins, leaves of up to 8 primitives), `medium` (the defaults), `high` (spatial splits and 3
 // rounds of reinsertion). docs/design.md gives what each measured.
 enum class Quality { fast, medium, high };
 inline constexpr std::array<const char*, 3> kQualityNames = {"fast", "medium", "high"};

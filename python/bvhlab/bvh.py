@@ -398,8 +398,9 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     thread count.
 
     `quality` ("fast", "medium" or "high"; default "medium") starts from a preset, as Embree's
-    build qualities: "fast" builds with 8 bins and leaves of up to 4 triangles, "high" with
-    spatial splits and 3 rounds of reinsertion; parameters given override it.
+    build qualities: "fast" builds with 8 bins and leaves of up to 8 triangles (a third less
+    time than "medium" on the bunny and Sponza, for 4-10% more SAH cost), "high" with spatial
+    splits and 3 rounds of reinsertion (docs/build_quality.md); parameters given override it.
 
     `width` (2, 4 or 8; default `DEFAULT_WIDTH`, the fastest on this CPU): children per node of
     the tree that is traced. For 4 and 8 the binary tree is collapsed into a wide one under the

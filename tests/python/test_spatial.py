@@ -72,7 +72,7 @@ def test_quality_presets():
     medium = bvhlab.build_bvh(mesh, quality="medium")
     high = bvhlab.build_bvh(mesh, quality="high")
     default = bvhlab.build_bvh(mesh)
-    assert fast.params["bins"] == 8 and fast.params["max_triangles_per_leaf"] == 4
+    assert fast.params["bins"] == 8 and fast.params["max_triangles_per_leaf"] == 8
     assert medium.params == default.params
     assert high.params["spatial_splits"] and high.params["optimize"] == 3
     assert high.cost(tree="binary") < medium.cost(tree="binary")
