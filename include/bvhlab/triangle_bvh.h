@@ -108,33 +108,39 @@ private:
     // Throws through `in` unless every index of the loaded tree stays inside its arrays.
     void check_structure(const ArchiveReader& in) const;
 
+    // Of an all-hits query: the faces several leaves reference (`shared`, sorted) that it has
+    // counted, so that each is counted once.
+    struct SharedHits {
+        const std::vector<std::int32_t>* shared = nullptr;
+        std::vector<std::int32_t> counted;
+        // 1 unless `prim` is shared and already counted.
+        std::uint32_t first(std::int32_t prim) {
+            if (shared->empty() || !std::binary_search(shared->begin(), shared->end(), prim)) return 1;
+            if (std::find(counted.begin(), counted.end(), prim) != counted.end()) return 0;
+            counted.push_back(prim);
+            return 1;
+        }
+    };
+    struct NoSharedHits {};
+
     // What a query keeps of its hits: the nearest (ties to the smaller index), or the first.
-    // In all mode a face several leaves reference (`shared`, sorted) is counted once.
     template <Mode mode>
     struct Record {
         Hit hit;
         std::uint32_t hits = 0;
-        const std::vector<std::int32_t>* shared = nullptr;
-        std::vector<std::int32_t> counted;  // shared faces hit so far
+        [[no_unique_address]] std::conditional_t<mode == Mode::all, SharedHits, NoSharedHits> shared;
         // A hit of face `prim`; true when the traversal may stop.
         bool operator()(float t, float u, float v, std::int32_t prim, float& tmax) {
             if constexpr (mode == Mode::any) {
                 hit = {t, prim, u, v};
                 return true;
             }
-            if constexpr (mode == Mode::all) hits += first_count(prim);
+            if constexpr (mode == Mode::all) hits += shared.first(prim);
             if (t < hit.t || (t == hit.t && prim < hit.prim)) {
                 hit = {t, prim, u, v};
                 if constexpr (mode == Mode::closest) tmax = t;
             }
             return false;
-        }
-        // 1 unless `prim` is shared and already counted.
-        std::uint32_t first_count(std::int32_t prim) {
-            if (!shared || shared->empty() || !std::binary_search(shared->begin(), shared->end(), prim)) return 1;
-            if (std::find(counted.begin(), counted.end(), prim) != counted.end()) return 0;
-            counted.push_back(prim);
-            return 1;
         }
     };
     // A ray set up for triangles, made at its first leaf: most rays of a wide camera never reach one.
@@ -173,7 +179,7 @@ private:
     template <Mode mode, class Tree, class Stats>
     [[nodiscard]] Hit intersect(const Tree& tree, const Ray& ray, Stats& stats, std::uint32_t* hit_count) const {
         Record<mode> record;
-        if constexpr (mode == Mode::all) record.shared = &shared_;
+        if constexpr (mode == Mode::all) record.shared.shared = &shared_;
         // A binary tree's leaves hold single triangles: no packet test to set up.
         std::optional<std::conditional_t<std::is_same_v<Tree, Bvh>, TriangleRay, LeafRay>> shear;
         traverse<mode>(tree, ray, stats, [&](std::uint32_t first, std::uint32_t count, float& tmax) {
