@@ -9,6 +9,7 @@
 #include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -142,6 +143,10 @@ void trace_all(const std::vector<Ray>& rays, std::vector<Hit>& hits, Query&& que
 
 }  // namespace
 
+// Embree's build quality for each of bvhlab's (kQualityNames): fast is Embree's low.
+constexpr std::array<RTCBuildQuality, 3> kEmbreeQualities = {RTC_BUILD_QUALITY_LOW, RTC_BUILD_QUALITY_MEDIUM,
+                                                             RTC_BUILD_QUALITY_HIGH};
+
 int main(int argc, char** argv) {
     if (argc < 3) {
         std::fprintf(stderr,
@@ -149,7 +154,7 @@ int main(int argc, char** argv) {
                      "  quality=fast|medium|high (first: a preset the others change)\n"
                      "  width=2|4|8 collapse_node_cost=C collapse_leaf_size=N optimize=ROUNDS spatial_splits=0|1\n"
                      "  spatial_alpha=A (bvhlab's build)\n"
-                     "  embree_quality=low|medium|high (Embree's build)\n",
+                     "  embree_quality=fast|medium|high (Embree's build: low, medium, high)\n",
                      argv[0]);
         return 2;
     }
@@ -162,18 +167,17 @@ int main(int argc, char** argv) {
         const std::string arg = argv[i];
         const std::size_t eq = arg.find('=');
         const std::string name = arg.substr(0, eq), value = eq == std::string::npos ? "" : arg.substr(eq + 1);
-        if (name == "quality" && value == "fast") params = BuildParams::preset(Quality::fast);
-        else if (name == "quality" && value == "medium") params = BuildParams::preset(Quality::medium);
-        else if (name == "quality" && value == "high") params = BuildParams::preset(Quality::high);
+        const auto named = std::find(kQualityNames.begin(), kQualityNames.end(), value);
+        const bool quality_name = named != kQualityNames.end();
+        const auto quality_index = std::size_t(named - kQualityNames.begin());
+        if (name == "quality" && quality_name) params = BuildParams::preset(Quality(quality_index));
+        else if (name == "embree_quality" && quality_name) quality = kEmbreeQualities[quality_index];
         else if (name == "width") params.width = std::stoi(value);
         else if (name == "collapse_node_cost") params.collapse.node_cost = std::stod(value);
         else if (name == "collapse_leaf_size") params.collapse.max_leaf_size = std::stoi(value);
         else if (name == "optimize") params.optimize = std::stoi(value);
         else if (name == "spatial_splits") params.spatial_splits = std::stoi(value) != 0;
         else if (name == "spatial_alpha") params.spatial_alpha = std::stof(value);
-        else if (name == "embree_quality" && value == "low") quality = RTC_BUILD_QUALITY_LOW;
-        else if (name == "embree_quality" && value == "medium") quality = RTC_BUILD_QUALITY_MEDIUM;
-        else if (name == "embree_quality" && value == "high") quality = RTC_BUILD_QUALITY_HIGH;
         else {
             std::fprintf(stderr, "unknown option %s\n", arg.c_str());
             return 2;

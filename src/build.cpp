@@ -254,9 +254,12 @@ private:
         const bool object = choice.split.valid();
         const double object_cost = object ? choice.split.cost : kInf;
         std::uint32_t right = 0, nl = 0, nr = 0;  // where the right child's references start; the counts
-        if (splitter_ && limit - begin > n && (object ? choice.strategy == SplitStrategy::heuristic &&
-                                                            overlapping(left_box, right_box)
-                                                      : true)) {
+        // Spatial splits where there is room for duplicates, and the object split (if any) is the
+        // heuristic's and its children overlap.
+        const bool try_spatial =
+            splitter_ && limit - begin > n &&
+            (!object || (choice.strategy == SplitStrategy::heuristic && overlapping(left_box, right_box)));
+        if (try_spatial) {
             const unsigned axes = !object || params_.orientation == Orientation::all ? 7u : 1u << choice.split.axis;
             const Candidate spatial = spatial_split(begin, end, box, nb, axes);
             if (spatial.valid() && spatial.cost < object_cost) {
@@ -642,13 +645,11 @@ private:
         nl = std::uint32_t(left.size());
         nr = std::uint32_t(right.size());
         if (nl == 0 || nr == 0 || std::uint64_t(nl) + nr > limit - begin) return 0;
-        const std::uint64_t spare = (limit - begin) - (std::uint64_t(nl) + nr);
-        const auto first_right = std::uint32_t(begin + nl + spare * nl / (std::uint64_t(nl) + nr));
-        std::copy(left.begin(), left.end(), refs_.begin() + begin);
-        std::copy(right.begin(), right.end(), refs_.begin() + first_right);
         for (const PrimRef& r : left) left_box.extend(r.box), left_c.extend(r.key());
         for (const PrimRef& r : right) right_box.extend(r.box), right_c.extend(r.key());
-        return first_right;
+        const auto mid = std::copy(left.begin(), left.end(), refs_.begin() + begin);
+        std::copy(right.begin(), right.end(), mid);
+        return place_right(begin, begin + nl, begin + nl + nr, limit);
     }
 
     // Moves the primitives left of the split plane to the front (in order) and the others to

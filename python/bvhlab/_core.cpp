@@ -66,6 +66,15 @@ void bind_enum(nb::module_& m, const char* name, const std::array<const char*, N
     for (std::size_t i = 0; i < N; ++i) e.value(list[i], E(i));
 }
 
+// out[i] = f(box i) for boxes given as (n, 3) arrays of corners, without the GIL.
+template <class F>
+void per_box(const In<float, -1, 3>& lo, const In<float, -1, 3>& hi, Out<double, -1>& out, const F& f) {
+    const auto* l = reinterpret_cast<const Vec3*>(lo.data());
+    const auto* h = reinterpret_cast<const Vec3*>(hi.data());
+    nb::gil_scoped_release release;
+    for (std::size_t i = 0; i < lo.shape(0); ++i) out.data()[i] = f(Aabb{l[i], h[i]});
+}
+
 // The columns of a per-node build record, in the order Construction.copy writes them.
 constexpr std::array<const char*, 19> kRecordColumns = {
     "index", "depth", "leaf", "count", "lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "strategy",
@@ -143,10 +152,7 @@ void bind_areas(nb::module_& m) {
         .def(
             "probability",
             [](const InfluenceArea& a, const In<float, -1, 3>& lo, const In<float, -1, 3>& hi, Out<double, -1> out) {
-                const auto* l = reinterpret_cast<const Vec3*>(lo.data());
-                const auto* h = reinterpret_cast<const Vec3*>(hi.data());
-                nb::gil_scoped_release release;
-                for (std::size_t i = 0; i < lo.shape(0); ++i) out.data()[i] = a.probability({l[i], h[i]});
+                per_box(lo, hi, out, [&](const Aabb& box) { return a.probability(box); });
             },
             "lo"_a, "hi"_a, "out"_a)
         .def(
@@ -288,10 +294,7 @@ void bind_visibility(nb::module_& m) {
         .def(
             "reach",
             [](const Visibility& v, const In<float, -1, 3>& lo, const In<float, -1, 3>& hi, Out<double, -1> out) {
-                const auto* l = reinterpret_cast<const Vec3*>(lo.data());
-                const auto* h = reinterpret_cast<const Vec3*>(hi.data());
-                nb::gil_scoped_release release;
-                for (std::size_t i = 0; i < lo.shape(0); ++i) out.data()[i] = v.reach({l[i], h[i]});
+                per_box(lo, hi, out, [&](const Aabb& box) { return v.reach(box); });
             },
             "lo"_a, "hi"_a, "out"_a);
 }
@@ -333,6 +336,7 @@ NB_MODULE(_core, m) {
 
     bind_enum<Heuristic>(m, "Heuristic", kHeuristicNames);
     bind_enum<Orientation>(m, "Orientation", kOrientationNames);
+    bind_enum<Quality>(m, "Quality", kQualityNames);
 
     // Every build parameter by its name (the paper's), listed in BUILD_PARAMETERS as it is bound.
     nb::class_<BuildParams> params(m, "BuildParams");
@@ -349,14 +353,7 @@ NB_MODULE(_core, m) {
         .def_rw("heuristic", &BuildParams::heuristic)
         .def_rw("orientation", &BuildParams::orientation)
         .def_prop_ro_static("default_width", [](nb::handle) { return BuildParams::kDefaultWidth; })
-        .def_static(
-            "preset",
-            [](const std::string& quality) {
-                for (std::size_t i = 0; i < kQualityNames.size(); ++i)
-                    if (quality == kQualityNames[i]) return BuildParams::preset(Quality(i));
-                throw ParameterError("unknown quality '" + quality + "' (expected 'fast', 'medium' or 'high')");
-            },
-            "quality"_a)
+        .def_static("preset", &BuildParams::preset, "quality"_a)
         .def("validate", &BuildParams::validate);
     field("bins", &BuildParams::bins);
     field("max_triangles_per_leaf", &BuildParams::max_triangles_per_leaf);

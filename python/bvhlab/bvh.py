@@ -121,7 +121,7 @@ class Bvh:
         """What `save` writes (and what pickling a Bvh stores)."""
         area = self.area.spec() if self.area is not None else None
         header = dict(heuristic=self.heuristic, orientation=self.orientation, area=area,
-                      params=build_params_dict(self._params), build_seconds=self.build_seconds)
+                      params=self.params, build_seconds=self.build_seconds)
         return saved.encode("bvh", header, self.mesh, [saved.record_array(self._record)], self._core.save())
 
     def __reduce__(self):
@@ -353,7 +353,7 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
         raise ParameterError(f"unknown orientation '{orientation}' (available: {', '.join(ORIENTATIONS)})")
     if area is not None and not hasattr(area, "_core"):
         raise TypeError(f"area must be a bvhlab.PlaneArea or PointArea, got {type(area).__name__}")
-    core_params = _core.BuildParams.preset(quality or "medium")
+    core_params = _core.BuildParams.preset(getattr(_core.Quality, quality or "medium"))
     core_params.heuristic = getattr(_core.Heuristic, heuristic)
     core_params.orientation = getattr(_core.Orientation, orientation)
     for key, value in params.items():
