@@ -102,10 +102,18 @@ def test_triangle_test_agrees_with_float64_reference(data):
     rays = data.draw(ray_batches(mesh))
     hits = bvhlab.build_bvh(mesh).intersect(rays)
     ref_t = moller_trumbore(mesh, rays)
+    widened, shrunk = moller_trumbore(mesh, rays, 1e-4), moller_trumbore(mesh, rays, -1e-4)
+
+    def near(a, b):
+        return np.isclose(a, b, rtol=1e-3, atol=1e-4)
+
+    # Where both hit, the same t; or the reference's nearest hit lies within rounding of an edge
+    # (it goes when the triangles shrink: a ray through a vertex that no triangle of a closed
+    # fan owns) and the hit found is no farther than the nearest that stays.
     both = hits.hit & np.isfinite(ref_t)
-    np.testing.assert_allclose(hits.t[both], ref_t[both], rtol=1e-3, atol=1e-4)
+    edge = both & ~near(hits.t, ref_t)
+    assert np.all(~near(shrunk[edge], ref_t[edge]) & (hits.t[edge] <= shrunk[edge] * (1 + 1e-3) + 1e-4))
     # Hit and miss may disagree only within rounding of an edge or of the segment's end.
     differ = hits.hit != np.isfinite(ref_t)
-    widened, shrunk = moller_trumbore(mesh, rays, 1e-4), moller_trumbore(mesh, rays, -1e-4)
     assert np.all(np.isfinite(widened[differ & hits.hit]))
     assert not np.any(np.isfinite(shrunk[differ & ~hits.hit]))
