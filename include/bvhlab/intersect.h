@@ -58,6 +58,7 @@ struct BoxRay {
     bool behind;
 
     explicit BoxRay(const Ray& ray) : org(ray.org), behind(ray.tmin < 0) {
+#pragma GCC unroll 3
         for (int k = 0; k < 3; ++k) {
             inv_dir[k] = 1.0f / ray.dir[k];
             inv_dir_far[k] = inv_dir[k] * kWiden;
@@ -72,7 +73,12 @@ struct BoxRay {
     // whose rounded entry distance exceeds tmax by rounding alone holds triangles hit at tmax
     // (the nearest hit so far, in closest mode, whose ties must still be found).
     [[nodiscard]] float enter(const float* box, float tmin, float tmax) const {
-        float t0 = tmin, t1 = far_distance(tmax);
+        return enter_within(box, tmin, far_distance(tmax));
+    }
+    // The same for a segment whose far end is given as a far distance already (far_distance).
+    [[nodiscard]] float enter_within(const float* box, float tmin, float far) const {
+        float t0 = tmin, t1 = far;
+#pragma GCC unroll 3
         for (int k = 0; k < 3; ++k) {
             const float tn = (box[near_index[k]] - org[k]) * inv_dir[k];
             const float tf = behind ? far_distance((box[far_index[k]] - org[k]) * inv_dir[k])
@@ -105,6 +111,7 @@ struct WideBoxRay {
     bool behind;      // as BoxRay::behind
 
     explicit WideBoxRay(const BoxRay& ray) : behind(ray.behind) {
+#pragma GCC unroll 3
         for (int k = 0; k < 3; ++k) {
             org[k] = splat<N>(ray.org[k]);
             inv_dir[k] = splat<N>(ray.inv_dir[k]);
@@ -115,22 +122,38 @@ struct WideBoxRay {
     // The same from the copy of BoxRay's data a TriangleRay keeps (defined below it).
     explicit WideBoxRay(const TriangleRay& ray);
 
-    // The lanes whose box the segment from t0 to t1 (per lane; t1 already a far distance)
-    // meets, as bits, with the entry distances. plane(k, r) gives the boxes' row r of lo x,
-    // hi x, lo y, hi y, lo z, hi z (r is 2k or 2k + 1).
+    // The lanes whose box the segment from t0 to t1 (per lane; t1 already a far distance, and
+    // finite: see `finite_far`) meets, as bits, with the entry distances. plane(k, r) gives the
+    // boxes' row r of lo x, hi x, lo y, hi y, lo z, hi z (r is 2k or 2k + 1).
     template <class Plane>
-    [[nodiscard]] unsigned meet(const Plane& plane, F t0, F t1, F& t_enter) const {
+    [[nodiscard, gnu::always_inline]] unsigned meet(const Plane& plane, F t0, F t1, F& t_enter) const {
+        // One branch a node, then the three axes in straight-line code (a loop with the branch
+        // inside kept the ray's vectors in memory).
+        return behind ? meet_axes<true>(plane, t0, t1, t_enter) : meet_axes<false>(plane, t0, t1, t_enter);
+    }
+
+private:
+    template <bool from_behind, class Plane>
+    [[nodiscard, gnu::always_inline]] unsigned meet_axes(const Plane& plane, F t0, F t1, F& t_enter) const {
+#pragma GCC unroll 3
         for (int k = 0; k < 3; ++k) {
             const F tn = (plane(k, near_row[k]) - org[k]) * inv_dir[k];
-            const F tf = behind ? BoxRay::far_distances((plane(k, near_row[k] ^ 1) - org[k]) * inv_dir[k])
-                                : (plane(k, near_row[k] ^ 1) - org[k]) * inv_dir_far[k];
+            const F tf = from_behind ? BoxRay::far_distances((plane(k, near_row[k] ^ 1) - org[k]) * inv_dir[k])
+                                     : (plane(k, near_row[k] ^ 1) - org[k]) * inv_dir_far[k];
             t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
             t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
         }
         t_enter = t0;
-        // As BoxRay::enter, an entry distance of +inf (a reciprocal that overflowed) is a miss.
-        return mask_bits<N>((t0 <= t1) & (t0 < splat<N>(kInf)));
+        // As BoxRay::enter, an entry distance of +inf (a reciprocal that overflowed) is a miss:
+        // t1 is finite, so such a lane fails t0 <= t1.
+        return mask_bits<N>(t0 <= t1);
     }
+
+public:
+    // A far distance as `meet` takes it: +inf (an unbounded segment) becomes the largest float,
+    // which no finite entry distance exceeds, so that an entry distance of +inf is a miss.
+    [[nodiscard]] static float finite_far(float far) { return std::min(far, std::numeric_limits<float>::max()); }
+    [[nodiscard]] static F finite_far(F far) { return lane_min(far, splat<N>(std::numeric_limits<float>::max())); }
 };
 
 // Per-ray data for the watertight ray-triangle test of Woop, Benthin and Wald, "Watertight
@@ -307,6 +330,7 @@ struct TriangleRay {
 
 template <int N>
 WideBoxRay<N>::WideBoxRay(const TriangleRay& ray) : behind(ray.behind) {
+#pragma GCC unroll 3
     for (int k = 0; k < 3; ++k) {
         org[k] = splat<N>(ray.box_org[k]);
         inv_dir[k] = splat<N>(ray.box_inv[k]);

@@ -34,8 +34,19 @@ struct Lanes<16> {
     using I = std::int32_t __attribute__((vector_size(64)));
 };
 
+// N floats from memory, at any float alignment: one unaligned vector load where the target has
+// one (a memcpy into the vector compiled to a load, a store and a reload in some loops).
 template <int N>
 [[nodiscard]] inline typename Lanes<N>::F load_lanes(const float* p) {
+#if defined(__AVX512F__)
+    if constexpr (N == 16) return reinterpret_cast<typename Lanes<16>::F>(_mm512_loadu_ps(p));
+#endif
+#if defined(__AVX__)
+    if constexpr (N == 8) return reinterpret_cast<typename Lanes<8>::F>(_mm256_loadu_ps(p));
+#endif
+#if defined(__SSE__)
+    if constexpr (N == 4) return reinterpret_cast<typename Lanes<4>::F>(_mm_loadu_ps(p));
+#endif
     typename Lanes<N>::F v;
     std::memcpy(&v, p, sizeof(v));
     return v;

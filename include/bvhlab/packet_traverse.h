@@ -185,7 +185,7 @@ void traverse_packet(const WideBvh<N>& bvh, RayPacket& packet, Leaf&& leaf) {
             }
             if constexpr (mode == Mode::closest) detail::sort_far_to_near(stack, base, size);
         }
-        if (!detail::pop_nearer<mode>(stack, size, tmax, current)) return;
+        if (!detail::pop_nearer<mode>(stack, size, BoxRay::far_distance(tmax), current)) return;
     }
 }
 

@@ -52,11 +52,11 @@ inline void sort_far_to_near(Entry* stack, int base, int size) {
     }
 }
 
-// Pops into `current` the next entry that can still hold a nearer hit than tmax (or a tie:
-// see BoxRay::enter), dropping those beyond it in closest mode; false when none is left.
+// Pops into `current` the next entry that can still hold a nearer hit than the segment's end
+// (`cull`: BoxRay::far_distance of tmax, so that ties are kept: see BoxRay::enter), dropping
+// those beyond it in closest mode; false when none is left.
 template <Mode mode, class Entry>
-[[nodiscard]] inline bool pop_nearer(const Entry* stack, int& size, float tmax, Entry& current) {
-    const float cull = BoxRay::far_distance(tmax);
+[[nodiscard]] inline bool pop_nearer(const Entry* stack, int& size, float cull, Entry& current) {
     do {
         if (size == 0) return false;
         --size;
@@ -65,24 +65,32 @@ template <Mode mode, class Entry>
     return true;
 }
 
-// The loop. A node intersector `nodes` has kMaxChildren; meet(node, tmin, tmax, met) returns
-// the children of an interior node whose boxes the segment meets, as bits, and entry(met, i)
-// the i-th of them; children(node) counts a node's children (for the counters); prefetch(e)
-// asks for what a met child will need. An interior node that is entered costs the box tests
-// of its children.
+// The loop. A node intersector `nodes` has kMaxChildren; segment(tmin, far) gives the segment
+// from tmin to the far distance `far` in the form its box tests take (lanes, for a wide node);
+// meet(node, segment, met) returns the children of an interior node whose boxes the segment
+// meets, as bits, entry(met, i) the i-th of them and distance(met, i) its entry distance; children(node) counts a node's children
+// (for the counters); prefetch(e) asks for what a met child will need. An interior node that is
+// entered costs the box tests of its children. The segment's far end is made again only when a
+// leaf may have shortened it (closest mode).
 template <Mode mode, class Nodes, class Stats, class Leaf>
 void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, Stats& stats, Leaf& leaf) {
     TraversalEntry stack[kTraversalStackSize * (Nodes::kMaxChildren - 1)];
     int size = 0;
+    float cull = BoxRay::far_distance(tmax);
+    auto segment = nodes.segment(tmin, cull);
     while (true) {
         if (current.count > 0) {
             stats.leaf();
             if (leaf(current.first, current.count, tmax)) return;
+            if constexpr (mode == Mode::closest) {
+                cull = BoxRay::far_distance(tmax);
+                segment = nodes.segment(tmin, cull);
+            }
         } else {
             stats.interior();
             if constexpr (!std::is_same_v<Stats, NoStats>) stats.box(std::uint32_t(nodes.children(current.first)));
             typename Nodes::Met met;
-            unsigned hit = nodes.meet(current.first, tmin, tmax, met);
+            unsigned hit = nodes.meet(current.first, segment, met);
             if (hit != 0) {
                 int i = std::countr_zero(hit);
                 hit &= hit - 1;
@@ -90,23 +98,25 @@ void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, St
                     current = nodes.entry(met, i);
                     continue;
                 }
-                const TraversalEntry first = nodes.entry(met, i);
-                nodes.prefetch(first);
-                i = std::countr_zero(hit);
+                const int j = std::countr_zero(hit);
                 hit &= hit - 1;
-                const TraversalEntry second = nodes.entry(met, i);
-                nodes.prefetch(second);
                 if (hit == 0) {  // two: the nearer is taken (closest mode), the other pushed
-                    const bool swap = mode == Mode::closest && second.t < first.t;
-                    stack[size++] = swap ? first : second;
-                    current = swap ? second : first;
+                    // Each entry is made where it goes (made first and then moved, the two
+                    // went through memory).
+                    const bool swap = mode == Mode::closest && nodes.distance(met, j) < nodes.distance(met, i);
+                    stack[size] = nodes.entry(met, swap ? i : j);
+                    current = nodes.entry(met, swap ? j : i);
+                    nodes.prefetch(stack[size++]);
+                    nodes.prefetch(current);
                     continue;
                 }
                 // More: all are pushed, sorted far to near in place (closest mode), and the
                 // nearest is taken.
                 const int base = size;
-                stack[size++] = first;
-                stack[size++] = second;
+                stack[size++] = nodes.entry(met, i);
+                nodes.prefetch(stack[size - 1]);
+                stack[size++] = nodes.entry(met, j);
+                nodes.prefetch(stack[size - 1]);
                 while (hit != 0) {
                     i = std::countr_zero(hit);
                     hit &= hit - 1;
@@ -118,7 +128,7 @@ void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, St
                 continue;
             }
         }
-        if (!pop_nearer<mode>(stack, size, tmax, current)) return;
+        if (!pop_nearer<mode>(stack, size, cull, current)) return;
     }
 }
 
@@ -131,15 +141,21 @@ public:
         float t[2];
     };
 
+    struct Segment {
+        float tmin, far;
+    };
+
     BinaryNodes(const Bvh& bvh, const BoxRay& ray) : nodes_(bvh.nodes.data()), ray_(ray) {}
 
-    [[nodiscard]] unsigned meet(std::uint32_t node, float tmin, float tmax, Met& met) const {
+    [[nodiscard]] static Segment segment(float tmin, float far) { return {tmin, far}; }
+    [[nodiscard]] unsigned meet(std::uint32_t node, const Segment& s, Met& met) const {
         met.left = nodes_[node].first;
-        met.t[0] = ray_.enter(nodes_[met.left].box(), tmin, tmax);
-        met.t[1] = ray_.enter(nodes_[met.left + 1].box(), tmin, tmax);
+        met.t[0] = ray_.enter_within(nodes_[met.left].box(), s.tmin, s.far);
+        met.t[1] = ray_.enter_within(nodes_[met.left + 1].box(), s.tmin, s.far);
         return unsigned(met.t[0] != kInf) | unsigned(met.t[1] != kInf) << 1;
     }
     [[nodiscard]] TraversalEntry entry(const Met& met, int i) const { return of(met.left + std::uint32_t(i), met.t[i]); }
+    [[nodiscard]] static float distance(const Met& met, int i) { return met.t[i]; }
     [[nodiscard]] TraversalEntry of(std::uint32_t index, float t) const {
         const Node& n = nodes_[index];
         return n.is_leaf() ? TraversalEntry{n.first, n.count, t} : TraversalEntry{index, 0, t};

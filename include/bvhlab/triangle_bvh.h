@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstdint>
+#include <new>
 #include <optional>
 #include <span>
 #include <type_traits>
@@ -143,12 +144,27 @@ private:
             return false;
         }
     };
+    // A T made in place on demand: std::optional cleared a LeafRay's 272 bytes for every ray.
+    // T must be trivially destructible (nothing is destroyed).
+    template <class T>
+    class Deferred {
+    public:
+        static_assert(std::is_trivially_destructible_v<T>);
+        explicit operator bool() const { return made_ != nullptr; }
+        void emplace(const Ray& ray) { made_ = ::new (static_cast<void*>(storage_)) T(ray); }
+        const T& operator*() const { return *made_; }
+        const T* operator->() const { return made_; }
+
+    private:
+        alignas(T) unsigned char storage_[sizeof(T)];
+        const T* made_ = nullptr;
+    };
+
     // A ray set up for triangles, made at its first leaf: most rays of a wide camera never reach one.
     struct LeafRay {
         TriangleRay scalar;
         PacketRay packet;
         explicit LeafRay(const Ray& r) : scalar(r), packet(scalar) {}
-        LeafRay(const LeafRay&) = delete;  // `packet` refers to `scalar`
     };
 
     // A wide tree's leaf (packets [first, ...), count triangles) against one ray.
@@ -181,7 +197,7 @@ private:
         Record<mode> record;
         if constexpr (mode == Mode::all) record.shared.shared = &shared_;
         // A binary tree's leaves hold single triangles: no packet test to set up.
-        std::optional<std::conditional_t<std::is_same_v<Tree, Bvh>, TriangleRay, LeafRay>> shear;
+        Deferred<std::conditional_t<std::is_same_v<Tree, Bvh>, TriangleRay, LeafRay>> shear;
         traverse<mode>(tree, ray, stats, [&](std::uint32_t first, std::uint32_t count, float& tmax) {
             if (!shear) shear.emplace(ray);
             if constexpr (std::is_same_v<Tree, Bvh>) {

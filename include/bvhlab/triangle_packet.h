@@ -1,8 +1,9 @@
 // Four triangles stored per coordinate, for the leaves of wide trees, and the watertight test
 // of TriangleRay (intersect.h) for four at once. Each lane performs the scalar test's float
 // path, operation for operation, so where that path applies (all three edge functions finite
-// and nonzero, a finite determinant) a lane's answer is the scalar test's to the bit; the few
-// lanes where it does not are handed to the scalar test.
+// and nonzero, a finite determinant) a lane's answer is the scalar test's to the bit. Edge
+// functions of opposite signs are a miss for both; the few lanes left are handed to the
+// scalar test.
 #pragma once
 
 #include <cmath>
@@ -31,11 +32,11 @@ struct PacketRay {
     using I = Lanes<4>::I;
     int kx, ky, kz;
     F ox, oy, oz, sx, sy, sz;
-    const TriangleRay& scalar;  // for `reaches`
+    WideBoxRay<4> box;  // the scalar test's BoxRay data, lane for lane, for `reaches`
 
     explicit PacketRay(const TriangleRay& r)
         : kx(r.kx), ky(r.ky), kz(r.kz), ox(splat<4>(r.ox)), oy(splat<4>(r.oy)), oz(splat<4>(r.oz)),
-          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)), sz(splat<4>(r.sz)), scalar(r) {}
+          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)), sz(splat<4>(r.sz)), box(r) {}
 
     struct Result {
         unsigned hits;    // lanes hit inside [tmin, tmax], with t, u, v below
@@ -43,7 +44,7 @@ struct PacketRay {
         F t, u, v;
     };
 
-    [[nodiscard]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
+    [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
         const auto row = [&](int vertex, int axis) { return load_lanes<4>(p.v[vertex][axis]); };
         // TriangleRay::shear, lane by lane: a - s z rounded once.
         const auto shear = [](F a, F s, F z) {
@@ -61,13 +62,16 @@ struct PacketRay {
         const F cx = shear(row(2, kx) - ox, sx, cz), cy = shear(row(2, ky) - oy, sy, cz);
         const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
         const F inf = splat<4>(kInf), zero = splat<4>(0.0f);
-        const auto finite = [&](F e) { return (e < inf) & (e > -inf); };
-        const I sure = (fu != zero) & (fv != zero) & (fw != zero) & finite(fu) & finite(fv) & finite(fw);
+        // Two edge functions of opposite signs put the ray outside, whatever the third: the sign
+        // of a float edge function that is neither zero nor NaN is its exact sign (rounding is
+        // monotone), so the scalar test, in float or in double, decides the same miss.
         const I negative = (fu < zero) | (fv < zero) | (fw < zero);
         const I positive = (fu > zero) | (fv > zero) | (fw > zero);
-        const I inside = ~(negative & positive);
+        const I outside = negative & positive;
         const F det = (fu + fv) + fw;
-        const I det_finite = finite(det);
+        // Otherwise the float path is the scalar test's where no edge function is zero and the
+        // determinant is finite, which it is only where all three are.
+        const I sure = (fu != zero) & (fv != zero) & (fw != zero) & (det < inf) & (det > -inf);
         const F scaled_t = (fu * (sz * az) + fv * (sz * bz)) + fw * (sz * cz);
         const F inv_det = splat<4>(1.0f) / det;
         Result r;
@@ -78,8 +82,8 @@ struct PacketRay {
         std::memcpy(&prims, p.prim, sizeof(prims));
         const I used = prims >= 0;
         const I in_range = (r.t >= splat<4>(tmin)) & (r.t <= splat<4>(tmax)) & (r.t < inf);
-        r.hits = mask_bits<4>(used & sure & inside & det_finite & in_range);
-        r.scalar = mask_bits<4>(used & ~(sure & (~inside | det_finite)));
+        r.hits = mask_bits<4>(used & ~outside & sure & in_range);
+        r.scalar = mask_bits<4>(used & ~outside & ~sure);
         if (r.hits != 0) {
             // A hit that fails TriangleRay::reaches is the scalar test's to settle.
             const unsigned far_off = r.hits & ~reaches(p, tmin, r.t);
@@ -89,9 +93,8 @@ struct PacketRay {
         return r;
     }
 
-    // TriangleRay::reaches, lane by lane: WideBoxRay on the four triangles' boxes (set up here,
-    // for the few packets with a hit, rather than for every ray that reaches a leaf).
-    [[nodiscard]] unsigned reaches(const TrianglePacket& p, float tmin, F t) const {
+    // TriangleRay::reaches, lane by lane: WideBoxRay on the four triangles' boxes.
+    [[nodiscard, gnu::always_inline]] unsigned reaches(const TrianglePacket& p, float tmin, F t) const {
         F lo[3], hi[3];
         for (int k = 0; k < 3; ++k) {
             const F a = load_lanes<4>(p.v[0][k]), b = load_lanes<4>(p.v[1][k]), c = load_lanes<4>(p.v[2][k]);
@@ -99,8 +102,8 @@ struct PacketRay {
             hi[k] = lane_max(lane_max(a, b), c);
         }
         F t_enter;
-        return WideBoxRay<4>(scalar).meet([&](int k, int row) { return row & 1 ? hi[k] : lo[k]; }, splat<4>(tmin),
-                                          BoxRay::far_distances(t), t_enter);
+        return box.meet([&](int k, int row) { return row & 1 ? hi[k] : lo[k]; }, splat<4>(tmin),
+                        WideBoxRay<4>::finite_far(BoxRay::far_distances(t)), t_enter);
     }
 };
 

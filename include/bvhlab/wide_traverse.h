@@ -6,6 +6,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <type_traits>
 
 #include "bvhlab/intersect.h"
 #include "bvhlab/lanes.h"
@@ -29,18 +30,24 @@ public:
     WideNodes(const WideBvh<N>& bvh, const BoxRay& ray, const LeafPrefetch& leaf_prefetch)
         : nodes_(bvh.nodes.data()), ray_(ray), leaf_prefetch_(leaf_prefetch) {}
 
-    [[nodiscard]] unsigned meet(std::uint32_t index, float tmin, float tmax, Met& met) const {
+    struct Segment {
+        typename Lanes<N>::F tmin, far;
+    };
+    [[nodiscard]] static Segment segment(float tmin, float far) {
+        return {splat<N>(tmin), splat<N>(WideBoxRay<N>::finite_far(far))};
+    }
+    [[nodiscard]] unsigned meet(std::uint32_t index, const Segment& s, Met& met) const {
         met.node = nodes_ + index;
         // The child references lie past the boxes (the node's last cache line for N = 8):
         // ask for them now, so that their latency overlaps the box test's.
         __builtin_prefetch(met.node->first);
         const WideNode<N>& node = *met.node;
-        return ray_.meet([&](int, int row) { return load_lanes<N>(node.bounds[row]); }, splat<N>(tmin),
-                         splat<N>(BoxRay::far_distance(tmax)), met.t);
+        return ray_.meet([&](int, int row) { return load_lanes<N>(node.bounds[row]); }, s.tmin, s.far, met.t);
     }
     [[nodiscard]] static TraversalEntry entry(const Met& met, int i) {
         return {met.node->first[i], met.node->count[i], met.t[i]};
     }
+    [[nodiscard]] static float distance(const Met& met, int i) { return met.t[i]; }
     [[nodiscard]] int children(std::uint32_t index) const { return nodes_[index].children(); }
 
     // Asks for the cache lines of a child before it is visited: when a node meets several
@@ -73,7 +80,10 @@ void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf,
     if (bvh.nodes.empty()) return;
     const BoxRay box_ray(ray);
     stats.box(1);
-    if (box_ray.enter(bvh.root.box(), ray.tmin, ray.tmax) == kInf) return;
+    // The root's children lie inside its box, and the box test is monotone in the box, so a
+    // segment that misses the root meets none of them: without counters the test only saves the
+    // first node's, and is left out. With counters it is made, as the cost model counts it.
+    if (!std::is_same_v<Stats, NoStats> && box_ray.enter(bvh.root.box(), ray.tmin, ray.tmax) == kInf) return;
     const detail::WideNodes<N, LeafPrefetch> nodes(bvh, box_ray, leaf_prefetch);
     detail::walk<mode>(nodes, TraversalEntry{0, 0, 0.0f}, ray.tmin, ray.tmax, stats, leaf);
 }
