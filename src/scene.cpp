@@ -325,7 +325,9 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
     const std::span<const std::uint64_t> permutation(order);
     const std::vector<Ray> sorted = gather(rays, permutation);
     std::vector<Hit> answers(n);
-    // Blocks of the order, cut into packets: up to kPacketSize consecutive rays with the same area.
+    // Blocks of the order, each ray traced alone: its local part through its area's local BVH.
+    // (Packets of rays through the local BVH, tested against the same rays one by one in the
+    // same order, were slower: docs/coherent.md.)
     constexpr std::size_t kBlock = 1024;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (n + kBlock - 1) / kBlock), [&](const auto& r) {
         SceneRayStats unused;
@@ -335,45 +337,35 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
         bool made = false;
         std::size_t last_area = areas_.size();
         Vec3 last_dir{};
-        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end;) {
+        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
             const std::size_t a = area_at(j);
-            std::size_t count = 1;
-            while (count < kPacketSize && j + count < end && area_at(j + count) == a) ++count;
+            const Ray& ray = sorted[j];
+            Hit& hit = answers[j];
             const TriangleBvh* local = a < areas_.size() ? locals_[a].get() : nullptr;
             if (!local || params_.compat_paper) {
-                for (std::size_t l = j; l < j + count; ++l) answers[l] = trace<mode, NoStats>(sorted[l], unused);
-                j += count;
+                hit = trace<mode, NoStats>(ray, unused);
                 continue;
             }
-            // Each ray's local part in one packet through the local BVH; a ray that reaches back
-            // before the volume is traced alone.
-            Ray lanes[kPacketSize];
-            Plan plans[kPacketSize];
-            unsigned in_packet = 0, alone = 0;
-            for (std::uint32_t l = 0; l < count; ++l) {
-                const Ray& ray = sorted[j + l];
-                const bool repeat = a == last_area && ray.dir.x == last_dir.x && ray.dir.y == last_dir.y &&
-                                    ray.dir.z == last_dir.z;
-                if (repeat && !made) slope = slopes(ray.dir, a);
-                made = repeat;
-                last_area = a;
-                last_dir = ray.dir;
-                plans[l] = plan(ray, a, repeat ? &slope : nullptr);
-                lanes[l] = ray;
-                lanes[l].tmin = plans[l].a;
-                lanes[l].tmax = plans[l].b;
-                if (plans[l].before) alone |= 1u << l;
-                else if (plans[l].a <= plans[l].b) in_packet |= 1u << l;
+            const bool repeat =
+                a == last_area && ray.dir.x == last_dir.x && ray.dir.y == last_dir.y && ray.dir.z == last_dir.z;
+            if (repeat && !made) slope = slopes(ray.dir, a);
+            made = repeat;
+            last_area = a;
+            last_dir = ray.dir;
+            const Plan p = plan(ray, a, repeat ? &slope : nullptr);
+            if (p.before) {  // a ray that reaches back before the volume: the ray by ray path
+                hit = trace<mode, NoStats>(ray, unused);
+                continue;
             }
-            Hit local_hits[kPacketSize];
-            local->intersect_packet<mode>(lanes, in_packet, local_hits);
-            for (std::uint32_t l = 0; l < count; ++l) {
-                Hit& hit = answers[j + l];
-                if (alone >> l & 1) hit = trace<mode, NoStats>(sorted[j + l], unused);
-                else if (local_hits[l].found()) hit = local_hits[l];
-                else hit = after_local<mode, NoStats>(sorted[j + l], a, plans[l], unused);
+            if (p.a <= p.b) {
+                Ray part = ray;
+                part.tmin = p.a;
+                part.tmax = p.b;
+                NoStats none;
+                hit = local->intersect<mode>(part, none);
+                if (hit.found()) continue;
             }
-            j += count;
+            hit = after_local<mode, NoStats>(ray, a, p, unused);
         }
     });
     scatter(std::span<const Hit>(answers), permutation, hits);

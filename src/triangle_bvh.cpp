@@ -151,69 +151,6 @@ double TriangleBvh::sah_cost(const CostConstants& costs) const {
     return predicted_cost(costs, [&](const Aabb& b) { return double(b.half_area()) / root_area; });
 }
 
-template <Mode mode, int N>
-void TriangleBvh::intersect_packet(const WideBvh<N>& tree, const Ray* rays, unsigned lanes, Hit* hits) const {
-    while (lanes != 0) {
-        // A run of consecutive lanes that may share a packet (in a coherent order, rays of one
-        // direction come together) forms one packet.
-        const int first = std::countr_zero(lanes);
-        unsigned same = 1u << first;
-        for (int l = first + 1; l < kPacketSize && (lanes >> l & 1) && same_packet(rays[l], rays[l - 1]); ++l)
-            same |= 1u << l;
-        lanes &= ~same;
-        if (std::popcount(same) == 1) {  // alone: the single-ray traversal
-            NoStats none;
-            hits[first] = intersect<mode>(tree, rays[first], none, nullptr);
-            continue;
-        }
-        RayPacket packet(rays, same);
-        Record<mode> records[kPacketSize];
-        // Each lane's ray set up for triangles at its first leaf, left uninitialised until then
-        // (GCC cleared an array of std::optional on every packet: 16% of a plane area's
-        // coherent trace in a -march=haswell build).
-        union Lazy {
-            Lazy() {}
-            LeafRay ray;
-        } shear[kPacketSize];
-        static_assert(std::is_trivially_destructible_v<LeafRay>);
-        unsigned made = 0;
-        traverse_packet<mode>(tree, packet, [&](std::uint32_t first, std::uint32_t count, unsigned met) {
-            unsigned done = 0;
-            for (; met != 0; met &= met - 1) {
-                const int lane = std::countr_zero(met);
-                if (!(made >> lane & 1)) {
-                    new (&shear[lane].ray) LeafRay(rays[lane]);
-                    made |= 1u << lane;
-                }
-                NoStats none;
-                float tmax = packet.tmax[lane];
-                const bool stop = wide_leaf<mode>(shear[lane].ray, rays[lane].tmin, first, count, tmax, none, records[lane]);
-                packet.tmax[lane] = tmax;
-                if (stop) done |= 1u << lane;
-            }
-            return done;
-        });
-        for (unsigned l = same; l != 0; l &= l - 1) hits[std::countr_zero(l)] = records[std::countr_zero(l)].hit;
-    }
-}
-
-template <Mode mode>
-void TriangleBvh::intersect_packet(const Ray* rays, unsigned lanes, Hit* hits) const {
-    switch (width_) {
-        case 4: intersect_packet<mode>(wide4_, rays, lanes, hits); break;
-        case 8: intersect_packet<mode>(wide8_, rays, lanes, hits); break;
-        default:
-            for (; lanes != 0; lanes &= lanes - 1) {
-                const int lane = std::countr_zero(lanes);
-                NoStats none;
-                hits[lane] = intersect<mode>(rays[lane], none);
-            }
-    }
-}
-
-template void TriangleBvh::intersect_packet<Mode::closest>(const Ray*, unsigned, Hit*) const;
-template void TriangleBvh::intersect_packet<Mode::any>(const Ray*, unsigned, Hit*) const;
-
 namespace {
 
 template <Mode mode>
@@ -239,11 +176,10 @@ void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, std::sp
     const std::size_t n = rays.size();
     const std::vector<Ray> sorted = gather(rays, std::span<const std::uint32_t>(order));
     std::vector<Hit> answers(n);
-    const std::size_t packets = (n + kPacketSize - 1) / kPacketSize;
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, packets, 32), [&](const auto& r) {
-        for (std::size_t k = r.begin(); k < r.end(); ++k) {
-            const std::size_t first = k * kPacketSize, count = std::min<std::size_t>(kPacketSize, n - first);
-            accel.intersect_packet<mode>(&sorted[first], (1u << count) - 1, &answers[first]);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) {
+            NoStats none;
+            answers[i] = accel.intersect<mode>(sorted[i], none);
         }
     });
     scatter(std::span<const Hit>(answers), std::span<const std::uint32_t>(order), hits);

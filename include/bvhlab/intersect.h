@@ -190,7 +190,7 @@ struct TriangleRay {
         dx = ray.dir[kx];
         dy = ray.dir[ky];
         dz = ray.dir[kz];
-        sz = 1.0f / dz;
+        sz = box.inv_dir[kz];  // 1 / dz, as BoxRay made it
         sx = dx * sz;
         sy = dy * sz;
     }

@@ -14,7 +14,6 @@
 #include "bvhlab/build.h"
 #include "bvhlab/bvh.h"
 #include "bvhlab/mesh.h"
-#include "bvhlab/packet_traverse.h"
 #include "bvhlab/ray_order.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/traverse.h"
@@ -83,17 +82,10 @@ public:
     // A batch, in parallel (threads <= 0: all cores). Rays are validated first. `stats` and
     // `hit_counts` are filled when not empty; each must then be as long as `rays`. With
     // RayOrder::coherent, closest and any queries without counters are traced in a Morton
-    // order, in packets (ray_order.h); the answers are the same, in the caller's order.
+    // order (ray_order.h); the answers are the same, in the caller's order.
     void intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<TraversalStats> stats = {},
                    std::span<std::uint32_t> hit_counts = {}, int threads = 0,
                    RayOrder order = RayOrder::caller) const;
-
-    // Up to kPacketSize rays (`lanes`: which of rays[0..kPacketSize) are given; validated by the
-    // caller), each ray's answer the one intersect<mode> gives it. Where the tree is wide, rays
-    // that may share a packet (same_packet: one direction) are traced together, the others one
-    // by one. Closest and any modes.
-    template <Mode mode>
-    void intersect_packet(const Ray* rays, unsigned lanes, Hit* hits) const;
 
     // The tree as a file (ArchiveKind::triangle_bvh; src/save.cpp), and a tree read back from
     // one: it answers every query as the saved tree did. The build parameters are not kept.
@@ -219,9 +211,6 @@ private:
         if (hit_count) *hit_count = mode == Mode::all ? record.hits : std::uint32_t(record.hit.found());
         return record.hit;
     }
-
-    template <Mode mode, int N>
-    void intersect_packet(const WideBvh<N>& tree, const Ray* rays, unsigned lanes, Hit* hits) const;
 
     template <int N>
     void pack_leaves(WideBvh<N>& wide);

@@ -268,9 +268,9 @@ class Bvh:
         """Traces a (n, 8) float32 batch in parallel.
 
         With order="coherent", closest and any queries without stats are traced in a Morton
-        order of the rays' origins and directions, in packets (16 rays with AVX-512, 8
-        otherwise) through the wide trees (faster for rays that travel together: cameras,
-        plane waves, shadow rays to a light); the answers are the same, in the caller's order.
+        order of the rays' origins and directions (faster for rays that travel together:
+        cameras, plane waves, shadow rays to a light); the answers are the same, in the
+        caller's order.
 
         >>> hits = bvh.intersect(rays, mode="closest", stats=True)  # doctest: +SKIP
         >>> hits.t, hits.prim, hits.cost                             # doctest: +SKIP

@@ -74,7 +74,7 @@ def load_rays(path) -> np.ndarray:
 def morton_order(rays: np.ndarray) -> np.ndarray:
     """The permutation that puts a batch in a Morton (Z-curve) order of its origins and
     directions, each coordinate scaled to its range over the batch: the order
-    `Bvh.intersect(order="coherent")` traces in (docs/packets.md)."""
+    `Bvh.intersect(order="coherent")` traces in (docs/coherent.md)."""
     rays = check_rays(rays)
     order = np.empty(len(rays), dtype=np.uint32)
     _core.morton_order(rays, order)

@@ -203,9 +203,9 @@ class Scene:
 
         Closest and any queries without stats or compare_global are traced in coherent order
         (the default): grouped by the area each ray is affine to, each group along a Morton
-        curve of where its rays cross the area's window, in packets (16 rays with AVX-512, 8
-        otherwise) through the local BVHs. order="caller" traces ray by ray in the given order
-        (as the counters always are)."""
+        curve of where its rays cross the area's window, each ray's local part through its
+        area's local BVH. order="caller" traces ray by ray in the given order (as the counters
+        always are)."""
         rays = check_rays(rays)
         if mode not in MODES:
             raise ParameterError(f"unknown mode '{mode}' (expected {_choices(MODES)})")

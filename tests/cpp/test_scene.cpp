@@ -41,7 +41,7 @@ TEST(Scene, AnswersExactlyAsTheGlobalBvhForEveryIndexKind) {
             local += stats[i].resolved_locally;
         }
         EXPECT_GT(local, 1000);
-        // Without counters the batch runs in coherent order, in packets: the same answers, in
+        // Without counters the batch runs in coherent order: the same answers, in
         // the caller's order, for any thread count.
         for (const int threads : {1, 2}) {
             std::vector<Hit> fast(rays.size()), any(rays.size());

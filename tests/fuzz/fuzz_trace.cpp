@@ -74,21 +74,16 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
             stats[i].triangle_tests != ref.triangle_tests)
             std::abort();  // a wrong answer
     }
-    // Packets of up to kPacketSize of the rays: each ray's answer as its single-ray traversal's.
-    for (std::size_t base = 0; base < rays.size(); base += kPacketSize) {
-        const std::size_t n = std::min<std::size_t>(kPacketSize, rays.size() - base);
-        Ray lanes[kPacketSize];
-        std::copy_n(rays.begin() + std::ptrdiff_t(base), n, lanes);
-        Hit packet_closest[kPacketSize], packet_any[kPacketSize];
-        bvh->intersect_packet<Mode::closest>(lanes, (1u << n) - 1, packet_closest);
-        bvh->intersect_packet<Mode::any>(lanes, (1u << n) - 1, packet_any);
-        for (std::size_t i = 0; i < n; ++i) {
-            const Hit& want = closest[base + i];
-            const Hit& got = packet_closest[i];
-            if (got.prim != want.prim || got.t != want.t || got.u != want.u || got.v != want.v ||
-                packet_any[i].found() != any[base + i].found())
-                std::abort();  // a packet's answer differs from the single ray's
-        }
+    // The coherent order (sorted, traced, answers put back): each ray's answer as in the caller's order.
+    std::vector<Hit> coherent_closest(rays.size()), coherent_any(rays.size());
+    bvh->intersect(rays, Mode::closest, coherent_closest, {}, {}, 0, RayOrder::coherent);
+    bvh->intersect(rays, Mode::any, coherent_any, {}, {}, 0, RayOrder::coherent);
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        const Hit& want = closest[i];
+        const Hit& got = coherent_closest[i];
+        if (got.prim != want.prim || got.t != want.t || got.u != want.u || got.v != want.v ||
+            coherent_any[i].found() != any[i].found())
+            std::abort();  // the coherent order's answer differs from the caller order's
     }
     return 0;
 }

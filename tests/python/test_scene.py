@@ -60,7 +60,7 @@ def test_scene_answers_exactly_as_the_global_bvh(kind, seed):
     np.testing.assert_array_equal(hits.prim, reference.prim)  # ties go to the smaller index everywhere
     anyhit = scene.trace(rays, mode="any")
     np.testing.assert_array_equal(anyhit.hit, reference.hit)
-    # Without stats the batch runs in coherent order, in packets; ray by ray in the caller's
+    # Without stats the batch runs in coherent order; ray by ray in the caller's
     # order on request: the same answers, in the caller's order, for any thread count.
     for order, threads in (("coherent", 1), ("coherent", 2), ("caller", 2)):
         fast = scene.trace(rays, threads=threads, order=order)
