@@ -71,9 +71,11 @@ template <Mode mode, class Entry>
 // meets, as bits, entry(met, i) the i-th of them and distance(met, i) its entry distance; children(node) counts a node's children
 // (for the counters); prefetch(e) asks for what a met child will need. An interior node that is
 // entered costs the box tests of its children. The segment's far end is made again only when a
-// leaf may have shortened it (closest mode).
+// leaf may have shortened it (closest mode). Inlined into each traversal, so that the node
+// intersector's ray data stays in registers (called, it cost the batch and scene paths 6-8%
+// more instructions).
 template <Mode mode, class Nodes, class Stats, class Leaf>
-void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, Stats& stats, Leaf& leaf) {
+[[gnu::always_inline]] inline void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, Stats& stats, Leaf& leaf) {
     TraversalEntry stack[kTraversalStackSize * (Nodes::kMaxChildren - 1)];
     int size = 0;
     float cull = BoxRay::far_distance(tmax);
