@@ -75,7 +75,8 @@ template <Mode mode, class Entry>
 // intersector's ray data stays in registers (called, it cost the batch and scene paths 6-8%
 // more instructions).
 template <Mode mode, class Nodes, class Stats, class Leaf>
-[[gnu::always_inline]] inline void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax, Stats& stats, Leaf& leaf) {
+[[gnu::always_inline]] inline void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax,
+                                        Stats& stats, Leaf& leaf) {
     TraversalEntry stack[kTraversalStackSize * (Nodes::kMaxChildren - 1)];
     int size = 0;
     float cull = BoxRay::far_distance(tmax);
