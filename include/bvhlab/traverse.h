@@ -68,12 +68,12 @@ template <Mode mode, class Entry>
 // The loop. A node intersector `nodes` has kMaxChildren; segment(tmin, far) gives the segment
 // from tmin to the far distance `far` in the form its box tests take (lanes, for a wide node);
 // meet(node, segment, met) returns the children of an interior node whose boxes the segment
-// meets, as bits, entry(met, i) the i-th of them and distance(met, i) its entry distance; children(node) counts a node's children
-// (for the counters); prefetch(e) asks for what a met child will need. An interior node that is
-// entered costs the box tests of its children. The segment's far end is made again only when a
-// leaf may have shortened it (closest mode). Inlined into each traversal, so that the node
-// intersector's ray data stays in registers (called, it cost the batch and scene paths 6-8%
-// more instructions).
+// meets, as bits, entry(met, i) the i-th of them and distance(met, i) its entry distance;
+// children(node) counts a node's children (for the counters); prefetch(e) asks for what a met
+// child will need. An interior node that is entered costs the box tests of its children. The
+// segment's far end is made again only when a leaf may have shortened it (closest mode).
+// Inlined into each traversal, so that the node intersector's ray data stays in registers
+// (called, it cost the batch and scene paths 6-8% more instructions).
 template <Mode mode, class Nodes, class Stats, class Leaf>
 [[gnu::always_inline]] inline void walk(const Nodes& nodes, TraversalEntry current, float tmin, float tmax,
                                         Stats& stats, Leaf& leaf) {
