@@ -159,6 +159,10 @@ public:
 
     [[nodiscard]] double probability(const Aabb& box) const override;
     [[nodiscard]] Vec3 direction_at(const Vec3&) const override { return direction_; }
+    // InfluenceArea::alignment's arithmetic, without its call of direction_at.
+    [[nodiscard]] double alignment(const Ray& ray) const override {
+        return double(direction_.x) * ray.dir.x + double(direction_.y) * ray.dir.y + double(direction_.z) * ray.dir.z;
+    }
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
     [[nodiscard]] Point2 window_point(const Ray& ray) const override;
