@@ -5,9 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
-#include <new>
 #include <stdexcept>
-#include <type_traits>
 
 #include "bvhlab/clip.h"
 #include "parallel.h"

@@ -42,10 +42,9 @@ namespace detail {
 
 // Sorts stack[base, size) far to near by entry distance `t`, in place (an insertion sort: a
 // node's few children), so that the nearest is popped first.
-template <class Entry>
-inline void sort_far_to_near(Entry* stack, int base, int size) {
+inline void sort_far_to_near(TraversalEntry* stack, int base, int size) {
     for (int a = base + 1; a < size; ++a) {
-        const Entry e = stack[a];
+        const TraversalEntry e = stack[a];
         int j = a;
         for (; j > base && stack[j - 1].t < e.t; --j) stack[j] = stack[j - 1];
         stack[j] = e;
@@ -55,8 +54,8 @@ inline void sort_far_to_near(Entry* stack, int base, int size) {
 // Pops into `current` the next entry that can still hold a nearer hit than the segment's end
 // (`cull`: BoxRay::far_distance of tmax, so that ties are kept: see BoxRay::enter), dropping
 // those beyond it in closest mode; false when none is left.
-template <Mode mode, class Entry>
-[[nodiscard]] inline bool pop_nearer(const Entry* stack, int& size, float cull, Entry& current) {
+template <Mode mode>
+[[nodiscard]] inline bool pop_nearer(const TraversalEntry* stack, int& size, float cull, TraversalEntry& current) {
     do {
         if (size == 0) return false;
         --size;
