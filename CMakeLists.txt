@@ -35,6 +35,9 @@ add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
   src/bvh.cpp
   src/collapse.cpp
   src/mesh.cpp
+  src/paper_build.cpp
+  src/paper_octree.cpp
+  src/paper_probability.cpp
   src/polygon.cpp
   src/ray_order.cpp
   src/reference.cpp

@@ -17,6 +17,7 @@
 
 #include "parallel.h"
 #include "simd.h"
+#include "bvhlab/paper.h"
 #include "bvhlab/reinsert.h"
 #include "bvhlab/traverse.h"
 
@@ -117,8 +118,9 @@ struct AreaProbability {
     const InfluenceArea* area;
     double sah_weight;
     SahProbability sah;
+    bool paper = false;  // the original program's P (paper.h)
     double operator()(const Box4& b) const {
-        const double p = area->probability(aabb(b));
+        const double p = paper ? paper_probability(*area, aabb(b)) : area->probability(aabb(b));
         return sah_weight > 0 ? (1 - sah_weight) * p + sah_weight * sah(b) : p;
     }
 };
@@ -821,7 +823,9 @@ std::function<double(const Aabb&)> build_probability(const BuildParams& params, 
                                                      const Aabb& root, const BoxProbabilityFunction* custom) {
     const SahProbability sah{1.0 / std::max(double(Box4(root).half_area()), 1e-300)};
     if (params.heuristic == Heuristic::pah)
-        return [pah = AreaProbability{area, params.sah_weight, sah}](const Aabb& b) { return pah(Box4(b)); };
+        return [pah = AreaProbability{area, params.sah_weight, sah, params.paper_probability}](const Aabb& b) {
+            return pah(Box4(b));
+        };
     if (params.heuristic == Heuristic::custom)
         return [f = FunctionProbability{custom}](const Aabb& b) { return f(Box4(b)); };
     return [sah](const Aabb& b) { return sah(Box4(b)); };
@@ -888,6 +892,11 @@ Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const Influenc
     if (boxes.size() >= (std::size_t(1) << 31) ||
         (params.spatial_splits && double(boxes.size()) * (1.0 + params.reference_budget) >= double(1u << 31)))
         throw MeshError("build: too many primitives");
+    if (params.paper_splits) {  // the original's builder, splitting at the boxes' centres
+        std::vector<Vec3> centres(boxes.size());
+        for (std::size_t i = 0; i < boxes.size(); ++i) centres[i] = boxes[i].center();
+        return paper_build(boxes, centres, params, area, observer);
+    }
     Bvh bvh;
     if (boxes.empty()) {
         if (observer) observer->on_finish(bvh);
@@ -918,7 +927,8 @@ Bvh build(std::span<const Aabb> boxes, const BuildParams& params, const Influenc
         // A heuristic is a probability type and one line here.
         switch (params.heuristic) {
             case Heuristic::pah:
-                bvh = Builder(boxes, params, area, AreaProbability{area, params.sah_weight, sah}, record, splitter)
+                bvh = Builder(boxes, params, area, AreaProbability{area, params.sah_weight, sah, params.paper_probability},
+                              record, splitter)
                           .run(box, centroids, heard);
                 break;
             case Heuristic::custom:

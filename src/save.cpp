@@ -134,7 +134,7 @@ TriangleBvh TriangleBvh::load(std::string_view file, const std::string& source) 
 void Scene::save(ArchiveWriter& out) const {
     out.value(std::uint64_t(areas_.size()));
     for (const InfluenceArea* a : areas_) out.value(a->planes());
-    out.value(std::uint8_t(params_.compat_paper));
+    out.value(std::uint8_t(unsigned(params_.compat_paper) | unsigned(params_.paper_octree) << 1));
     out.value(params_.affinity_deg);
     out.value(std::uint32_t(params_.index));
     out.value(std::int32_t(params_.index_params.max_depth));
@@ -163,7 +163,10 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
     }
     s->areas_.assign(areas.begin(), areas.end());
     s->eyes_ = point_areas(areas);
-    s->params_.compat_paper = in.value<std::uint8_t>("compat") != 0;
+    const auto compat = in.value<std::uint8_t>("compat");
+    if (compat > 3) in.fail("compatibility flags " + std::to_string(compat));
+    s->params_.compat_paper = (compat & 1) != 0;
+    s->params_.paper_octree = (compat & 2) != 0;
     s->params_.affinity_deg = in.value<double>("affinity");
     const auto index = in.value<std::uint32_t>("index kind");
     if (index > std::uint32_t(IndexKind::kdtree)) in.fail("index kind " + std::to_string(index));
@@ -173,6 +176,8 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
     if (s->params_.index_params.max_depth < 0 || s->params_.index_params.max_depth > IndexParams::kMaxDepth ||
         s->params_.index_params.resolution < 1 || s->params_.index_params.resolution > IndexParams::kMaxResolution)
         in.fail("index parameters out of range");
+    if (s->params_.paper_octree)
+        s->paper_octree_ = std::make_unique<PaperOctree>(s->areas_, s->params_.index_params.max_depth);
     s->cos_tolerance_ = in.value<double>("affinity cosine");
     s->scale_ = in.value<double>("scale");
     s->tolerance_ = in.value<double>("tolerance");

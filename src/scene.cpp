@@ -51,6 +51,7 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     tolerance_ = kTolerance * scale_;
     const double reach = 100 * tolerance_;
     eyes_ = point_areas(areas_);
+    if (params.paper_octree) paper_octree_ = std::make_unique<PaperOctree>(areas_, params.index_params.max_depth);
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         const InfluenceArea& a = *areas_[i];
         if (bounds.empty() || !a.meets(bounds))
@@ -70,9 +71,13 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
             cap = {cap.lo - r, cap.hi + r};
         }
         std::vector<std::uint32_t> faces;
-        for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
-            const Triangle tri = mesh.triangle(f);
-            if (a.meets(tri, reach) || (point && tri.bounds().overlaps(cap))) faces.push_back(std::uint32_t(f));
+        if (paper_octree_) {
+            faces = paper_octree_->select(mesh, std::uint32_t(i));
+        } else {
+            for (std::size_t f = 0; f < mesh.faces.size(); ++f) {
+                const Triangle tri = mesh.triangle(f);
+                if (a.meets(tri, reach) || (point && tri.bounds().overlaps(cap))) faces.push_back(std::uint32_t(f));
+            }
         }
         bool all = faces.size() == mesh.faces.size();
         for (std::size_t f = 0; all && f < mesh.faces.size(); ++f)
@@ -95,6 +100,7 @@ bool Scene::affine_to(const Ray& ray, std::uint32_t area, double length) const {
 }
 
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
+    if (paper_octree_) return affine_area_directly(ray);
     // Room for every area: on the stack for the usual few.
     std::array<std::uint32_t, 32> inline_room;
     std::vector<std::uint32_t> heap_room(areas_.size() > inline_room.size() ? areas_.size() : 0);
@@ -111,6 +117,13 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
 std::int32_t Scene::affine_area_directly(const Ray& ray) const {
     double len = -1;
     std::int32_t found = -1;
+    if (paper_octree_) {  // the areas its cell lists, as the original found them
+        for (const std::uint32_t i : paper_octree_->lookup(ray.org)) {
+            if (len < 0) len = length_in_double(ray.dir);
+            if (affine_to(ray, i, len)) return std::int32_t(i);
+        }
+        return -1;
+    }
     for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
         if (!areas_[i]->contains(ray.org, tolerance_)) continue;
         if (len < 0) len = length_in_double(ray.dir);

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "bvhlab/clip.h"
+#include "bvhlab/paper.h"
 #include "parallel.h"
 
 namespace bvhlab {
@@ -56,7 +57,17 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
                                            Aabb& right) {
         split_triangle(mesh.triangle(faces.empty() ? face_of(prim) : faces[prim]), box, axis, position, left, right);
     };
-    bvh_ = build(boxes, params, area, threads, observer, custom, params.spatial_splits ? &splitter : nullptr);
+    if (params.paper_splits) {  // the original's builder splits at the vertices' mean
+        std::vector<Vec3> centres(boxes.size());
+        for (std::size_t i = 0; i < boxes.size(); ++i) {
+            const Triangle tri = mesh.triangle(faces.empty() ? face_of(i) : faces[i]);
+            const Vec3 sum = tri.v0 + tri.v1 + tri.v2;
+            centres[i] = {sum.x / 3.0f, sum.y / 3.0f, sum.z / 3.0f};
+        }
+        bvh_ = paper_build(boxes, centres, params, area, observer);
+    } else {
+        bvh_ = build(boxes, params, area, threads, observer, custom, params.spatial_splits ? &splitter : nullptr);
+    }
     timings_.tree = seconds_since(start);
     start = Clock::now();
     tris_.resize(bvh_.prim_ids.size());

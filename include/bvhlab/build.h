@@ -98,6 +98,10 @@ struct BuildParams {
     // Rounds of reinsertion after the top-down build (reinsert.h): subtrees moved where the
     // build's own P says the tree costs less. 0: off.
     int optimize = 0;
+    // The original program's behaviours (paper.h, docs/reproduction.md): its PAH probability
+    // (in the build and in the collapse), and its builder in place of this one.
+    bool paper_probability = false;
+    bool paper_splits = false;
     std::size_t parallel_threshold = 4096;  // nodes at least this large bin and recurse in parallel
     // Children per node of the tree that is traced: 2 (the built tree itself), or 4 or 8 (the
     // built tree collapsed into a wide one, see wide_bvh.h). The default is the fastest here.

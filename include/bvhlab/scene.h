@@ -12,6 +12,7 @@
 #include "bvhlab/area.h"
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
+#include "bvhlab/paper.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/toplevel.h"
 #include "bvhlab/triangle_bvh.h"
@@ -27,6 +28,10 @@ struct SceneParams {
     // The paper's protocol: affinity |cos| > 0.99 (opposite directions too), any local hit
     // final, the whole segment traced again globally on a local miss. Not exact.
     bool compat_paper = false;
+    // The original program's octree (paper.h) of index_params.max_depth levels decides which
+    // triangles each local BVH holds (a vertex in a cell that lists the area) and which areas a
+    // ray's origin is in (its cell's list). Not exact.
+    bool paper_octree = false;
 
     SceneParams() { local.heuristic = Heuristic::pah; }
 };
@@ -139,6 +144,7 @@ private:
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
     std::unique_ptr<TriangleBvh> global_;
     std::unique_ptr<TopLevelIndex> index_;
+    std::unique_ptr<PaperOctree> paper_octree_;  // with params.paper_octree
     SceneParams params_;
     // Per area: every triangle of the mesh lies in its closed volume. A ray leaves a convex
     // volume once, so what is left of it past the volume can hit nothing.

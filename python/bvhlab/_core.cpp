@@ -22,6 +22,7 @@
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
 #include "bvhlab/names.h"
+#include "bvhlab/paper.h"
 #include "bvhlab/reference.h"
 #include "bvhlab/scene.h"
 #include "bvhlab/toplevel.h"
@@ -370,6 +371,8 @@ NB_MODULE(_core, m) {
     field("excellent_children_father_hit_probability_ratio",
           &BuildParams::excellent_children_father_hit_probability_ratio);
     field("sah_weight", &BuildParams::sah_weight);
+    field("paper_probability", &BuildParams::paper_probability);
+    field("paper_splits", &BuildParams::paper_splits);
     field("spatial_splits", &BuildParams::spatial_splits);
     field("spatial_alpha", &BuildParams::spatial_alpha);
     field("reference_budget", &BuildParams::reference_budget);
@@ -478,6 +481,21 @@ NB_MODULE(_core, m) {
             },
             "area"_a, "c_box"_a, "c_tri"_a, "binary"_a)
         .def(
+            "paper_cost",
+            [](const TriangleBvh& b, const InfluenceArea* area, float c_box, float c_tri, bool paper_p, bool root_test) {
+                // The binary tree's estimate with the original's P (each at most 1) or the exact
+                // one, with or without the root's own box test (the original counted none).
+                if (b.bvh().empty()) return 0.0;
+                const Aabb root = b.bvh().nodes[0].bounds();
+                const double root_area = std::max(double(root.half_area()), 1e-300);
+                const auto p = [&](const Aabb& box) {
+                    if (!area) return std::min(double(box.half_area()) / root_area, 1.0);
+                    return paper_p ? std::min(paper_probability(*area, box), 1.0) : area->probability(box);
+                };
+                return b.bvh().predicted_cost({c_box, c_tri}, p) - (root_test ? 0.0 : double(c_box) * p(root));
+            },
+            "area"_a.none(), "c_box"_a, "c_tri"_a, "paper_probability"_a, "root_test"_a)
+        .def(
             "function_cost",
             [](const TriangleBvh& b, nb::callable fn, float c_box, float c_tri, bool binary) {
                 const BoxProbabilityFunction probability = python_probability(std::move(fn));
@@ -566,7 +584,7 @@ NB_MODULE(_core, m) {
             [](Scene* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
                const std::vector<const InfluenceArea*>& areas, const BuildParams& local, const BuildParams& global,
                const std::string& index, int max_depth, int resolution, double affinity_deg, bool compat_paper,
-               int threads, const std::vector<Construction*>& records) {
+               bool paper_octree, int threads, const std::vector<Construction*>& records) {
                 SceneParams p;
                 p.local = local;
                 p.global = global;
@@ -575,13 +593,14 @@ NB_MODULE(_core, m) {
                 p.index_params.resolution = resolution;
                 p.affinity_deg = affinity_deg;
                 p.compat_paper = compat_paper;
+                p.paper_octree = paper_octree;
                 const Mesh mesh = as_mesh(vertices, faces);
                 const std::vector<BuildObserver*> observers(records.begin(), records.end());
                 nb::gil_scoped_release release;
                 new (self) Scene(mesh, areas, p, threads, observers);
             },
             "vertices"_a, "faces"_a, "areas"_a, "local"_a, "global_"_a, "index"_a, "max_depth"_a, "resolution"_a,
-            "affinity_deg"_a, "compat_paper"_a, "threads"_a, "records"_a)
+            "affinity_deg"_a, "compat_paper"_a, "paper_octree"_a, "threads"_a, "records"_a)
         .def("save", [](const Scene& s) { return as_bytes(s.save()); })
         .def_static(
             "load",

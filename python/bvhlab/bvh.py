@@ -187,7 +187,7 @@ class Bvh:
         return self._params.c_tri
 
     def cost(self, area=None, tree: str = "traced", probability=None, query: str = "all", visibility=None,
-             resolution: int = 256) -> float:
+             resolution: int = 256, compat: str | None = None) -> float:
         """Predicted cost of a ray that never stops early, the root's box test counted:
         C_box P(root) + sum of k C_box P(n) over interior nodes of k children + sum of
         C_tri |leaf| P(leaf). With P = SA(n) / SA(root) (no area) it is the SAH estimate; with an
@@ -201,7 +201,18 @@ class Bvh:
         P_reach, the share of the area's rays that meet a node's box before their first hit,
         from the area's `visibility` (area.visibility(self, resolution) when not given). It
         leaves out the nodes a traversal meets past the first hit before it finds it, so it
-        is a little low (docs/visibility.md)."""
+        is a little low (docs/visibility.md).
+
+        compat="paper" is the original program's estimate of the binary tree (bvhlab.paper):
+        its P (paper_probability with an area, else SA(n) / SA(root)), each at most 1, and no
+        term for the root's own box test."""
+        if compat not in (None, "paper"):
+            raise ParameterError(f"unknown compat '{compat}' (expected None or 'paper')")
+        if compat == "paper":
+            if query != "all" or probability is not None or visibility is not None:
+                raise ParameterError("compat='paper' is the original's all-hits estimate: no query, probability "
+                                     "or visibility")
+            return self.paper_cost(area)
         if tree not in ("traced", "binary"):
             raise ParameterError(f"unknown tree '{tree}' (expected 'traced' or 'binary')")
         binary = tree == "binary"
@@ -228,6 +239,14 @@ class Bvh:
         if area is None:
             return self._core.sah_cost(self._params.c_box, self._params.c_tri, binary)
         return self._core.pah_cost(area._core, self._params.c_box, self._params.c_tri, binary)
+
+    def paper_cost(self, area=None, probability: bool = True, root_test: bool = False) -> float:
+        """The binary tree's all-hits estimate the original's way (bvhlab.paper): with
+        `probability` its P (paper_probability with an area, else SA(n) / SA(root)), each at most
+        1, else the exact P; with `root_test` False (the original's) no term for the root's own
+        box test. cost(area, compat="paper") is paper_cost(area)."""
+        return self._core.paper_cost(None if area is None else area._core, self._params.c_box,
+                                     self._params.c_tri, bool(probability), bool(root_test))
 
     def construction(self):
         """Per-node records of the build, depth-first, as a pandas DataFrame: index (into

@@ -25,7 +25,8 @@ class SceneHits:
     `fallback_<counter>` (counters: box_tests, triangle_tests, interior_visits, leaf_visits),
     `lookup_nodes`, `lookup_tests`, and the costs `local_cost`, `fallback_cost`, `lookup_cost`
     (C_box per node visited and per volume test) and `cost` (their sum); with compare_global
-    also `global_box_tests`, `global_triangle_tests` and `global_cost` (the global BVH alone)."""
+    also `global_box_tests`, `global_triangle_tests`, `global_interior_visits`,
+    `global_leaf_visits` and `global_cost` (the global BVH alone)."""
 
     def __init__(self, **arrays):
         self.__dict__.update(arrays)
@@ -61,7 +62,10 @@ class Scene:
     area when its origin is in the volume and its direction is within `affinity_deg` of the
     area's direction there; the first affine area (in list order) is used. `compat="paper"`
     is the paper's protocol (|cos| > 0.99, opposite directions too; any local hit final; the
-    whole segment traced again globally on a miss): it can answer wrongly. `width` (2, 4 or 8)
+    whole segment traced again globally on a miss): it can answer wrongly. `paper_octree=True`
+    is the original's octree (bvhlab.paper): each local BVH holds the triangles with a vertex in
+    an octree cell that lists the area, and a ray is in the areas its origin's cell lists
+    (`top_level_params` max_depth levels). `width` (2, 4 or 8)
     is the local and global trees' (see build_bvh; default the fastest on this CPU), unless
     `local` or `global_` give their own.
 
@@ -73,18 +77,22 @@ class Scene:
 
     def __init__(self, mesh: Mesh, areas, local: dict | None = None, global_: dict | None = None,
                  top_level: str = "octree", top_level_params: dict | None = None, affinity_deg: float = 5.0,
-                 compat: str | None = None, threads: int | None = None, width: int | None = None):
-        self._configure(mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width)
+                 compat: str | None = None, threads: int | None = None, width: int | None = None,
+                 paper_octree: bool = False):
+        self._configure(mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width,
+                        paper_octree)
         self._records = [_core.Construction() for _ in self.areas]
         tl = self.top_level_params
         try:
             self._core = _core.Scene(mesh.vertices, mesh.faces, [a._core for a in self.areas], self._local_params,
                                      self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
-                                     self.affinity_deg, compat == "paper", _threads(threads), self._records)
+                                     self.affinity_deg, compat == "paper", self.paper_octree, _threads(threads),
+                                     self._records)
         except MeshError as e:
             raise MeshError(f"{mesh.name}: {e}") from e
 
-    def _configure(self, mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width):
+    def _configure(self, mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width,
+                   paper_octree=False):
         """Checks the arguments and sets everything but the core scene and its records."""
         if not isinstance(mesh, Mesh):
             raise TypeError(f"mesh must be a bvhlab.Mesh, got {type(mesh).__name__}")
@@ -119,7 +127,9 @@ class Scene:
                 self._global_params.orientation == _core.Orientation.facing:
             raise ParameterError("the global BVH serves every ray: it cannot use PAH or SPFH (no single area)")
         self.mesh, self.top_level, self.top_level_params = mesh, top_level, tl
-        self.affinity_deg, self.compat = float(affinity_deg), compat
+        if not isinstance(paper_octree, bool):
+            raise TypeError(f"paper_octree must be True or False, got {paper_octree!r}")
+        self.affinity_deg, self.compat, self.paper_octree = float(affinity_deg), compat, paper_octree
         self._local_names = (local_heuristic, local_orientation)
 
     def save(self, path) -> Path:
@@ -134,7 +144,7 @@ class Scene:
         global_ = dict(zip(("heuristic", "orientation"), self._global_names, strict=True))
         header = dict(areas=[a.spec() for a in self.areas], top_level=self.top_level,
                       top_level_params=self.top_level_params, affinity_deg=self.affinity_deg, compat=self.compat,
-                      local=local | build_params_dict(self._local_params),
+                      paper_octree=self.paper_octree, local=local | build_params_dict(self._local_params),
                       global_=global_ | build_params_dict(self._global_params))
         records = [saved.record_array(r) for r in self._records]
         return saved.encode("scene", header, self.mesh, records, self._core.save())
@@ -229,6 +239,7 @@ class Scene:
             out["cost"] = out["local_cost"] + out["fallback_cost"] + out["lookup_cost"]
         if glob is not None:
             out["global_box_tests"], out["global_triangle_tests"] = glob[:, 0].copy(), glob[:, 1].copy()
+            out["global_interior_visits"], out["global_leaf_visits"] = glob[:, 2].copy(), glob[:, 3].copy()
             out["global_cost"] = gc * out["global_box_tests"] + gt * out["global_triangle_tests"].astype(np.float64)
         return SceneHits(**out)
 
@@ -320,7 +331,7 @@ def scene_from_bytes(data: bytes, source: str = "bytes") -> Scene:
         raise SavedFileError(f"{source}: corrupt file: {len(rows)} build records for {len(areas)} areas")
     scene = Scene.__new__(Scene)
     scene._configure(mesh, areas, head["local"], head["global_"], head["top_level"], head["top_level_params"],
-                     head["affinity_deg"], head["compat"], None)
+                     head["affinity_deg"], head["compat"], None, head.get("paper_octree", False))
     scene._records = [saved.restore_record(r) for r in rows]
     scene._core = _core.Scene.load(core, [a._core for a in areas], source)
     return scene

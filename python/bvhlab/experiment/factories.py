@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 
 from .. import rays as casters
+from ..errors import ParameterError
 from ..mesh import Mesh, load_mesh
+from ..paper import paper_random_triangles, paper_rays
 
 
 def rotation_matrix(degrees) -> np.ndarray:
@@ -42,24 +44,35 @@ def room(spec: dict, name: str) -> Mesh:
     return Mesh(v, np.array(faces), name=name)
 
 
-def generate(spec: dict, name: str) -> Mesh:
-    return room(spec, name) if spec["kind"] == "room" else random_triangles(spec, name)
+def generate(spec: dict, name: str, paper: bool = False) -> Mesh:
+    """A generated scene; with `paper` (paper_random_scenes) a random soup is the original's,
+    drawn from std::mt19937(paper_seed) after paper_skip triangles."""
+    return room(spec, name) if spec["kind"] == "room" else random_triangles(spec, name, paper)
 
 
-def random_triangles(spec: dict, name: str) -> Mesh:
+def random_triangles(spec: dict, name: str, paper: bool = False) -> Mesh:
     """The paper's Random100/Random1000 construction: v0 uniform in the region, v1 = v0 + U[-e, e]^3,
-    v2 = v1 + U[-e, e]^3 (chained offsets)."""
-    rng = np.random.default_rng(spec["seed"])
+    v2 = v1 + U[-e, e]^3 (chained offsets), from numpy's generator, or with `paper` the
+    original's std::mt19937 stream (bvhlab.paper.paper_random_triangles)."""
     n, e = spec["count"], spec["edge"]
+    if paper:
+        tris = paper_random_triangles(n, spec["paper_seed"], spec["paper_skip"], spec["region"], e)
+        return Mesh(tris.reshape(-1, 3), np.arange(3 * n).reshape(n, 3), name=name)
+    rng = np.random.default_rng(spec["seed"])
     v0 = rng.uniform(spec["region"][0], spec["region"][1], (n, 3))
     v1 = v0 + rng.uniform(-e, e, (n, 3))
     v2 = v1 + rng.uniform(-e, e, (n, 3))
     return Mesh(np.stack([v0, v1, v2], axis=1).reshape(-1, 3), np.arange(3 * n).reshape(n, 3), name=name)
 
 
-def make_rays(spec: dict, area, mesh: Mesh) -> np.ndarray:
-    """The rays of a case's caster."""
+def make_rays(spec: dict, area, mesh: Mesh, paper: bool = False) -> np.ndarray:
+    """The rays of a case's caster; with `paper` (paper_rays) an area caster is the original's
+    (bvhlab.paper.paper_rays, seeded with the case's seed; jitter is not the original's)."""
     if spec["kind"] == "area":
+        if paper:
+            if spec["jitter_deg"] > 0:
+                raise ParameterError("paper_rays: the original's caster has no jitter (set jitter_deg = 0)")
+            return paper_rays(area, spec["count"], spec["seed"])
         return area.sample_rays(spec["count"], seed=spec["seed"], jitter_deg=spec["jitter_deg"])
     if spec["kind"] == "file":
         return casters.load_rays(spec["file"])

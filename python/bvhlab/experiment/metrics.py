@@ -21,6 +21,22 @@ def _counters(hits, prefix: str) -> np.ndarray:
             + getattr(hits, f"{prefix}_triangle_tests")).astype(np.float64)
 
 
+def _paper_costs(hits, local: tuple[float, float], global_: tuple[float, float]) -> dict[str, float]:
+    """The original's real costs: per BVH traversed, 2 C_box an interior node whose box the ray
+    meets and C_tri a triangle test (no root box test); "without fallback" and "only fallback"
+    averaged over the rays that traversed that BVH, the others over all rays."""
+    def cost(prefix, c):
+        return (2 * c[0] * getattr(hits, f"{prefix}_interior_visits")
+                + c[1] * getattr(hits, f"{prefix}_triangle_tests")).astype(np.float64)
+
+    local_cost, fallback_cost, alone = cost("local", local), cost("fallback", global_), cost("global", global_)
+    in_local, in_fallback = hits.local_box_tests > 0, hits.fallback_box_tests > 0
+    return {"real_cost_with_fallback": float((local_cost + fallback_cost).mean()),
+            "real_cost_without_fallback": float(local_cost[in_local].mean()) if in_local.any() else 0.0,
+            "only_fallback_cost": float(fallback_cost[in_fallback].mean()) if in_fallback.any() else 0.0,
+            "fallback_bvh_cost": float(alone.mean())}
+
+
 def window_coordinates(area, rays: np.ndarray) -> np.ndarray:
     """(n, 2): where each ray crosses the area's window (the rectangle, or the image plane)."""
     f = area.frame
@@ -38,12 +54,13 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
     import pandas as pd
 
     build = spec.builds[case.build]
+    paper = build["paper"]
     area = area_from_spec(spec.areas[case.area])
-    rays = make_rays(case.rays, area, mesh)
+    rays = make_rays(case.rays, area, mesh, paper=paper["paper_rays"])
     start = time.perf_counter()
     scene = Scene(mesh, [area], local=dict(build["local"]), global_=dict(build["global"]), top_level=build["top_level"],
                   top_level_params=build["top_level_params"], affinity_deg=build["affinity_deg"],
-                  compat=build["compat"], threads=threads)
+                  compat=build["compat"], threads=threads, paper_octree=paper["paper_octree"])
     scene_seconds = time.perf_counter() - start
     own = scene.local_bvh(0)
     if own is None:
@@ -52,24 +69,38 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
     allhits = scene.trace(rays, mode="all", stats=True, compare_global=True, threads=threads)
     closest = scene.trace(rays, mode="closest", stats=True, compare_global=True, threads=threads)
     be = break_even_row(closest, 0)
-    real_without = float(allhits.local_cost.mean())
-    estimated_pah = own.cost(area=area)
+    if paper["paper_probability"] or paper["paper_cost_counting"]:
+        root_test = not paper["paper_cost_counting"]
+        estimated_pah = own.paper_cost(area, probability=paper["paper_probability"], root_test=root_test)
+        estimated_sah = own.paper_cost(None, root_test=root_test)
+    else:
+        estimated_pah, estimated_sah = own.cost(area=area), own.cost()
+    c_local = (scene._local_params.c_box, scene._local_params.c_tri)
+    c_global = (scene._global_params.c_box, scene._global_params.c_tri)
+    if paper["paper_cost_counting"]:
+        real = _paper_costs(allhits, c_local, c_global)
+    else:
+        real = {"real_cost_with_fallback": float((allhits.local_cost + allhits.fallback_cost).mean()),
+                "real_cost_without_fallback": float(allhits.local_cost.mean()),
+                "only_fallback_cost": float(allhits.fallback_cost.mean()),
+                "fallback_bvh_cost": float(allhits.global_cost.mean())}
+    real_without = real["real_cost_without_fallback"]
     memory = scene.memory
     row = {
         "scene": case.scene, "kind": area.kind, "case": case.label, "heuristics": heuristics_label(build),
         "build": case.build, "name": case.name,
         "triangles": mesh.triangle_count, "local_triangles": own.triangle_count, "rays": len(rays),
         "estimated_pah_cost": estimated_pah,
-        "estimated_sah_cost": own.cost(),
-        "real_cost_with_fallback": float((allhits.local_cost + allhits.fallback_cost).mean()),
+        "estimated_sah_cost": estimated_sah,
+        "real_cost_with_fallback": real["real_cost_with_fallback"],
         "intersections_with_fallback": float((_counters(allhits, "local") + _counters(allhits, "fallback")).mean()),
         "real_cost_without_fallback": real_without,
         "intersections_without_fallback": float(_counters(allhits, "local").mean()),
-        "only_fallback_cost": float(allhits.fallback_cost.mean()),
-        "fallback_bvh_cost": float(allhits.global_cost.mean()),
+        "only_fallback_cost": real["only_fallback_cost"],
+        "fallback_bvh_cost": real["fallback_bvh_cost"],
         "hit_percentage": 100 * float(allhits.hit.mean()),
         "pah_estimate_error": (estimated_pah - real_without) / real_without if real_without else 0.0,
-        "sah_estimate_error": (own.cost() - real_without) / real_without if real_without else 0.0,
+        "sah_estimate_error": (estimated_sah - real_without) / real_without if real_without else 0.0,
         "closest_cost_with_fallback": float((closest.local_cost + closest.fallback_cost).mean()),
         "closest_cost_without_fallback": float(closest.local_cost.mean()),
         "closest_global_cost": float(closest.global_cost.mean()),

@@ -86,11 +86,12 @@ class Experiment:
         for (spec, case), view in zip(jobs, views, strict=True):
             if view is None:
                 continue
-            key = _mesh_key(spec, case.scene)
+            paper = _paper_scene(spec, case)
+            key = _mesh_key(spec, case.scene, paper)
             if key not in scene_names:  # one name per distinct mesh (sweeps may vary a scene)
                 taken = sum(k[0] == case.scene for k in scene_names)
                 scene_names[key] = case.scene if taken == 0 else f"{case.scene}~{taken}"
-                scene_meshes[scene_names[key]] = (meshes or {}).get(key) or _scene_mesh(spec, case.scene)
+                scene_meshes[scene_names[key]] = (meshes or {}).get(key) or _scene_mesh(spec, case.scene, paper)
             view["scene"] = scene_names[key]
         return ExperimentResult(self.specs[0].name, pd.DataFrame(list(rows)),
                                 pd.concat(rays, ignore_index=True) if rays else None,
@@ -99,26 +100,33 @@ class Experiment:
                                 compare=self.specs[0].compare)
 
 
-def _scene_mesh(spec: ExperimentSpec, name: str) -> Mesh:
+def _scene_mesh(spec: ExperimentSpec, name: str, paper: bool = False) -> Mesh:
     if name in spec.meshes:
         return make_mesh(spec.meshes[name], name)
-    return generate(spec.generators[name], name)
+    return generate(spec.generators[name], name, paper)
+
+
+def _paper_scene(spec: ExperimentSpec, case: Case) -> bool:
+    """Whether the case's scene is the original's random soup (its build's paper_random_scenes)."""
+    return spec.builds[case.build]["paper"]["paper_random_scenes"] and case.scene in spec.generators
 
 
 def _inputs(spec: ExperimentSpec, case: Case) -> str:
     """Everything a case's outcome depends on, but the sweep point's label."""
-    return repr((_mesh_key(spec, case.scene), spec.areas[case.area], case.rays, spec.builds[case.build], case.name,
-                 case.label, case.area, case.build, spec.per_ray, spec.levels, spec.view_depth))
+    return repr((_mesh_key(spec, case.scene, _paper_scene(spec, case)), spec.areas[case.area], case.rays,
+                 spec.builds[case.build], case.name, case.label, case.area, case.build, spec.per_ray, spec.levels,
+                 spec.view_depth))
 
 
-def _mesh_key(spec: ExperimentSpec, scene: str) -> tuple[str, str]:
-    return scene, repr(spec.meshes.get(scene) or spec.generators.get(scene))
+def _mesh_key(spec: ExperimentSpec, scene: str, paper: bool = False) -> tuple[str, str]:
+    return scene, repr((spec.meshes.get(scene) or spec.generators.get(scene), paper))
 
 
 def _run_one(spec: ExperimentSpec, case: Case, meshes: dict | None, threads, viewer: bool = True):
-    key = _mesh_key(spec, case.scene)
+    paper = _paper_scene(spec, case)
+    key = _mesh_key(spec, case.scene, paper)
     if meshes is None:
-        mesh = _scene_mesh(spec, case.scene)
+        mesh = _scene_mesh(spec, case.scene, paper)
     else:
-        mesh = meshes.get(key) or meshes.setdefault(key, _scene_mesh(spec, case.scene))
+        mesh = meshes.get(key) or meshes.setdefault(key, _scene_mesh(spec, case.scene, paper))
     return run_case(spec, case, mesh, threads, viewer)

@@ -14,6 +14,7 @@ from ..area import DISTRIBUTIONS, PlaneArea, PointArea
 from ..bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, QUALITIES, make_build_params
 from ..errors import AreaError, ParameterError
 from ..mesh import scene_path
+from ..paper import SWITCHES
 from ..rays import RAY_FILE_SUFFIXES
 from ..scene import TOP_LEVEL_RANGES
 from ..viewdata import VIEW_DEPTH
@@ -141,8 +142,8 @@ def _check_mesh(check, key, spec, base: Path):
 def _check_generator(check, key, spec):
     check.table(key, spec)
     kind = check.string(f"{key}.kind", check.required(key, spec, "kind"), ["random_triangles", "room"])
-    check.keys(key, spec, {"kind", "count", "region", "edge", "seed"} if kind == "random_triangles"
-               else {"kind", "region"})
+    check.keys(key, spec, {"kind", "count", "region", "edge", "seed", "paper_seed", "paper_skip"}
+               if kind == "random_triangles" else {"kind", "region"})
     region = spec.get("region", [[0, 0, 0], [10, 10, 10]])
     if not isinstance(region, list) or len(region) != 2:
         check.fail(f"{key}.region", f"expected [[x0, y0, z0], [x1, y1, z1]], got {region!r}")
@@ -153,7 +154,10 @@ def _check_generator(check, key, spec):
         return {"kind": kind, "region": [lo, hi]}
     return {"kind": kind, "count": check.integer(f"{key}.count", check.required(key, spec, "count"), lo=1),
             "region": [lo, hi], "edge": check.number(f"{key}.edge", spec.get("edge", 1.0), positive=True),
-            "seed": check.integer(f"{key}.seed", spec.get("seed", 1))}
+            "seed": check.integer(f"{key}.seed", spec.get("seed", 1)),
+            # Under paper_random_scenes: std::mt19937(paper_seed), paper_skip triangles dropped first.
+            "paper_seed": check.integer(f"{key}.paper_seed", spec.get("paper_seed", 1), lo=0, hi=2**32 - 1),
+            "paper_skip": check.integer(f"{key}.paper_skip", spec.get("paper_skip", 0), lo=0)}
 
 
 def _check_area(check, key, spec):
@@ -250,20 +254,35 @@ def _check_bvh_params(check, key, spec, default_heuristic):
 
 def _check_build(check, key, spec):
     check.table(key, spec)
-    check.keys(key, spec, {"local", "global", "top_level", "top_level_params", "affinity_deg", "compat"})
+    check.keys(key, spec, {"local", "global", "top_level", "top_level_params", "affinity_deg", "compat"} | set(SWITCHES))
     tl = check.table(f"{key}.top_level_params", spec.get("top_level_params", {}))
     check.keys(f"{key}.top_level_params", tl, {"max_depth", "resolution"})
     for name, value in tl.items():
         lo, hi = TOP_LEVEL_RANGES[name]
         check.integer(f"{key}.top_level_params.{name}", value, lo=lo, hi=hi)
     compat = check.string(f"{key}.compat", spec.get("compat", ""), ["", "paper"])
-    return {"local": _check_bvh_params(check, f"{key}.local", spec.get("local", {}), "pah"),
-            "global": _check_bvh_params(check, f"{key}.global", spec.get("global", {}), "sah"),
+    # compat = "paper" turns every switch on; each can also be set alone (or off) by its name.
+    paper = {}
+    for name in SWITCHES:
+        value = spec.get(name, compat == "paper")
+        if not isinstance(value, bool):
+            check.fail(f"{key}.{name}", f"expected true or false, got {value!r}")
+        paper[name] = value
+    local = _check_bvh_params(check, f"{key}.local", spec.get("local", {}), "pah")
+    global_ = _check_bvh_params(check, f"{key}.global", spec.get("global", {}), "sah")
+    for params, heuristic in ((local, True), (global_, False)):
+        if paper["paper_splits"]:
+            params["paper_splits"] = True
+        if paper["paper_probability"] and heuristic:
+            params["paper_probability"] = True
+        if paper["paper_leaf_rule"]:
+            params.update(always_split=True, max_triangles_per_leaf=1)
+    return {"local": local, "global": global_, "paper": paper,
             "top_level": check.string(f"{key}.top_level", spec.get("top_level", "octree"),
                                       ["list", "octree", "grid", "kdtree"]),
             "top_level_params": tl,
             "affinity_deg": check.number(f"{key}.affinity_deg", spec.get("affinity_deg", 5.0), lo=0, hi=180),
-            "compat": compat or None}
+            "compat": "paper" if paper["paper_protocol"] else None}
 
 
 @dataclass
