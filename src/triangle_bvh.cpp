@@ -36,7 +36,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, m, 4096), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 const Triangle tri = mesh.triangle(face_of(i));
-                degenerate[i] = tri.degenerate();
+                degenerate[i] = tri.degenerate() && !params.paper_splits;  // the original kept them
                 boxes[i] = tri.bounds();
             }
         });

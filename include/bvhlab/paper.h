@@ -34,7 +34,8 @@ namespace bvhlab {
 // fallback (an orientation below split_plane_quality_threshold, the best split so far above
 // the acceptable ratio) replaces the split with SAH on the longest axis, or the second longest
 // where the longest was the one just tried. Leaves follow `params` (always_split and
-// max_triangles_per_leaf = 1: split down to one triangle, as the original). P is the
+// max_triangles_per_leaf = 1: split down to one triangle, as the original). TriangleBvh keeps
+// degenerate (zero-area) triangles in such a tree, as the original did. P is the
 // original's (paper_probability) when params.paper_probability, else the area's exact one.
 [[nodiscard]] Bvh paper_build(std::span<const Aabb> boxes, std::span<const Vec3> centres, const BuildParams& params,
                               const InfluenceArea* area, BuildObserver* observer = nullptr);

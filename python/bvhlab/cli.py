@@ -310,6 +310,61 @@ def run(file: Path = typer.Argument(..., help="experiment file (TOML; see docs/e
 
 
 @app.command()
+def reproduce(file: Path = typer.Argument(Path("experiments/paper.toml"), help="the paper's suite"),
+              out: Path = typer.Option(..., "--out", help="directory for reproduction.md, comparison.csv and each "
+                                                          "configuration's results CSV"),
+              study: bool = typer.Option(False, "--study/--no-study",
+                                         help="also run the exact model and paper mode with each switch off"),
+              scenes: str = typer.Option("held", help="'held' (the original's own scenes) or 'all'"),
+              rays: int = typer.Option(None, min=1, help="rays a case (default: the file's)"),
+              results: Path = typer.Option(None, "--results",
+                                           help="compare this results.csv (a paper-mode run) instead of running"),
+              threads: int = typer.Option(None, help="threads per case (default: all cores)")) -> None:
+    """Rerun the paper's suite in paper mode and compare it with the published tables."""
+    import pandas as pd
+
+    from .experiment import Experiment
+    from .paper import SWITCHES
+    from .reproduction import HELD, compare, study_markdown, summary, switch_overrides
+
+    if scenes not in ("held", "all"):
+        _fail(f"--scenes must be 'held' or 'all', got {scenes!r}")
+    configurations = {"paper": None}
+    if study:
+        configurations |= {"exact": "exact"} | {name: name for name in SWITCHES}
+    runs = {}
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if results is not None:
+            runs["paper"] = pd.read_csv(results)
+            configurations = {}
+        for label, off in configurations.items():
+            sets = [] if off == "exact" else switch_overrides(off)
+            if rays is not None:
+                sets.append(f"cases.rays.count={rays}")
+            experiment = Experiment.from_toml(file, sets)
+            if scenes == "held":
+                experiment = experiment.restricted(HELD)
+            if not Quiet.enabled:
+                console.print(escape(f"{label}: {len(experiment.cases)} cases"), soft_wrap=True)
+            r = experiment.run(progress=not Quiet.enabled, threads=threads, viewer=False).results
+            r.to_csv(out / f"{label}.csv", index=False)
+            runs[label] = r
+    except KeyboardInterrupt:
+        raise typer.Exit(130) from None
+    except (OSError, ValueError, TypeError) as e:
+        _fail(str(e))
+    matched = compare(runs["paper"])
+    matched.to_csv(out / "comparison.csv", index=False)
+    count = int(rays or runs["paper"]["rays"].iloc[0]) if len(runs["paper"]) else 0
+    (out / "reproduction.md").write_text(study_markdown(runs, count))
+    for column in ("real_cost_without_fallback", "estimated_pah_cost"):
+        console.print(f"[bold]{column}[/] (ours / published, held scenes)")
+        console.print(escape(summary(matched, column).to_string(index=False, float_format="%.3f")), soft_wrap=True)
+    console.print(escape(f"wrote {out / 'reproduction.md'} and {out / 'comparison.csv'}"), soft_wrap=True)
+
+
+@app.command()
 def view(run_dir: Path = typer.Argument(..., help="a run directory written by `bvhlab run`"),
          case: str = typer.Option(None, "--case", help="case to open first: NAME or NAME/BUILD"),
          port: int = typer.Option(8000, "--port", min=0, max=65535, help="port (0: any free one)"),

@@ -37,6 +37,13 @@ class Experiment:
         points = expand_sweep(doc, str(path))
         return cls([check_document(d, str(path), path.parent, point) for d, point in points], str(path))
 
+    def restricted(self, scenes) -> Experiment:
+        """The experiment with only the cases of these scenes (names of its meshes or generators)."""
+        from dataclasses import replace
+
+        keep = set(scenes)
+        return Experiment([replace(s, cases=[c for c in s.cases if c.scene in keep]) for s in self.specs], self.source)
+
     @property
     def cases(self) -> list[tuple[ExperimentSpec, Case]]:
         return [(spec, case) for spec in self.specs for case in spec.cases]

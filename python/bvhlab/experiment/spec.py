@@ -254,7 +254,8 @@ def _check_bvh_params(check, key, spec, default_heuristic):
 
 def _check_build(check, key, spec):
     check.table(key, spec)
-    check.keys(key, spec, {"local", "global", "top_level", "top_level_params", "affinity_deg", "compat"} | set(SWITCHES))
+    check.keys(key, spec, {"local", "global", "top_level", "top_level_params", "affinity_deg", "compat", "label"}
+               | set(SWITCHES))
     tl = check.table(f"{key}.top_level_params", spec.get("top_level_params", {}))
     check.keys(f"{key}.top_level_params", tl, {"max_depth", "resolution"})
     for name, value in tl.items():
@@ -277,7 +278,10 @@ def _check_build(check, key, spec):
             params["paper_probability"] = True
         if paper["paper_leaf_rule"]:
             params.update(always_split=True, max_triangles_per_leaf=1)
-    return {"local": local, "global": global_, "paper": paper,
+    label = spec.get("label")
+    if label is not None:
+        label = check.string(f"{key}.label", label)
+    return {"local": local, "global": global_, "paper": paper, "label": label,
             "top_level": check.string(f"{key}.top_level", spec.get("top_level", "octree"),
                                       ["list", "octree", "grid", "kdtree"]),
             "top_level_params": tl,
@@ -365,6 +369,9 @@ def check_document(doc: dict, source: str, base: Path, sweep_point: dict | None 
 
 
 def heuristics_label(build: dict) -> str:
+    """The build's `label`, else its local heuristic and orientation ("pah+spfh")."""
+    if build.get("label"):
+        return build["label"]
     local = build["local"]
     return f"{local['heuristic']}+{ORIENTATION_NAMES.get(local['orientation'], local['orientation'])}"
 
