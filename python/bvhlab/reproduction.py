@@ -138,6 +138,27 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
             label, f"paper mode, `{label}` off")
         lines.append(_row(name, compare(results), ["real_cost_without_fallback", "estimated_pah_cost"]))
     lines.append("")
+    lines.append("### The published conclusions under each configuration (held scenes)\n")
+    lines.append("Mean all-hits cost (real cost without fallback) by area kind and pair; the last two columns "
+                 "are PAH+SPFH over SAH+LSPH (the paper's heuristics over the standard ones).\n")
+    groups = sorted({(k, p) for k, p in zip(paper.kind, paper.pair, strict=True)})
+    lines.append("| configuration | " + " | ".join(f"{k} {p}" for k, p in groups)
+                 + " | plane PAH+SPFH / SAH+LSPH | point PAH+SPFH / SAH+LSPH |")
+    lines.append("|---|" + "---|" * (len(groups) + 2))
+
+    def conclusions(name, m, column):
+        means = m[m.held].groupby(["kind", "pair"])[column].mean()
+        cells = [f"{means.get((k, p), float('nan')):.1f}" for k, p in groups]
+        for kind in ("plane", "point"):
+            a, b = means.get((kind, "pah+spfh")), means.get((kind, "sah+lsph"))
+            cells.append(f"{a / b:.2f}" if a is not None and b else "-")
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+
+    conclusions("published", paper, "real_cost_without_fallback_published")
+    for label, results in runs.items():
+        name = {"paper": "paper mode", "exact": "exact"}.get(label, f"`{label}` off")
+        conclusions(name, compare(results), "real_cost_without_fallback")
+    lines.append("")
     lines.append("### Mean all-hits cost and PAH estimate by pair (held scenes)\n")
     lines.append("| kind | pair | published cost | paper cost | exact cost | published PAH est. | paper PAH est. | "
                  "exact PAH est. |")
