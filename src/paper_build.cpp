@@ -17,6 +17,7 @@ constexpr double kUnbounded = std::numeric_limits<double>::max();
 
 struct Split {
     int axis = -1, plane = -1;  // plane i lies at lo + (hi - lo) / bins * i
+    float position = 0;
     double cost = kUnbounded, p_left = kUnbounded, p_right = kUnbounded;
     Aabb left, right;
     [[nodiscard]] bool valid() const { return axis >= 0; }
@@ -38,7 +39,7 @@ public:
           inv_root_area_(1.0 / std::max(double(root.half_area()), 1e-300)), ids_(boxes.size()) {
         for (std::uint32_t i = 0; i < ids_.size(); ++i) ids_[i] = i;
         nodes_.push_back({root, 0, std::uint32_t(boxes.size()), -1, 0, {}});
-        split(0, kUnbounded);
+        split(0, params.paper_root_orientation ? kUnbounded : probability(root, false));
     }
 
     Bvh flatten(BuildObserver* observer) const {
@@ -103,24 +104,40 @@ private:
         return out;
     }
 
-    [[nodiscard]] float plane(const Aabb& box, int axis, int i) const {
-        return box.lo[axis] + (box.hi[axis] - box.lo[axis]) / float(params_.bins) * float(i);
+    // Where the planes of a node lie on an axis: over its box (the original's), or over the
+    // bounds of its centres (paper_planes off).
+    struct Planes {
+        float lo, hi;
+        int last;  // planes 1 .. last
+    };
+    [[nodiscard]] Planes planes(const TmpNode& node, int axis) const {
+        if (params_.paper_planes) return {node.box.lo[axis], node.box.hi[axis], params_.bins - 2};
+        float lo = kInf, hi = -kInf;
+        for (std::uint32_t i = node.begin; i < node.end; ++i) {
+            lo = std::min(lo, centres_[ids_[i]][axis]);
+            hi = std::max(hi, centres_[ids_[i]][axis]);
+        }
+        return {lo, hi, params_.bins - 1};
+    }
+    [[nodiscard]] float plane(const Planes& p, int i) const {
+        return p.lo + (p.hi - p.lo) / float(params_.bins) * float(i);
     }
 
     // The best of the node's planes on one axis (the first of equal costs), under the
     // heuristic or SAH.
     [[nodiscard]] Split sweep(const TmpNode& node, int axis, bool sah) const {
         const int nb = params_.bins;
-        const int last = nb - 2;  // planes 1 .. last; bin b holds the centres between planes b and b + 1
+        const Planes at = planes(node, axis);
+        const int last = at.last;  // bin b holds the centres between planes b and b + 1
         std::vector<Aabb> bin_box(std::size_t(last) + 1);
         std::vector<std::uint32_t> bin_count(std::size_t(last) + 1, 0);
-        const float lo = node.box.lo[axis], extent = node.box.hi[axis] - lo;
+        const float lo = at.lo, extent = at.hi - at.lo;
         for (std::uint32_t i = node.begin; i < node.end; ++i) {
             const float c = centres_[ids_[i]][axis];
             int b = extent > 0 ? int(std::floor((c - lo) / extent * float(nb))) : 0;
             b = std::clamp(b, 0, last);
-            while (b > 0 && c < plane(node.box, axis, b)) --b;
-            while (b < last && c >= plane(node.box, axis, b + 1)) ++b;
+            while (b > 0 && c < plane(at, b)) --b;
+            while (b < last && c >= plane(at, b + 1)) ++b;
             bin_box[std::size_t(b)].extend(boxes_[ids_[i]]);
             ++bin_count[std::size_t(b)];
         }
@@ -142,7 +159,7 @@ private:
             if (nl == 0 || nr == 0) continue;
             const double pl = probability(left, sah), pr = probability(right_box[std::size_t(i)], sah);
             const double cost = c_tri * (pl * nl + pr * nr);
-            if (cost < best.cost) best = {axis, i, cost, pl, pr, left, right_box[std::size_t(i)]};
+            if (cost < best.cost) best = {axis, i, plane(at, i), cost, pl, pr, left, right_box[std::size_t(i)]};
         }
         return best;
     }
@@ -187,9 +204,18 @@ private:
                     if (ratio <= params_.acceptable_children_father_hit_probability_ratio) break;
                     forced = true;
                     const auto by_length = orientations(node.box, true);
-                    axis = by_length[0].first == last_axis ? by_length[1].first : by_length[0].first;
                     best_cost = best_pl = best_pr = kUnbounded;  // the split itself stays until replaced
                     strategy = SplitStrategy::fallback;
+                    if (!params_.paper_fallback_axis) {  // bvhlab's: the longest axis that splits
+                        for (const auto& [k, length] : by_length) {
+                            ++tried;
+                            const Split s = sweep(node, k, true);
+                            consider(s);
+                            if (s.valid()) break;
+                        }
+                        break;
+                    }
+                    axis = by_length[0].first == last_axis ? by_length[1].first : by_length[0].first;
                 }
                 ++tried;
                 consider(sweep(node, axis, forced));
@@ -204,7 +230,7 @@ private:
             return;
 
         // Partition by the chosen plane, as the sweep counted.
-        const float position = plane(node.box, best.axis, best.plane);
+        const float position = best.position;
         const auto mid = std::uint32_t(
             std::stable_partition(ids_.begin() + node.begin, ids_.begin() + node.end,
                                   [&](std::uint32_t id) { return centres_[id][best.axis] < position; }) -

@@ -99,9 +99,14 @@ struct BuildParams {
     // build's own P says the tree costs less. 0: off.
     int optimize = 0;
     // The original program's behaviours (paper.h, docs/reproduction.md): its PAH probability
-    // (in the build and in the collapse), and its builder in place of this one.
+    // (in the build and in the collapse), and its builder in place of this one, with three of
+    // its rules that can each be turned back to this builder's: the root's single orientation,
+    // the fallback's second-longest axis, the planes over the node's box.
     bool paper_probability = false;
     bool paper_splits = false;
+    bool paper_root_orientation = true;
+    bool paper_fallback_axis = true;
+    bool paper_planes = true;
     std::size_t parallel_threshold = 4096;  // nodes at least this large bin and recurse in parallel
     // Children per node of the tree that is traced: 2 (the built tree itself), or 4 or 8 (the
     // built tree collapsed into a wide one, see wide_bvh.h). The default is the fastest here.

@@ -37,6 +37,10 @@ namespace bvhlab {
 // max_triangles_per_leaf = 1: split down to one triangle, as the original). TriangleBvh keeps
 // degenerate (zero-area) triangles in such a tree, as the original did. P is the
 // original's (paper_probability) when params.paper_probability, else the area's exact one.
+// Three rules can be turned back to bvhlab's builder: paper_root_orientation (off: the root's
+// P_father is its own P, so its loop runs as any node's), paper_fallback_axis (off: the
+// fallback splits the longest axis that has a plane with triangles on both sides),
+// paper_planes (off: bins - 1 planes over the bounds of the node's centres).
 [[nodiscard]] Bvh paper_build(std::span<const Aabb> boxes, std::span<const Vec3> centres, const BuildParams& params,
                               const InfluenceArea* area, BuildObserver* observer = nullptr);
 

@@ -373,6 +373,9 @@ NB_MODULE(_core, m) {
     field("sah_weight", &BuildParams::sah_weight);
     field("paper_probability", &BuildParams::paper_probability);
     field("paper_splits", &BuildParams::paper_splits);
+    field("paper_root_orientation", &BuildParams::paper_root_orientation);
+    field("paper_fallback_axis", &BuildParams::paper_fallback_axis);
+    field("paper_planes", &BuildParams::paper_planes);
     field("spatial_splits", &BuildParams::spatial_splits);
     field("spatial_alpha", &BuildParams::spatial_alpha);
     field("reference_budget", &BuildParams::reference_budget);

@@ -23,9 +23,11 @@ BUILD_PARAMETERS = _core.BUILD_PARAMETERS
 WIDTHS = (2, 4, 8)
 # The width build_bvh and Scene use when none is given: the fastest on this build's CPU.
 DEFAULT_WIDTH = _core.BuildParams.default_width
-# The paper's values, for builds that reproduce it (bvhlab's defaults differ only in `bins`).
+# The paper's values in bvhlab's terms, for builds that reproduce it (with paper_splits, its builder too).
 PAPER_PARAMETERS = dict(
-    max_triangles_per_leaf=2, max_levels=100, bins=40, max_non_fallback_levels=100,
+    # The original's maxTrianglesPerLeaf 2 made a leaf of a node with fewer than 2 triangles, and
+    # it never weighed a split against a leaf: in bvhlab's terms, leaves of 1 and always_split.
+    max_triangles_per_leaf=1, always_split=True, max_levels=100, bins=40, max_non_fallback_levels=100,
     split_plane_quality_threshold=0.4, acceptable_children_father_hit_probability_ratio=1.3,
     excellent_children_father_hit_probability_ratio=0.9, max_leaf_cost=0.0, max_leaf_area=0.0,
     max_leaf_hit_probability=0.0,
@@ -413,8 +415,11 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     `reference_budget` 1.0 x the triangles more: `reference_count`), `optimize` 0 (rounds of
     reinsertion after the build: subtrees moved where the build's own P says the tree costs
     less; 3 takes most of the gain, docs/design.md), `c_box` 1.0, `c_tri` 1.2,
-    `parallel_threshold` 4096. `threads=None` uses all cores; the tree is the same for every
-    thread count.
+    `parallel_threshold` 4096. `paper_splits` False (the original program's builder, with its
+    rules `paper_root_orientation`, `paper_fallback_axis`, `paper_planes`, each True) and
+    `paper_probability` False (its PAH probability) reproduce the published trees
+    (bvhlab.paper, docs/reproduction.md). `threads=None` uses all cores; the tree is the same
+    for every thread count.
 
     `quality` ("fast", "medium" or "high"; default "medium") starts from a preset, as Embree's
     build qualities: "fast" builds with 8 bins and leaves of up to 8 triangles (a third less

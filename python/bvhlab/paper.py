@@ -21,6 +21,11 @@ SWITCHES = {
                          "the original's polygon overlap with the window, 0 with the eye in the box's slabs",
     "paper_splits": "the original's builder: bins - 2 planes over each node's box, triangles by vertex mean, "
                     "children costed as leaves, the root's first orientation only, its fallback axis rule",
+    "paper_root_orientation": "(with paper_splits) the root tries only its first orientation, its P_father being "
+                              "unbounded",
+    "paper_fallback_axis": "(with paper_splits) the fallback splits the second-longest axis where the longest was "
+                           "the one just tried (off: the longest axis that can be split)",
+    "paper_planes": "(with paper_splits) bins - 2 planes over each node's box, not bins - 1 over its centres' bounds",
     "paper_leaf_rule": "split down to one triangle a leaf (always_split, max_triangles_per_leaf = 1)",
     "paper_cost_counting": "costs as the original counted them: no root box test, a BVH's cost averaged over "
                            "the rays that traversed it",

@@ -170,4 +170,20 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
                      f"{g.real_cost_without_fallback.mean():.1f} | {e.real_cost_without_fallback.mean():.1f} | "
                      f"{g.estimated_pah_cost_published.mean():.1f} | {g.estimated_pah_cost.mean():.1f} | "
                      f"{e.estimated_pah_cost.mean():.1f} |")
+    lines.append("")
+    lines.append("### By scene: mean all-hits cost, published / paper mode / exact\n")
+    pairs = sorted(set(paper.pair))
+    lines.append("| scene | kind | " + " | ".join(pairs) + " |")
+    lines.append("|---|---|" + "---|" * len(pairs))
+    for (scene, kind), g in paper.groupby(["scene", "kind"]):
+        cells = []
+        for pair in pairs:
+            h = g[g.pair == pair]
+            if h.empty:
+                cells.append("-")
+                continue
+            e = exact[(exact.scene == scene) & (exact.kind == kind) & (exact.pair == pair)] if exact is not None else h
+            cells.append(f"{h.real_cost_without_fallback_published.mean():.1f} / {h.real_cost_without_fallback.mean():.1f}"
+                         f" / {e.real_cost_without_fallback.mean():.1f}")
+        lines.append(f"| {scene} | {kind} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -274,6 +274,8 @@ def _check_build(check, key, spec):
     for params, heuristic in ((local, True), (global_, False)):
         if paper["paper_splits"]:
             params["paper_splits"] = True
+            for rule in ("paper_root_orientation", "paper_fallback_axis", "paper_planes"):
+                params[rule] = paper[rule]
         if paper["paper_probability"] and heuristic:
             params["paper_probability"] = True
         if paper["paper_leaf_rule"]:
