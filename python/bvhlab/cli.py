@@ -320,12 +320,12 @@ def reproduce(file: Path = typer.Argument(Path("experiments/paper.toml"), help="
               results: Path = typer.Option(None, "--results",
                                            help="compare this results.csv (a paper-mode run) instead of running"),
               threads: int = typer.Option(None, help="threads per case (default: all cores)")) -> None:
-    """Rerun the paper's suite in paper mode and compare it with the published tables."""
+    """Rerun the paper's suite in paper mode and compare it with the published tables (and plot)."""
     import pandas as pd
 
     from .experiment import Experiment
     from .paper import SWITCHES
-    from .reproduction import HELD, compare, study_markdown, summary, switch_overrides
+    from .reproduction import HELD, compare, plot_comparison, study_markdown, summary, switch_overrides
 
     if scenes not in ("held", "all"):
         _fail(f"--scenes must be 'held' or 'all', got {scenes!r}")
@@ -358,10 +358,12 @@ def reproduce(file: Path = typer.Argument(Path("experiments/paper.toml"), help="
     matched.to_csv(out / "comparison.csv", index=False)
     count = int(rays or runs["paper"]["rays"].iloc[0]) if len(runs["paper"]) else 0
     (out / "reproduction.md").write_text(study_markdown(runs, count))
+    plot_comparison(matched, out / "reproduction.png")
     for column in ("real_cost_without_fallback", "estimated_pah_cost"):
         console.print(f"[bold]{column}[/] (ours / published, held scenes)")
         console.print(escape(summary(matched, column).to_string(index=False, float_format="%.3f")), soft_wrap=True)
-    console.print(escape(f"wrote {out / 'reproduction.md'} and {out / 'comparison.csv'}"), soft_wrap=True)
+    console.print(escape(f"wrote {out / 'reproduction.md'}, {out / 'reproduction.png'} and {out / 'comparison.csv'}"),
+                  soft_wrap=True)
 
 
 @app.command()

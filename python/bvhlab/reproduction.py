@@ -93,6 +93,31 @@ def summary(matched, column: str = "real_cost_without_fallback"):
     return g.agg(cases="size", median="median", low="min", high="max").reset_index()
 
 
+def plot_comparison(matched, path=None):
+    """Ours against the published figure, one point a test, for the all-hits cost and the PAH
+    estimate (log-log; the diagonal is agreement): held scenes filled, the others hollow.
+    Returns the matplotlib Figure, written to `path` when given."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 4.6), layout="constrained")
+    for ax, (column, title) in zip(fig.subplots(1, 2), (("real_cost_without_fallback", "all-hits cost"),
+                                                        ("estimated_pah_cost", "PAH estimate")), strict=True):
+        for held, style in ((True, {}), (False, {"facecolors": "none"})):
+            for kind, colour in (("plane", "tab:blue"), ("point", "tab:orange")):
+                g = matched[(matched.held == held) & (matched.kind == kind)]
+                ax.scatter(g[f"{column}_published"], g[column], s=14, edgecolors=colour,
+                           label=f"{kind}, {'held' if held else 'other scenes'}",
+                           **({"color": colour} | style))
+        lo = max(1e-3, min(matched[f"{column}_published"].min(), matched[column].min()))
+        hi = max(matched[f"{column}_published"].max(), matched[column].max())
+        ax.plot([lo, hi], [lo, hi], color="grey", lw=0.8)
+        ax.set(xscale="log", yscale="log", xlabel=f"published {title}", ylabel=f"paper mode {title}", title=title)
+        ax.legend(fontsize=8)
+    if path is not None:
+        fig.savefig(path, dpi=110)
+    return fig
+
+
 def switch_overrides(off: str | None) -> list[str]:
     """--set overrides of paper mode with one switch (or none) turned off."""
     sets = ['builds.*.compat="paper"']

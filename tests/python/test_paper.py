@@ -119,3 +119,4 @@ def test_paper_mode_reproduces_the_published_figures_on_the_originals_scenes(tmp
                                  str(tmp_path / "results.csv")])
     assert r.exit_code == 0, r.output
     assert "pah+spfh" in (out / "reproduction.md").read_text() and (out / "comparison.csv").is_file()
+    assert (out / "reproduction.png").stat().st_size > 10_000
