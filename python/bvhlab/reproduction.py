@@ -10,7 +10,6 @@ areas; SuzannePlaneOblique_Longest had its own rectangle).
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import numpy as np
@@ -208,7 +207,7 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
                 cells.append("-")
                 continue
             e = exact[(exact.scene == scene) & (exact.kind == kind) & (exact.pair == pair)] if exact is not None else h
-            cells.append(f"{h.real_cost_without_fallback_published.mean():.1f} / {h.real_cost_without_fallback.mean():.1f}"
-                         f" / {e.real_cost_without_fallback.mean():.1f}")
+            cells.append(f"{h.real_cost_without_fallback_published.mean():.1f} / "
+                         f"{h.real_cost_without_fallback.mean():.1f} / {e.real_cost_without_fallback.mean():.1f}")
         lines.append(f"| {scene} | {kind} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
