@@ -195,8 +195,25 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
                      f"{g.estimated_pah_cost_published.mean():.1f} | {g.estimated_pah_cost.mean():.1f} | "
                      f"{e.estimated_pah_cost.mean():.1f} |")
     lines.append("")
-    lines.append("### By scene: mean all-hits cost, published / paper mode / exact\n")
+    lines.append("### By configuration group: mean all-hits cost, published / paper mode / exact (held scenes)\n")
     pairs = sorted(set(paper.pair))
+    lines.append("| kind | case | " + " | ".join(pairs) + " |")
+    lines.append("|---|---|" + "---|" * len(pairs))
+    held = paper[paper.held]
+    for (kind, case), g in sorted(held.groupby(["kind", "case"]), key=lambda x: (x[0][0], CASES.index(x[0][1]))):
+        cells = []
+        for pair in pairs:
+            h = g[g.pair == pair]
+            if h.empty:
+                cells.append("-")
+                continue
+            e = (exact[exact.held & (exact.kind == kind) & (exact.case == case) & (exact.pair == pair)]
+                 if exact is not None else h)
+            cells.append(f"{h.real_cost_without_fallback_published.mean():.1f} / "
+                         f"{h.real_cost_without_fallback.mean():.1f} / {e.real_cost_without_fallback.mean():.1f}")
+        lines.append(f"| {kind} | {case} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("### By scene: mean all-hits cost, published / paper mode / exact\n")
     lines.append("| scene | kind | " + " | ".join(pairs) + " |")
     lines.append("|---|---|" + "---|" * len(pairs))
     for (scene, kind), g in paper.groupby(["scene", "kind"]):
