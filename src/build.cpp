@@ -458,7 +458,7 @@ private:
                 if (choice.split.valid()) return choice;
             } else {
                 std::array<double, 3> quality;
-                const auto order = orientations(box, quality);
+                const auto order = split_orientations(params_.orientation, aabb(box), area_, quality);
                 for (int i = 0; i < 3; ++i) {
                     const int k = order[i];
                     if (!(spread[k] > 0.0f)) continue;
@@ -501,27 +501,6 @@ private:
             break;
         }
         return choice;
-    }
-
-    // Axes in decreasing quality: LSPH, length over the longest length; SPFH, (1 - s_k)^2 with
-    // s_k = |v_k| / (|v_x| + |v_y| + |v_z|) and v the area's ray direction at the node's centre.
-    std::array<int, 3> orientations(const Box4& box, std::array<double, 3>& quality) const {
-        const V4 e = box.hi - box.lo;
-        if (params_.orientation == Orientation::longest) {
-            const double longest = std::max({e[0], e[1], e[2]});
-            for (int k = 0; k < 3; ++k) quality[k] = longest > 0 ? e[k] / longest : 1.0;
-        } else {
-            const V4 c = (xyz(box.lo) + box.hi) * 0.5f;
-            const Vec3 v = area_->direction_at({c[0], c[1], c[2]});
-            const double sum = std::fabs(v.x) + std::fabs(v.y) + std::fabs(v.z);
-            for (int k = 0; k < 3; ++k) {
-                const double s = std::fabs(v[k]) / sum;
-                quality[k] = (1 - s) * (1 - s);
-            }
-        }
-        std::array<int, 3> order = {0, 1, 2};
-        std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return quality[a] > quality[b]; });
-        return order;
     }
 
     // Spatial bins of one axis: the clipped parts of the references in each, and how many
@@ -818,6 +797,25 @@ private:
 };
 
 }  // namespace
+
+std::array<int, 3> split_orientations(Orientation orientation, const Aabb& box, const InfluenceArea* area,
+                                      std::array<double, 3>& quality) {
+    const Vec3 e = box.extent();
+    if (orientation != Orientation::facing) {
+        const double longest = std::max({e.x, e.y, e.z});
+        for (int k = 0; k < 3; ++k) quality[std::size_t(k)] = longest > 0 ? e[k] / longest : 1.0;
+    } else {
+        const Vec3 v = area->direction_at(box.center());
+        const double sum = std::fabs(v.x) + std::fabs(v.y) + std::fabs(v.z);
+        for (int k = 0; k < 3; ++k) {
+            const double s = std::fabs(v[k]) / sum;
+            quality[std::size_t(k)] = (1 - s) * (1 - s);
+        }
+    }
+    std::array<int, 3> order = {0, 1, 2};
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return quality[std::size_t(a)] > quality[std::size_t(b)]; });
+    return order;
+}
 
 std::function<double(const Aabb&)> build_probability(const BuildParams& params, const InfluenceArea* area,
                                                      const Aabb& root, const BoxProbabilityFunction* custom) {

@@ -79,29 +79,11 @@ public:
     }
 
 private:
-    // P under the build's heuristic, or SAH's (the fallback), at most 1 as the original's.
+    // P under the build's heuristic, or SAH's (the fallback). The original clamped each to 1,
+    // which none exceeds here: a node lies inside the root, and an area's P is a share.
     [[nodiscard]] double probability(const Aabb& box, bool sah) const {
-        if (sah || params_.heuristic == Heuristic::sah) return std::min(double(box.half_area()) * inv_root_area_, 1.0);
-        return std::min(params_.paper_probability ? paper_probability(*area_, box) : area_->probability(box), 1.0);
-    }
-
-    // The orientations to try, best first, with their qualities (the fallback's: by length).
-    [[nodiscard]] std::array<std::pair<int, double>, 3> orientations(const Aabb& box, bool by_length) const {
-        std::array<std::pair<int, double>, 3> out;
-        const Vec3 e = box.extent();
-        if (by_length || params_.orientation != Orientation::facing) {
-            const double longest = std::max({e.x, e.y, e.z});
-            for (int k = 0; k < 3; ++k) out[std::size_t(k)] = {k, longest > 0 ? e[k] / longest : 1.0};
-        } else {
-            const Vec3 v = area_->direction_at(box.center());
-            const double sum = std::fabs(v.x) + std::fabs(v.y) + std::fabs(v.z);
-            for (int k = 0; k < 3; ++k) {
-                const double s = std::fabs(v[k]) / sum;
-                out[std::size_t(k)] = {k, (1 - s) * (1 - s)};
-            }
-        }
-        std::stable_sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.second > b.second; });
-        return out;
+        if (sah || params_.heuristic == Heuristic::sah) return double(box.half_area()) * inv_root_area_;
+        return params_.paper_probability ? paper_probability(*area_, box) : area_->probability(box);
     }
 
     // Where the planes of a node lie on an axis: over its box (the original's), or over the
@@ -195,19 +177,22 @@ private:
         if (params_.orientation == Orientation::all && !fallback_only) {
             for (int k = 0; k < 3; ++k, ++tried) consider(sweep(node, k, false));
         } else {
-            for (const auto& [axis0, quality] : orientations(node.box, fallback_only)) {
+            std::array<double, 3> quality, lengths;
+            const auto order = split_orientations(fallback_only ? Orientation::longest : params_.orientation,
+                                                  node.box, area_, quality);
+            const auto by_length = split_orientations(Orientation::longest, node.box, area_, lengths);
+            for (const int axis0 : order) {
                 int axis = axis0;
                 const double ratio = best_pl == kUnbounded ? kUnbounded : (best_pl + best_pr) / p_father;
                 if (ratio <= params_.excellent_children_father_hit_probability_ratio) break;
                 bool forced = fallback_only;
-                if (!fallback_only && quality < params_.split_plane_quality_threshold) {
+                if (!fallback_only && quality[std::size_t(axis0)] < params_.split_plane_quality_threshold) {
                     if (ratio <= params_.acceptable_children_father_hit_probability_ratio) break;
                     forced = true;
-                    const auto by_length = orientations(node.box, true);
                     best_cost = best_pl = best_pr = kUnbounded;  // the split itself stays until replaced
                     strategy = SplitStrategy::fallback;
                     if (!params_.paper_fallback_axis) {  // bvhlab's: the longest axis that splits
-                        for (const auto& [k, length] : by_length) {
+                        for (const int k : by_length) {
                             ++tried;
                             const Split s = sweep(node, k, true);
                             consider(s);
@@ -215,7 +200,7 @@ private:
                         }
                         break;
                     }
-                    axis = by_length[0].first == last_axis ? by_length[1].first : by_length[0].first;
+                    axis = by_length[0] == last_axis ? by_length[1] : by_length[0];
                 }
                 ++tried;
                 consider(sweep(node, axis, forced));

@@ -148,6 +148,12 @@ public:
     virtual void on_finish(const Bvh&) {}
 };
 
+// The axes SPFH (`facing`) or LSPH (any other orientation) tries at a node of box `box`, best
+// first, and each axis' quality: LSPH, its length over the longest; SPFH, (1 - s_k)^2 with
+// s_k = |v_k| / (|v_x| + |v_y| + |v_z|) and v the area's ray direction at the box's centre.
+[[nodiscard]] std::array<int, 3> split_orientations(Orientation orientation, const Aabb& box,
+                                                    const InfluenceArea* area, std::array<double, 3>& quality);
+
 // The P(box) a build with these parameters weighs splits by (SA / SA(root), or the area's P
 // blended towards SAH by sah_weight); the collapse into a wide tree uses it too.
 [[nodiscard]] std::function<double(const Aabb&)> build_probability(const BuildParams& params,

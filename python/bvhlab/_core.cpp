@@ -488,14 +488,15 @@ NB_MODULE(_core, m) {
             [](const TriangleBvh& b, const InfluenceArea* area, float c_box, float c_tri, bool paper_p, bool root_test) {
                 // The binary tree's estimate with the original's P (each at most 1) or the exact
                 // one, with or without the root's own box test (the original counted none).
+                // (The original clamped each P to 1; none exceeds it.)
                 if (b.bvh().empty()) return 0.0;
-                const Aabb root = b.bvh().nodes[0].bounds();
-                const double root_area = std::max(double(root.half_area()), 1e-300);
+                const CostConstants costs{c_box, c_tri};
+                const double root_term = root_test ? 0.0 : double(c_box);  // times P(root)
+                if (!area) return b.bvh().sah_cost(costs) - root_term;
                 const auto p = [&](const Aabb& box) {
-                    if (!area) return std::min(double(box.half_area()) / root_area, 1.0);
-                    return paper_p ? std::min(paper_probability(*area, box), 1.0) : area->probability(box);
+                    return paper_p ? paper_probability(*area, box) : area->probability(box);
                 };
-                return b.bvh().predicted_cost({c_box, c_tri}, p) - (root_test ? 0.0 : double(c_box) * p(root));
+                return b.bvh().predicted_cost(costs, p) - root_term * p(b.bvh().nodes[0].bounds());
             },
             "area"_a.none(), "c_box"_a, "c_tri"_a, "paper_probability"_a, "root_test"_a)
         .def(

@@ -127,19 +127,41 @@ def switch_overrides(off: str | None) -> list[str]:
     return sets
 
 
-def _row(label, m, columns):
-    parts = [label]
-    for c in columns:
-        s = m[m.held][f"{c}_ratio"]
-        parts.append(f"{s.median():.3f} ({s.min():.2f}-{s.max():.2f})" if len(s) else "-")
-    return "| " + " | ".join(parts) + " |"
+def _spread(ratios) -> str:
+    """A column of ratios as "median (smallest-largest)"."""
+    return f"{ratios.median():.3f} ({ratios.min():.2f}-{ratios.max():.2f})" if len(ratios) else "-"
+
+
+def _three_way(lines, paper, exact, keys, order=None):
+    """Rows of the mean all-hits cost, published / paper mode / exact, per pair, for each group
+    of `paper` by `keys` (in `order`, a sort key of the group's key, when given)."""
+    pairs = sorted(set(paper.pair))
+    lines.append("| " + " | ".join(keys) + " | " + " | ".join(pairs) + " |")
+    lines.append("|" + "---|" * (len(keys) + len(pairs)))
+    groups = sorted(paper.groupby(keys), key=lambda kv: order(kv[0])) if order else paper.groupby(keys)
+    for key, g in groups:
+        cells = []
+        for pair in pairs:
+            h = g[g.pair == pair]
+            if h.empty:
+                cells.append("-")
+                continue
+            e = h
+            if exact is not None:
+                e = exact[exact.pair == pair]
+                for k, v in zip(keys, key, strict=True):
+                    e = e[e[k] == v]
+            cells.append(f"{h.real_cost_without_fallback_published.mean():.1f} / "
+                         f"{h.real_cost_without_fallback.mean():.1f} / {e.real_cost_without_fallback.mean():.1f}")
+        lines.append("| " + " | ".join(str(v) for v in key) + " | " + " | ".join(cells) + " |")
 
 
 def study_markdown(runs: dict[str, object], rays: int) -> str:
     """Markdown tables of a study: `runs` maps a configuration ("paper", "exact", or a switch
     name for paper mode with that switch off) to its results DataFrame."""
+    matched = {label: compare(results) for label, results in runs.items()}
+    paper, exact = matched["paper"], matched.get("exact")
     lines = []
-    paper = compare(runs["paper"])
     lines.append("### Paper mode against the published tables (held scenes)\n")
     lines.append("Median ratio, ours over published, with the smallest and largest, per area kind and "
                  f"heuristic pair ({rays} rays a case).\n")
@@ -148,8 +170,7 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
     cols = ["real_cost_without_fallback", "estimated_pah_cost", "estimated_sah_cost", "real_cost_with_fallback",
             "fallback_bvh_cost"]
     for (kind, pair), g in paper[paper.held].groupby(["kind", "pair"]):
-        cells = [f"{g[f'{c}_ratio'].median():.3f} ({g[f'{c}_ratio'].min():.2f}-{g[f'{c}_ratio'].max():.2f})"
-                 for c in cols]
+        cells = [_spread(g[f"{c}_ratio"]) for c in cols]
         lines.append(f"| {kind} | {pair} | {len(g)} | " + " | ".join(cells) + " |")
     lines.append("")
     lines.append("### Each switch turned off alone (held scenes, all pairs)\n")
@@ -157,10 +178,12 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
                  "estimate; `exact` is bvhlab's own model, every switch off.\n")
     lines.append("| configuration | all-hits cost | PAH estimate |")
     lines.append("|---|---|---|")
-    for label, results in runs.items():
+    for label, m in matched.items():
         name = {"paper": "paper mode (every switch on)", "exact": "exact (every switch off)"}.get(
             label, f"paper mode, `{label}` off")
-        lines.append(_row(name, compare(results), ["real_cost_without_fallback", "estimated_pah_cost"]))
+        held = m[m.held]
+        lines.append(f"| {name} | {_spread(held.real_cost_without_fallback_ratio)} | "
+                     f"{_spread(held.estimated_pah_cost_ratio)} |")
     lines.append("")
     lines.append("### The published conclusions under each configuration (held scenes)\n")
     lines.append("Mean all-hits cost (real cost without fallback) by area kind and pair; the last two columns "
@@ -179,15 +202,14 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
 
     conclusions("published", paper, "real_cost_without_fallback_published")
-    for label, results in runs.items():
+    for label, m in matched.items():
         name = {"paper": "paper mode", "exact": "exact"}.get(label, f"`{label}` off")
-        conclusions(name, compare(results), "real_cost_without_fallback")
+        conclusions(name, m, "real_cost_without_fallback")
     lines.append("")
     lines.append("### Mean all-hits cost and PAH estimate by pair (held scenes)\n")
     lines.append("| kind | pair | published cost | paper cost | exact cost | published PAH est. | paper PAH est. | "
                  "exact PAH est. |")
     lines.append("|---|---|---|---|---|---|---|---|")
-    exact = compare(runs["exact"]) if "exact" in runs else None
     for (kind, pair), g in paper[paper.held].groupby(["kind", "pair"]):
         e = exact[exact.held & (exact.kind == kind) & (exact.pair == pair)] if exact is not None else g
         lines.append(f"| {kind} | {pair} | {g.real_cost_without_fallback_published.mean():.1f} | "
@@ -196,35 +218,9 @@ def study_markdown(runs: dict[str, object], rays: int) -> str:
                      f"{e.estimated_pah_cost.mean():.1f} |")
     lines.append("")
     lines.append("### By configuration group: mean all-hits cost, published / paper mode / exact (held scenes)\n")
-    pairs = sorted(set(paper.pair))
-    lines.append("| kind | case | " + " | ".join(pairs) + " |")
-    lines.append("|---|---|" + "---|" * len(pairs))
-    held = paper[paper.held]
-    for (kind, case), g in sorted(held.groupby(["kind", "case"]), key=lambda x: (x[0][0], CASES.index(x[0][1]))):
-        cells = []
-        for pair in pairs:
-            h = g[g.pair == pair]
-            if h.empty:
-                cells.append("-")
-                continue
-            e = (exact[exact.held & (exact.kind == kind) & (exact.case == case) & (exact.pair == pair)]
-                 if exact is not None else h)
-            cells.append(f"{h.real_cost_without_fallback_published.mean():.1f} / "
-                         f"{h.real_cost_without_fallback.mean():.1f} / {e.real_cost_without_fallback.mean():.1f}")
-        lines.append(f"| {kind} | {case} | " + " | ".join(cells) + " |")
+    _three_way(lines, paper[paper.held], exact[exact.held] if exact is not None else None, ["kind", "case"],
+               order=lambda key: (key[0], CASES.index(key[1])))
     lines.append("")
     lines.append("### By scene: mean all-hits cost, published / paper mode / exact\n")
-    lines.append("| scene | kind | " + " | ".join(pairs) + " |")
-    lines.append("|---|---|" + "---|" * len(pairs))
-    for (scene, kind), g in paper.groupby(["scene", "kind"]):
-        cells = []
-        for pair in pairs:
-            h = g[g.pair == pair]
-            if h.empty:
-                cells.append("-")
-                continue
-            e = exact[(exact.scene == scene) & (exact.kind == kind) & (exact.pair == pair)] if exact is not None else h
-            cells.append(f"{h.real_cost_without_fallback_published.mean():.1f} / "
-                         f"{h.real_cost_without_fallback.mean():.1f} / {e.real_cost_without_fallback.mean():.1f}")
-        lines.append(f"| {scene} | {kind} | " + " | ".join(cells) + " |")
+    _three_way(lines, paper, exact, ["scene", "kind"])
     return "\n".join(lines) + "\n"

@@ -75,10 +75,9 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
         estimated_sah = own.paper_cost(None, root_test=root_test)
     else:
         estimated_pah, estimated_sah = own.cost(area=area), own.cost()
-    c_local = (scene._local_params.c_box, scene._local_params.c_tri)
-    c_global = (scene._global_params.c_box, scene._global_params.c_tri)
     if paper["paper_cost_counting"]:
-        real = _paper_costs(allhits, c_local, c_global)
+        glob = scene.global_bvh
+        real = _paper_costs(allhits, (own.c_box, own.c_tri), (glob.c_box, glob.c_tri))
     else:
         real = {"real_cost_with_fallback": float((allhits.local_cost + allhits.fallback_cost).mean()),
                 "real_cost_without_fallback": float(allhits.local_cost.mean()),
