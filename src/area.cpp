@@ -12,13 +12,6 @@
 namespace bvhlab {
 namespace {
 
-DVec3 d3(const Vec3& v) { return {v.x, v.y, v.z}; }
-DVec3 operator+(DVec3 a, DVec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
-DVec3 operator-(DVec3 a, DVec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
-DVec3 operator*(DVec3 a, double s) { return {a.x * s, a.y * s, a.z * s}; }
-double dot(DVec3 a, DVec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
-DVec3 cross(DVec3 a, DVec3 b) { return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x}; }
-double norm(DVec3 a) { return std::sqrt(dot(a, a)); }
 DVec3 abs(DVec3 a) { return {std::fabs(a.x), std::fabs(a.y), std::fabs(a.z)}; }
 
 [[noreturn]] void fail(const std::string& what) { throw AreaError(what); }
@@ -245,11 +238,6 @@ Polygon InfluenceArea::clipped_projection(const Aabb& box, double z_lo, double z
     return out;
 }
 
-Point2 PlaneArea::window_point(const Ray& ray) const {
-    const DVec3 q = d3(ray.org) - frame_.origin;
-    return {dot(q, frame_.right), dot(q, frame_.up)};  // Frame::local's x and y
-}
-
 Ray PlaneArea::ray_through(Point2 w) const {
     const DVec3 o = frame_.world({w.x, w.y, 0});
     return {{float(o.x), float(o.y), float(o.z)}, 0.0f, direction_, float(depth_)};
@@ -366,19 +354,6 @@ Vec3 PointArea::direction_at(const Vec3& p) const {
     const double n = norm(d);
     const DVec3 u = n > 0 ? d * (1 / n) : frame_.forward;
     return {float(u.x), float(u.y), float(u.z)};
-}
-
-double PointArea::alignment(const Ray& ray) const {
-    const DVec3 w = d3(ray.org) - frame_.origin, d = d3(ray.dir);
-    const double n = norm(w);
-    return n > 0 ? dot(w, d) / n : dot(frame_.forward, d);
-}
-
-Point2 PointArea::window_point(const Ray& ray) const {
-    const DVec3 d = d3(ray.dir);
-    const double z = dot(d, frame_.forward);
-    if (!(z > 0)) return {0, 0};  // not toward the window
-    return {dot(d, frame_.right) / z, dot(d, frame_.up) / z};
 }
 
 Ray PointArea::ray_through(Point2 w) const {

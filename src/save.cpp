@@ -162,7 +162,7 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
             throw AreaError("area " + std::to_string(i) + " is not the one the scene was saved with");
     }
     s->areas_.assign(areas.begin(), areas.end());
-    s->eyes_ = point_areas(areas);
+    s->type_areas();
     const auto compat = in.value<std::uint8_t>("compat");
     if (compat > 3) in.fail("compatibility flags " + std::to_string(compat));
     s->params_.compat_paper = (compat & 1) != 0;

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 #include <string>
@@ -50,7 +51,7 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     scale_ = bounds.empty() ? 1.0 : double(length(bounds.extent())) + magnitude;
     tolerance_ = kTolerance * scale_;
     const double reach = 100 * tolerance_;
-    eyes_ = point_areas(areas_);
+    type_areas();
     if (params.paper_octree) paper_octree_ = std::make_unique<PaperOctree>(areas_, params.index_params.max_depth);
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         const InfluenceArea& a = *areas_[i];
@@ -94,11 +95,6 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     index_ = make_index(params.index, areas_, index_params);
 }
 
-bool Scene::affine_to(const Ray& ray, std::uint32_t area, double length) const {
-    const double c = areas_[area]->alignment(ray);
-    return params_.compat_paper ? std::fabs(c) > 0.99 * length : c >= cos_tolerance_ * length;
-}
-
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     if (paper_octree_) return affine_area_directly(ray);
     // Room for every area: on the stack for the usual few.
@@ -114,7 +110,7 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     return eyes_.empty() ? found : eye_area_before(ray, found);
 }
 
-std::int32_t Scene::affine_area_directly(const Ray& ray) const {
+std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) const {
     double len = -1;
     std::int32_t found = -1;
     if (paper_octree_) {  // the areas its cell lists, as the original found them
@@ -125,18 +121,26 @@ std::int32_t Scene::affine_area_directly(const Ray& ray) const {
         return -1;
     }
     for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
-        if (!areas_[i]->contains(ray.org, tolerance_)) continue;
+        // InfluenceArea::contains(org, tolerance_), keeping the products for the gaps.
+        const PlaneLanes& l = areas_[i]->plane_lanes();
+        const PlaneLanes::D d0 = l.dot(ray.org, 0), d1 = l.dot(ray.org, 1);
+        const PlaneLanes::D o0 = PlaneLanes::load(l.offset, 0), o1 = PlaneLanes::load(l.offset, 1);
+        if ((PlaneLanes::bits(d0 <= o0 + tolerance_) & PlaneLanes::bits(d1 <= o1 + tolerance_)) != 0xf) continue;
         if (len < 0) len = length_in_double(ray.dir);
-        if (affine_to(ray, i, len)) found = std::int32_t(i);
+        if (!affine_to(ray, i, len)) continue;
+        found = std::int32_t(i);
+        if (gaps) *gaps = {found, {o0 - d0, o1 - d1}};
     }
     return eyes_.empty() ? found : eye_area_before(ray, found);
 }
 
-std::vector<std::uint32_t> Scene::point_areas(std::span<const InfluenceArea* const> areas) {
-    std::vector<std::uint32_t> out;
-    for (std::size_t i = 0; i < areas.size(); ++i)
-        if (dynamic_cast<const PointArea*>(areas[i])) out.push_back(std::uint32_t(i));
-    return out;
+void Scene::type_areas() {
+    typed_.clear();
+    eyes_.clear();
+    for (std::size_t i = 0; i < areas_.size(); ++i) {
+        typed_.push_back({dynamic_cast<const PlaneArea*>(areas_[i]), dynamic_cast<const PointArea*>(areas_[i])});
+        if (typed_.back().point) eyes_.push_back(std::uint32_t(i));
+    }
 }
 
 std::int32_t Scene::eye_area_before(const Ray& ray, std::int32_t found) const {
@@ -166,60 +170,35 @@ Hit Scene::piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, Tra
     return h;
 }
 
-Scene::Slopes Scene::slopes(const Vec3& dir, std::size_t area) const {
-    Slopes s;
-    const auto& planes = areas_[area]->planes();
-    for (int k = 0; k < 6; ++k) {
-        const DVec3& n = planes[std::size_t(k)].normal;
-        s.along[k] = n.x * dir.x + n.y * dir.y + n.z * dir.z;
-        s.out |= unsigned(s.along[k] > 0) << k;
-        s.in |= unsigned(s.along[k] < 0) << k;
-    }
-    s.margin = margin_along(dir);
-    return s;
-}
-
-double Scene::margin_along(const Vec3& dir) const {
-    // 50 tolerances along the ray, by the largest component rather than the length (no square
-    // root): between 50 and 50 sqrt(3) < 100 tolerances, inside the reach the local BVH holds.
-    return 50 * tolerance_ / std::max({std::fabs(dir.x), std::fabs(dir.y), std::fabs(dir.z)});
-}
-
-Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Slopes* slopes) const {
+Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Gaps* gaps) const {
     // While the ray is in the volume, and a little beyond (the margin, short of the reach the
     // local BVH was given and far more than any rounding of t_in and t_out), the local BVH
     // holds every triangle the ray can meet.
-    const auto& planes = areas_[area]->planes();
-    const auto gap = [&](int k) {
-        const HalfSpace& h = planes[std::size_t(k)];
-        return h.offset - (h.normal.x * ray.org.x + h.normal.y * ray.org.y + h.normal.z * ray.org.z);
-    };
+    using D = PlaneLanes::D;
+    const PlaneLanes& lanes = areas_[area]->plane_lanes();
+    // Per plane (lanes 6 and 7: no plane, along 0), in two halves of four: how far inside it
+    // the origin lies, and the direction's slope against its normal.
+    D gap[2], out[2], in[2];
+    for (int h = 0; h < 2; ++h) {
+        gap[h] = gaps && gaps->area == std::int32_t(area) ? gaps->half[h]
+                                                          : PlaneLanes::load(lanes.offset, h) - lanes.dot(ray.org, h);
+        const D along = lanes.dot(ray.dir, h);
+        const D t = gap[h] / along;
+        out[h] = along > 0 ? t : PlaneLanes::splat(kInf);
+        in[h] = along < 0 ? t : PlaneLanes::splat(-kInf);
+    }
     // Where the ray's line leaves the volume (t_out: the planes it heads out of) and, for a
     // segment from behind the origin, where it enters it (t_in: the planes it heads into).
-    double t_in = -kInf, t_out = kInf;
     const bool behind = ray.tmin < 0;
-    if (slopes) {
-        for (unsigned m = slopes->out; m != 0; m &= m - 1) {
-            const int k = std::countr_zero(m);
-            t_out = std::min(t_out, gap(k) / slopes->along[k]);
-        }
-        for (unsigned m = behind ? slopes->in : 0u; m != 0; m &= m - 1) {
-            const int k = std::countr_zero(m);
-            t_in = std::max(t_in, gap(k) / slopes->along[k]);
-        }
-    } else {
-        for (int k = 0; k < 6; ++k) {
-            const DVec3& n = planes[std::size_t(k)].normal;
-            const double along = n.x * ray.dir.x + n.y * ray.dir.y + n.z * ray.dir.z;
-            if (along > 0) t_out = std::min(t_out, gap(k) / along);
-            else if (behind && along < 0) t_in = std::max(t_in, gap(k) / along);
-        }
-    }
+    const double t_out = PlaneLanes::min(out[0], out[1]);
+    double t_in = behind ? PlaneLanes::max(in[0], in[1]) : -kInf;
     // Outside a plane by more than the tolerance: a ray from a point area's eye (only scenes with
     // point areas look; any other affine ray starts in the volume).
-    bool outside = false;
-    for (int k = 0; k < 6 && !eyes_.empty() && !outside; ++k) outside = gap(k) < -tolerance_;
-    const double margin = slopes ? slopes->margin : margin_along(ray.dir);
+    const bool outside = !eyes_.empty() && (PlaneLanes::bits(gap[0] < -tolerance_) | PlaneLanes::bits(gap[1] < -tolerance_)) != 0;
+    // 50 tolerances along the ray, by the largest component rather than the length (no square
+    // root): between 50 and 50 sqrt(3) < 100 tolerances, inside the reach the local BVH holds.
+    const double margin =
+        50 * tolerance_ / std::max({std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)});
     Plan p;
     // The origin is in the volume, so a segment from tmin >= 0 starts inside it; only a
     // negative tmin can reach back to a part before the volume. From the eye, the local BVH
@@ -283,8 +262,9 @@ template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 
-std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int& shift) const {
+std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int& shift, std::vector<Part>& parts) const {
     const std::size_t n = rays.size();
+    parts.resize(n);
     // The key of a ray: its affine area (rays of no area last), then a Morton key of where it
     // crosses the area's window, on a 256 by 256 grid (fine enough for a few rays a cell).
     // Rays of no area keep the caller's order.
@@ -307,12 +287,19 @@ std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int&
             // The rays are checked here, in the pass that reads them anyway.
             valid &= valid_ray(rays[i]);
             LookupStats lookup;
-            const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(rays[i]) : affine_area(rays[i], lookup);
+            Gaps gaps;
+            const Ray& ray = rays[i];
+            const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(ray, &gaps) : affine_area(ray, lookup);
+            parts[i].a = std::numeric_limits<float>::quiet_NaN();
             if (a < 0) {
                 key[i] = std::uint32_t(areas_.size()) << window_bits;
                 continue;
             }
-            const Point2 w = areas_[std::size_t(a)]->window_point(rays[i]);
+            if (locals_[std::size_t(a)] && !params_.compat_paper) {
+                const Plan p = plan(ray, std::size_t(a), &gaps);
+                if (!p.before) parts[i] = {p.a, p.b};
+            }
+            const Point2 w = window_point(ray, std::size_t(a));
             const Point2& scale = cells_per_unit[std::size_t(a)];
             const auto cell = [](double x, double per_unit) {
                 const double f = x * per_unit + 128;
@@ -330,13 +317,15 @@ std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int&
 template <Mode mode>
 void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const {
     int shift = 0;
-    const std::vector<std::uint64_t> order = coherent_order(rays, shift);
+    std::vector<Part> parts;
+    const std::vector<std::uint64_t> order = coherent_order(rays, shift, parts);
     const std::size_t n = rays.size();
     const auto area_at = [&](std::size_t j) { return std::size_t(order[j] >> (32 + shift)); };
     // The rays in that order, side by side (one pass of scattered reads, many in flight at once,
     // rather than a cache miss at each ray as it is traced), and their answers likewise.
     const std::span<const std::uint64_t> permutation(order);
     const std::vector<Ray> sorted = gather(rays, permutation);
+    const std::vector<Part> sorted_parts = gather(std::span<const Part>(parts), permutation);
     std::vector<Hit> answers(n);
     // Blocks of the order, each ray traced alone: its local part through its area's local BVH.
     // (Packets of rays through the local BVH, tested against the same rays one by one in the
@@ -344,41 +333,24 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
     constexpr std::size_t kBlock = 1024;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (n + kBlock - 1) / kBlock), [&](const auto& r) {
         SceneRayStats unused;
-        // A plane area's rays share their direction, and with it the slopes: made once a
-        // direction repeats (a point area's rays, each of its own direction, go without).
-        Slopes slope{};
-        bool made = false;
-        std::size_t last_area = areas_.size();
-        Vec3 last_dir{};
         for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
-            const std::size_t a = area_at(j);
             const Ray& ray = sorted[j];
+            const Part part = sorted_parts[j];
             Hit& hit = answers[j];
-            const TriangleBvh* local = a < areas_.size() ? locals_[a].get() : nullptr;
-            if (!local || params_.compat_paper) {
+            if (std::isnan(part.a)) {  // no local BVH, or a part before the volume: ray by ray
                 hit = trace<mode, NoStats>(ray, unused);
                 continue;
             }
-            const bool repeat =
-                a == last_area && ray.dir.x == last_dir.x && ray.dir.y == last_dir.y && ray.dir.z == last_dir.z;
-            if (repeat && !made) slope = slopes(ray.dir, a);
-            made = repeat;
-            last_area = a;
-            last_dir = ray.dir;
-            const Plan p = plan(ray, a, repeat ? &slope : nullptr);
-            if (p.before) {  // a ray that reaches back before the volume: the ray by ray path
-                hit = trace<mode, NoStats>(ray, unused);
-                continue;
-            }
-            if (p.a <= p.b) {
-                Ray part = ray;
-                part.tmin = p.a;
-                part.tmax = p.b;
+            const std::size_t a = area_at(j);
+            if (part.a <= part.b) {
+                Ray local = ray;
+                local.tmin = part.a;
+                local.tmax = part.b;
                 NoStats none;
-                hit = local->intersect<mode>(part, none);
+                hit = locals_[a]->intersect<mode>(local, none);
                 if (hit.found()) continue;
             }
-            hit = after_local<mode, NoStats>(ray, a, p, unused);
+            hit = after_local<mode, NoStats>(ray, a, {double(ray.tmin), part.a, part.b, false}, unused);
         }
     });
     scatter(std::span<const Hit>(answers), permutation, hits);

@@ -3,9 +3,14 @@
 #pragma once
 
 #include <array>
+#include <cmath>
 #include <cstring>
 #include <string>
 #include <vector>
+
+#if defined(__SSE__)
+#include <immintrin.h>
+#endif
 
 #include "bvhlab/errors.h"
 #include "bvhlab/geometry.h"
@@ -19,6 +24,15 @@ struct DVec3 {
     double x = 0, y = 0, z = 0;
     [[nodiscard]] double operator[](int k) const { return k == 0 ? x : (k == 1 ? y : z); }
 };
+[[nodiscard]] inline DVec3 d3(const Vec3& v) { return {v.x, v.y, v.z}; }
+[[nodiscard]] inline DVec3 operator+(DVec3 a, DVec3 b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+[[nodiscard]] inline DVec3 operator-(DVec3 a, DVec3 b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+[[nodiscard]] inline DVec3 operator*(DVec3 a, double s) { return {a.x * s, a.y * s, a.z * s}; }
+[[nodiscard]] inline double dot(DVec3 a, DVec3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+[[nodiscard]] inline DVec3 cross(DVec3 a, DVec3 b) {
+    return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+[[nodiscard]] inline double norm(DVec3 a) { return std::sqrt(dot(a, a)); }
 
 // A half-space {p : normal . p <= offset}.
 struct HalfSpace {
@@ -26,22 +40,45 @@ struct HalfSpace {
     double offset = 0;
 };
 
-// A volume's six planes side by side, for `contains` (one vector operation for all six, on
-// every ray of a scene's batch): lanes 0-5 hold planes()[k], lanes 6 and 7 a plane every point
-// passes (normal 0, offset +inf). Plain arrays, so that no allocator needs to honour a vector's
-// alignment.
+// A volume's six planes side by side, for the tests every ray of a scene's batch takes
+// (`contains`, Scene's plan): lanes 0-5 hold planes()[k], lanes 6 and 7 a plane every point
+// passes (normal 0, offset +inf). Four lanes a vector (planes 0-3, then 4-7), the width of
+// double vectors that AVX compares natively. Plain arrays, so that no allocator needs to
+// honour a vector's alignment.
 struct PlaneLanes {
-    using D = double __attribute__((vector_size(64)));
+    using D = double __attribute__((vector_size(32)));
+    using M = long long __attribute__((vector_size(32)));  // a comparison of two D
     double nx[8], ny[8], nz[8], offset[8];
 
-    [[nodiscard]] static D load(const double* p) {
+    // Lanes [4 h, 4 h + 4) of an array.
+    [[nodiscard]] static D load(const double* p, int h) {
         D v;
-        std::memcpy(&v, p, sizeof v);
+        std::memcpy(&v, p + 4 * h, sizeof v);
         return v;
     }
-    // n . v of each plane, in HalfSpace's order of terms (x, then y, then z).
-    [[nodiscard]] D dot(const Vec3& v) const {
-        return load(nx) * double(v.x) + load(ny) * double(v.y) + load(nz) * double(v.z);
+    [[nodiscard]] static D splat(double x) { return D{x, x, x, x}; }
+    // n . v of planes [4 h, 4 h + 4), in HalfSpace's order of terms (x, then y, then z).
+    [[nodiscard]] D dot(const Vec3& v, int h) const {
+        return load(nx, h) * double(v.x) + load(ny, h) * double(v.y) + load(nz, h) * double(v.z);
+    }
+    // Bit k set where lane k of a comparison is true.
+    [[nodiscard]] static unsigned bits(M m) {
+#if defined(__AVX__)
+        return unsigned(_mm256_movemask_pd(reinterpret_cast<__m256d>(m)));
+#else
+        return unsigned(m[0] != 0) | unsigned(m[1] != 0) << 1 | unsigned(m[2] != 0) << 2 | unsigned(m[3] != 0) << 3;
+#endif
+    }
+    // The smallest and the largest lane of two vectors.
+    [[nodiscard]] static double min(D a, D b) {
+        const D m = a < b ? a : b;
+        const double lo = m[0] < m[1] ? m[0] : m[1], hi = m[2] < m[3] ? m[2] : m[3];
+        return lo < hi ? lo : hi;
+    }
+    [[nodiscard]] static double max(D a, D b) {
+        const D m = a > b ? a : b;
+        const double lo = m[0] > m[1] ? m[0] : m[1], hi = m[2] > m[3] ? m[2] : m[3];
+        return lo > hi ? lo : hi;
     }
 };
 
@@ -102,6 +139,7 @@ public:
     [[nodiscard]] const Frame& frame() const { return frame_; }
     [[nodiscard]] const std::array<DVec3, 8>& corners() const { return corners_; }
     [[nodiscard]] const std::array<HalfSpace, 6>& planes() const { return planes_; }
+    [[nodiscard]] const PlaneLanes& plane_lanes() const { return plane_lanes_; }
     [[nodiscard]] const Aabb& bounds() const { return bounds_; }
     // Half extents of the window rectangle, centred on 0.
     [[nodiscard]] double half_width() const { return half_w_; }
@@ -109,10 +147,10 @@ public:
 
     // Is p in the closed volume (or within `slack` of each of its planes)?
     [[nodiscard]] bool contains(const Vec3& p, double slack = 0) const {
-        const auto in = plane_lanes_.dot(p) <= PlaneLanes::load(plane_lanes_.offset) + slack;
-        bool all = true;
-        for (int k = 0; k < 6; ++k) all = all && in[k] != 0;
-        return all;
+        // Lanes 6 and 7 pass every point that lanes 0-5 can pass (a NaN fails them all).
+        const PlaneLanes& l = plane_lanes_;
+        return (PlaneLanes::bits(l.dot(p, 0) <= PlaneLanes::load(l.offset, 0) + slack) &
+                PlaneLanes::bits(l.dot(p, 1) <= PlaneLanes::load(l.offset, 1) + slack)) == 0xf;
     }
     // How much two boxes' projections overlap: |pi(a) n pi(b)| / |pi(a) u pi(b)| in the window
     // plane (0 when both are empty), with `culled` after clipping both to the window.
@@ -165,7 +203,10 @@ public:
     }
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
-    [[nodiscard]] Point2 window_point(const Ray& ray) const override;
+    [[nodiscard]] Point2 window_point(const Ray& ray) const override {
+        const DVec3 q = d3(ray.org) - frame_.origin;
+        return {dot(q, frame_.right), dot(q, frame_.up)};  // Frame::local's x and y
+    }
     [[nodiscard]] Ray ray_through(Point2 w) const override;
     [[nodiscard]] double depth() const { return depth_; }
 
@@ -186,11 +227,20 @@ public:
     [[nodiscard]] Vec3 direction_at(const Vec3& p) const override;
     [[nodiscard]] Polygon projected_polygon(const Aabb& box, bool culled) const override;
     [[nodiscard]] double measure(const Polygon& window_polygon) const override;
-    [[nodiscard]] Point2 window_point(const Ray& ray) const override;
+    [[nodiscard]] Point2 window_point(const Ray& ray) const override {
+        const DVec3 d = d3(ray.dir);
+        const double z = dot(d, frame_.forward);
+        if (!(z > 0)) return {0, 0};  // not toward the window
+        return {dot(d, frame_.right) / z, dot(d, frame_.up) / z};
+    }
     [[nodiscard]] Ray ray_through(Point2 w) const override;
     [[nodiscard]] bool from_eye(const Ray& ray, double tolerance) const override;
     // (org - eye) . dir / |org - eye| in double, without rounding the unit vector to float.
-    [[nodiscard]] double alignment(const Ray& ray) const override;
+    [[nodiscard]] double alignment(const Ray& ray) const override {
+        const DVec3 w = d3(ray.org) - frame_.origin, d = d3(ray.dir);
+        const double n = norm(w);
+        return n > 0 ? dot(w, d) / n : dot(frame_.forward, d);
+    }
     [[nodiscard]] PointDistribution distribution() const { return distribution_; }
     [[nodiscard]] double near() const { return near_; }
     [[nodiscard]] double far() const { return far_; }

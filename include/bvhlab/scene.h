@@ -99,13 +99,23 @@ private:
     // Batches without counters find the affine area of each ray by testing every volume when
     // the scene has at most this many areas, and through the index otherwise.
     static constexpr std::size_t kDirectAreas = 4;
-    [[nodiscard]] bool affine_to(const Ray& ray, std::uint32_t area, double length) const;
-    [[nodiscard]] std::int32_t affine_area_directly(const Ray& ray) const;
+    [[nodiscard, gnu::always_inline]] bool affine_to(const Ray& ray, std::uint32_t area, double length) const {
+        const double c = alignment(ray, area);
+        return params_.compat_paper ? std::fabs(c) > 0.99 * length : c >= cos_tolerance_ * length;
+    }
+    // An origin's gaps to an area's planes, offset - n . org (PlaneLanes' halves), as the
+    // volume test finds them, for the plan; `area` -1 when none were kept.
+    struct Gaps {
+        std::int32_t area = -1;
+        PlaneLanes::D half[2];
+    };
+    // affine_area's answer, by testing every volume; with `gaps`, also those of the area found.
+    [[nodiscard]] std::int32_t affine_area_directly(const Ray& ray, Gaps* gaps = nullptr) const;
     // The first point area before `found` (an area the ray is affine to, or -1: any) whose eye
     // the ray starts at, its direction inside the frustum; `found` if none.
     [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
-    // The indices of the point areas among `areas`, in order (eyes_).
-    [[nodiscard]] static std::vector<std::uint32_t> point_areas(std::span<const InfluenceArea* const> areas);
+    // typed_ and eyes_ from areas_.
+    void type_areas();
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {
@@ -113,17 +123,9 @@ private:
         float a, b;
         bool before;
     };
-    // A direction against an area's planes: n . d for each, the planes it heads out of (bits:
-    // n . d > 0) and into (n . d < 0), and the margin beyond the volume in units of t.
-    struct Slopes {
-        double along[6];
-        unsigned out = 0, in = 0;
-        double margin;
-    };
-    [[nodiscard]] Slopes slopes(const Vec3& dir, std::size_t area) const;
-    [[nodiscard]] double margin_along(const Vec3& dir) const;
-    // The plan of a ray affine to `area`, from the slopes of its direction when given.
-    [[nodiscard]] Plan plan(const Ray& ray, std::size_t area, const Slopes* slopes = nullptr) const;
+    // The plan of a ray affine to `area`: its six planes at once (PlaneLanes), from the
+    // origin's gaps when they are the area's.
+    [[nodiscard]] Plan plan(const Ray& ray, std::size_t area, const Gaps* gaps = nullptr) const;
     template <Mode mode, class Counter>
     [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats& stats) const;
     // [t0, t1] of the ray in `bvh` (none: a miss), counted into `into`.
@@ -132,15 +134,37 @@ private:
     // The rest of a ray affine to `area` after its local part found nothing.
     template <Mode mode, class Counter>
     [[nodiscard]] Hit after_local(const Ray& ray, std::size_t area, const Plan& plan, SceneRayStats& stats) const;
+    // A ray's local part [a, b] in a coherent batch (Plan, without the part before the volume),
+    // or a = NaN for a ray that takes the ray by ray path (no local BVH, or a part before).
+    struct Part {
+        float a, b;
+    };
     // The batch's rays grouped by affine area, each group along a Morton curve of where its
     // rays cross the area's window: (key << 32 | index) pairs in that order, where key >> shift
-    // is the ray's affine area (area_count() for none).
-    [[nodiscard]] std::vector<std::uint64_t> coherent_order(std::span<const Ray> rays, int& shift) const;
+    // is the ray's affine area (area_count() for none); and each ray's local part, in the
+    // caller's order.
+    [[nodiscard]] std::vector<std::uint64_t> coherent_order(std::span<const Ray> rays, int& shift,
+                                                            std::vector<Part>& parts) const;
     // A batch in coherent order, in packets (closest and any modes, no counters).
     template <Mode mode>
     void trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const;
 
     std::vector<const InfluenceArea*> areas_;
+    // Each area as its own class where it is one of the two (else nullptr), so that the
+    // per-ray rule calls its alignment and window point directly, inlined.
+    struct Typed {
+        const PlaneArea* plane = nullptr;
+        const PointArea* point = nullptr;
+    };
+    std::vector<Typed> typed_;
+    [[nodiscard]] double alignment(const Ray& ray, std::size_t area) const {
+        const Typed& t = typed_[area];
+        return t.plane ? t.plane->alignment(ray) : t.point ? t.point->alignment(ray) : areas_[area]->alignment(ray);
+    }
+    [[nodiscard]] Point2 window_point(const Ray& ray, std::size_t area) const {
+        const Typed& t = typed_[area];
+        return t.plane ? t.plane->window_point(ray) : t.point ? t.point->window_point(ray) : areas_[area]->window_point(ray);
+    }
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
     std::unique_ptr<TriangleBvh> global_;
     std::unique_ptr<TopLevelIndex> index_;
