@@ -90,9 +90,25 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
                                         : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
                                                                         std::span<const std::uint32_t>(faces)));
     }
+    mark_complete();
     IndexParams index_params = params.index_params;
     index_params.tolerance = tolerance_;
     index_ = make_index(params.index, areas_, index_params);
+}
+
+void Scene::mark_complete() {
+    const std::vector<std::uint32_t>& all = global_->bvh().prim_ids;
+    complete_.assign(areas_.size(), 0);
+    for (std::size_t i = 0; i < areas_.size(); ++i) {
+        if (!locals_[i]) continue;
+        const std::vector<std::uint32_t>& held = locals_[i]->bvh().prim_ids;
+        std::vector<char> in;
+        for (const std::uint32_t f : held) {
+            if (f >= in.size()) in.resize(std::size_t(f) + 1, 0);
+            in[f] = 1;
+        }
+        complete_[i] = std::all_of(all.begin(), all.end(), [&](std::uint32_t f) { return f < in.size() && in[f]; });
+    }
 }
 
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
@@ -171,6 +187,8 @@ Hit Scene::piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, Tra
 }
 
 Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Gaps* gaps) const {
+    // A local BVH with every triangle answers the whole segment, whatever the volume.
+    if (complete_[area]) return {double(ray.tmin), ray.tmin, ray.tmax, false};
     // While the ray is in the volume, and a little beyond (the margin, short of the reach the
     // local BVH was given and far more than any rounding of t_in and t_out), the local BVH
     // holds every triangle the ray can meet.

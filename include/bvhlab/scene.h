@@ -116,6 +116,8 @@ private:
     [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
     // typed_ and eyes_ from areas_.
     void type_areas();
+    // complete_ from the trees.
+    void mark_complete();
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {
@@ -173,6 +175,9 @@ private:
     // Per area: every triangle of the mesh lies in its closed volume. A ray leaves a convex
     // volume once, so what is left of it past the volume can hit nothing.
     std::vector<char> holds_all_;
+    // Per area: its local BVH holds every triangle the global BVH holds, so it answers any
+    // segment alone (the plan is then the whole segment).
+    std::vector<char> complete_;
     // The point areas, in order: a ray from one's eye is its ray. Their local BVHs also hold
     // every triangle between the eye and the near plane, so such a ray is traced locally from
     // its start.

@@ -248,3 +248,49 @@ TEST(Scene, RaysFromAPointAreasEyeAreItsRays) {
         }
     }
 }
+
+// A volume that meets every triangle without holding them all (each reaches far outside): the
+// local BVH then has every triangle and answers each affine ray's whole segment (from behind
+// its origin, to infinity, tilted), never the global BVH; after a save and load as well.
+TEST(Scene, ALocalBvhWithEveryTriangleAnswersTheWholeSegment) {
+    std::mt19937 rng(12);
+    std::uniform_real_distribution<float> u(-1, 1);
+    test::Soup soup;
+    for (std::uint32_t i = 0; i < 1500; ++i) {  // a vertex in the volume, two anywhere near it
+        soup.vertices.push_back({5 + 2.5f * u(rng), 5 + 2.5f * u(rng), 5 + 5 * u(rng)});
+        for (int k = 0; k < 2; ++k) soup.vertices.push_back({5 + 9 * u(rng), 5 + 9 * u(rng), 5 + 12 * u(rng)});
+        soup.faces.push_back({3 * i, 3 * i + 1, 3 * i + 2});
+    }
+    const PlaneArea plane({5, 5, -1}, {0, 0, 1}, 6, 6, 12);
+    const InfluenceArea* areas[] = {&plane};
+    const Scene scene(soup.mesh(), areas, {}, 2);
+    ASSERT_NE(scene.local(0), nullptr);
+    ASSERT_EQ(scene.local(0)->triangle_count(), scene.global().triangle_count());
+    std::vector<Ray> rays;
+    for (int i = 0; i < 4000; ++i) {
+        const Vec3 o{5 + 3 * u(rng), 5 + 3 * u(rng), i % 2 ? -1.0f : 5 + 5 * u(rng)};
+        Vec3 d{0, 0, 1};
+        if (i % 3 == 1) d = d + Vec3{0.03f * u(rng), 0.03f * u(rng), 0};  // within the affinity
+        rays.push_back({o, i % 4 == 1 ? -20.0f : 0.0f, d, i % 5 == 2 ? 6.0f : kInf});
+    }
+    const std::unique_ptr<Scene> loaded = Scene::load(scene.save(), areas);
+    std::vector<Hit> reference(rays.size());
+    scene.global().intersect(rays, Mode::closest, reference);
+    for (const Scene* s : {static_cast<const Scene*>(&scene), static_cast<const Scene*>(loaded.get())}) {
+        std::vector<Hit> fast(rays.size()), counted(rays.size());
+        std::vector<SceneRayStats> stats(rays.size());
+        s->trace(rays, Mode::closest, fast);
+        s->trace(rays, Mode::closest, counted, stats);
+        int local = 0;
+        for (std::size_t i = 0; i < rays.size(); ++i) {
+            ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
+            ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+            ASSERT_EQ(counted[i].prim, reference[i].prim) << "ray " << i;
+            if (stats[i].area < 0) continue;
+            ++local;
+            ASSERT_TRUE(stats[i].resolved_locally) << "ray " << i;
+            ASSERT_EQ(stats[i].fallback.box_tests, 0u) << "ray " << i << " went to the global BVH";
+        }
+        EXPECT_GT(local, 3000);
+    }
+}
