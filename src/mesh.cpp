@@ -53,24 +53,6 @@ bool far_enough_apart(float d, float largest) { return d * 0x1p126f >= largest; 
 
 }  // namespace
 
-bool valid_ray(const Ray& r) {
-    // The ray's eight floats side by side (origin, tmin, direction, tmax): the same tests as
-    // lane by lane scalar code (NaNs fail every comparison), in a few vector operations.
-    using F = Lanes<8>::F;
-    using I = Lanes<8>::I;
-    F v;
-    std::memcpy(&v, &r, sizeof v);
-    const F a = v < 0.0f ? -v : v;  // |v|; NaN stays NaN
-    const float largest = std::max({a[4], a[5], a[6]});
-    const I finite = a <= std::numeric_limits<float>::max();
-    // A direction component is 0, or normal and at least 2^-126 of the largest (as
-    // far_enough_apart computes it).
-    const I apart = (a == 0.0f) | ((a >= std::numeric_limits<float>::min()) & (a * 0x1p126f >= largest));
-    const unsigned finite_bits = mask_bits<8>(finite), apart_bits = mask_bits<8>(apart);
-    return largest > 0 && largest <= kMaxDirection && r.tmin <= r.tmax && (finite_bits & 0x0f) == 0x0f &&
-           (apart_bits & 0x70) == 0x70;
-}
-
 void validate_rays(std::span<const Ray> rays) {
     for (std::size_t i = 0; i < rays.size(); ++i) {
         const Ray& r = rays[i];

@@ -126,7 +126,7 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     return eyes_.empty() ? found : eye_area_before(ray, found);
 }
 
-std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) const {
+inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) const {
     double len = -1;
     std::int32_t found = -1;
     if (paper_octree_) {  // the areas its cell lists, as the original found them
@@ -186,7 +186,7 @@ Hit Scene::piece(const TriangleBvh* bvh, const Ray& ray, float t0, float t1, Tra
     return h;
 }
 
-Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Gaps* gaps) const {
+inline Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Gaps* gaps) const {
     // A local BVH with every triangle answers the whole segment, whatever the volume.
     if (complete_[area]) return {double(ray.tmin), ray.tmin, ray.tmax, false};
     // While the ray is in the volume, and a little beyond (the margin, short of the reach the

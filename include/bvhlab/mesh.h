@@ -1,14 +1,18 @@
 // A triangle mesh as the library sees it: a view of vertex and index arrays, checked once.
 #pragma once
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
+#include <cstring>
+#include <limits>
 #include <span>
 #include <vector>
 
 #include "bvhlab/errors.h"
 #include "bvhlab/geometry.h"
 #include "bvhlab/intersect.h"
+#include "bvhlab/lanes.h"
 
 namespace bvhlab {
 
@@ -41,6 +45,22 @@ inline constexpr float kMaxDirection = 0x1p126f;
 void validate_rays(std::span<const Ray> rays);
 // Would validate_rays accept this ray? A test without branches on each field, for passes that
 // look at every ray anyway (validate_rays then names the first bad one).
-[[nodiscard]] bool valid_ray(const Ray& ray);
+[[nodiscard]] inline bool valid_ray(const Ray& r) {
+    // The ray's eight floats side by side (origin, tmin, direction, tmax): the same tests as
+    // lane by lane scalar code (NaNs fail every comparison), in a few vector operations.
+    using F = Lanes<8>::F;
+    using I = Lanes<8>::I;
+    F v;
+    std::memcpy(&v, &r, sizeof v);
+    const F a = v < 0.0f ? -v : v;  // |v|; NaN stays NaN
+    const float largest = std::max({a[4], a[5], a[6]});
+    const I finite = a <= std::numeric_limits<float>::max();
+    // A direction component is 0, or normal and at least 2^-126 of the largest (as
+    // validate_rays tests it).
+    const I apart = (a == 0.0f) | ((a >= std::numeric_limits<float>::min()) & (a * 0x1p126f >= largest));
+    const unsigned finite_bits = mask_bits<8>(finite), apart_bits = mask_bits<8>(apart);
+    return largest > 0 && largest <= kMaxDirection && r.tmin <= r.tmax && (finite_bits & 0x0f) == 0x0f &&
+           (apart_bits & 0x70) == 0x70;
+}
 
 }  // namespace bvhlab

@@ -107,10 +107,11 @@ private:
     // volume test finds them, for the plan; `area` -1 when none were kept.
     struct Gaps {
         std::int32_t area = -1;
-        PlaneLanes::D half[2];
+        PlaneLanes::D half[2] = {};
     };
     // affine_area's answer, by testing every volume; with `gaps`, also those of the area found.
-    [[nodiscard]] std::int32_t affine_area_directly(const Ray& ray, Gaps* gaps = nullptr) const;
+    // Inlined (as plan is) into the batch's first pass, where their calls' frames cost as much as a volume test.
+    [[nodiscard, gnu::always_inline]] std::int32_t affine_area_directly(const Ray& ray, Gaps* gaps = nullptr) const;
     // The first point area before `found` (an area the ray is affine to, or -1: any) whose eye
     // the ray starts at, its direction inside the frustum; `found` if none.
     [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
@@ -127,7 +128,7 @@ private:
     };
     // The plan of a ray affine to `area`: its six planes at once (PlaneLanes), from the
     // origin's gaps when they are the area's.
-    [[nodiscard]] Plan plan(const Ray& ray, std::size_t area, const Gaps* gaps = nullptr) const;
+    [[nodiscard, gnu::always_inline]] Plan plan(const Ray& ray, std::size_t area, const Gaps* gaps = nullptr) const;
     template <Mode mode, class Counter>
     [[nodiscard]] Hit trace(const Ray& ray, SceneRayStats& stats) const;
     // [t0, t1] of the ray in `bvh` (none: a miss), counted into `into`.
