@@ -333,7 +333,7 @@ std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int&
 }
 
 template <Mode mode>
-void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const {
+void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const {
     int shift = 0;
     std::vector<Part> parts;
     const std::vector<std::uint64_t> order = coherent_order(rays, shift, parts);
@@ -374,7 +374,7 @@ void Scene::trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const
     scatter(std::span<const Hit>(answers), permutation, hits);
 }
 
-void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats,
+void Scene::trace(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<SceneRayStats> stats,
                   std::span<TraversalStats> global_stats, int threads, RayOrder order) const {
     if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
         (!global_stats.empty() && global_stats.size() != rays.size()))
@@ -398,15 +398,15 @@ void Scene::trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std
                 TraversalStats* g = global_stats.empty() ? nullptr : &(global_stats[i] = {});
                 switch (mode) {
                     case Mode::closest:
-                        hits[i] = trace<Mode::closest>(rays[i], s);
+                        hits(i, trace<Mode::closest>(rays[i], s));
                         if (g) (void)global_->intersect<Mode::closest>(rays[i], *g);
                         break;
                     case Mode::any:
-                        hits[i] = trace<Mode::any>(rays[i], s);
+                        hits(i, trace<Mode::any>(rays[i], s));
                         if (g) (void)global_->intersect<Mode::any>(rays[i], *g);
                         break;
                     case Mode::all:
-                        hits[i] = trace<Mode::all>(rays[i], s);
+                        hits(i, trace<Mode::all>(rays[i], s));
                         if (g) (void)global_->intersect<Mode::all>(rays[i], *g);
                         break;
                 }

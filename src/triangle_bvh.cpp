@@ -4,6 +4,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <stdexcept>
 
@@ -162,25 +163,35 @@ double TriangleBvh::sah_cost(const CostConstants& costs) const {
 
 namespace {
 
+// The batch in the caller's order. Each ray is checked as it is traced (valid_ray, in the pass
+// that reads it anyway); false if one was not, which validate_rays then names.
 template <Mode mode>
-void trace_batch(const TriangleBvh& accel, std::span<const Ray> rays, std::span<Hit> hits,
+bool trace_batch(const TriangleBvh& accel, std::span<const Ray> rays, const HitSink& hits,
                  std::span<TraversalStats> stats, std::span<std::uint32_t> counts) {
+    std::atomic<bool> all_valid = true;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
+        bool valid = true;
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
+            if (!valid_ray(rays[i])) {
+                valid = false;
+                continue;
+            }
             std::uint32_t* count = counts.empty() ? nullptr : &counts[i];
             if (stats.empty()) {
                 NoStats none;
-                hits[i] = accel.intersect<mode>(rays[i], none, count);
+                hits(i, accel.intersect<mode>(rays[i], none, count));
             } else {
                 stats[i] = TraversalStats{};
-                hits[i] = accel.intersect<mode>(rays[i], stats[i], count);
+                hits(i, accel.intersect<mode>(rays[i], stats[i], count));
             }
         }
+        if (!valid) all_valid = false;
     });
+    return all_valid;
 }
 
 template <Mode mode>
-void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, std::span<Hit> hits) {
+void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, const HitSink& hits) {
     const std::vector<std::uint32_t> order = morton_order(rays);
     const std::size_t n = rays.size();
     const std::vector<Ray> sorted = gather(rays, std::span<const std::uint32_t>(order));
@@ -196,27 +207,29 @@ void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, std::sp
 
 }  // namespace
 
-void TriangleBvh::intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits,
+void TriangleBvh::intersect(std::span<const Ray> rays, Mode mode, HitSink hits,
                             std::span<TraversalStats> stats, std::span<std::uint32_t> hit_counts, int threads,
                             RayOrder order) const {
     if (hits.size() != rays.size() || (!stats.empty() && stats.size() != rays.size()) ||
         (!hit_counts.empty() && hit_counts.size() != rays.size()))
         throw std::invalid_argument("intersect: output arrays must be as long as the ray batch");
-    validate_rays(rays);
     if (order == RayOrder::coherent && stats.empty() && hit_counts.empty() && mode != Mode::all) {
+        validate_rays(rays);
         detail::run_with_threads(threads, [&] {
             if (mode == Mode::closest) trace_coherent<Mode::closest>(*this, rays, hits);
             else trace_coherent<Mode::any>(*this, rays, hits);
         });
         return;
     }
+    bool valid = true;
     detail::run_with_threads(threads, [&] {
         switch (mode) {
-            case Mode::closest: trace_batch<Mode::closest>(*this, rays, hits, stats, hit_counts); break;
-            case Mode::any: trace_batch<Mode::any>(*this, rays, hits, stats, hit_counts); break;
-            case Mode::all: trace_batch<Mode::all>(*this, rays, hits, stats, hit_counts); break;
+            case Mode::closest: valid = trace_batch<Mode::closest>(*this, rays, hits, stats, hit_counts); break;
+            case Mode::any: valid = trace_batch<Mode::any>(*this, rays, hits, stats, hit_counts); break;
+            case Mode::all: valid = trace_batch<Mode::all>(*this, rays, hits, stats, hit_counts); break;
         }
     });
+    if (!valid) validate_rays(rays);  // throws, naming the first bad ray
 }
 
 }  // namespace bvhlab

@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <span>
+#include <vector>
 
 namespace bvhlab {
 
@@ -76,6 +78,39 @@ struct Hit {
     float v = 0.0f;
 
     [[nodiscard]] bool found() const { return prim >= 0; }
+};
+
+// Where a batch writes its answers: Hit records side by side, or each field to an array of its
+// own (as the Python package takes them, so that nothing is copied after the trace).
+class HitSink {
+public:
+    struct Columns {
+        float* t;
+        std::int32_t* prim;
+        float* u;
+        float* v;
+    };
+    // Implicit, so that records (a span or a vector of them) are a sink.
+    HitSink(std::span<Hit> records) : records_(records.data()), size_(records.size()) {}
+    HitSink(std::vector<Hit>& records) : HitSink(std::span<Hit>(records)) {}
+    HitSink(const Columns& columns, std::size_t size) : columns_(columns), size_(size) {}
+
+    [[nodiscard]] std::size_t size() const { return size_; }
+    void operator()(std::size_t i, const Hit& hit) const {
+        if (records_) {
+            records_[i] = hit;
+            return;
+        }
+        columns_.t[i] = hit.t;
+        columns_.prim[i] = hit.prim;
+        columns_.u[i] = hit.u;
+        columns_.v[i] = hit.v;
+    }
+
+private:
+    Hit* records_ = nullptr;
+    Columns columns_{};
+    std::size_t size_ = 0;
 };
 
 }  // namespace bvhlab

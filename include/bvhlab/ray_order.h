@@ -46,11 +46,12 @@ template <class T, class I>
     return out;
 }
 
-// The inverse: out[order[j]] = items[j] (in parallel).
-template <class T, class I>
-void scatter(std::span<const T> items, std::span<const I> order, std::span<T> out) {
+// The inverse: out(order[j], items[j]) for each j (in parallel): `out` writes an item to its
+// place in the caller's order (a HitSink, or a lambda over a span).
+template <class T, class I, class Out>
+void scatter(std::span<const T> items, std::span<const I> order, const Out& out) {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) out[std::uint32_t(order[j])] = items[j];
+        for (std::size_t j = r.begin(); j < r.end(); ++j) out(std::size_t(std::uint32_t(order[j])), items[j]);
     });
 }
 

@@ -68,7 +68,7 @@ public:
     // Without counters, closest and any queries are traced in coherent order (RayOrder::coherent,
     // the default): grouped by affine area, each group along a Morton curve of its window, in
     // packets through the local BVHs.
-    void trace(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<SceneRayStats> stats = {},
+    void trace(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<SceneRayStats> stats = {},
                std::span<TraversalStats> global_stats = {}, int threads = 0,
                RayOrder order = RayOrder::coherent) const;
 
@@ -150,7 +150,7 @@ private:
                                                             std::vector<Part>& parts) const;
     // A batch in coherent order, in packets (closest and any modes, no counters).
     template <Mode mode>
-    void trace_coherent(std::span<const Ray> rays, std::span<Hit> hits) const;
+    void trace_coherent(std::span<const Ray> rays, const HitSink& hits) const;
 
     std::vector<const InfluenceArea*> areas_;
     // Each area as its own class where it is one of the two (else nullptr), so that the

@@ -79,11 +79,13 @@ public:
         }
     }
 
-    // A batch, in parallel (threads <= 0: all cores). Rays are validated first. `stats` and
+    // A batch, in parallel (threads <= 0: all cores), its answers written to `hits` (records or
+    // one array a field). A bad ray throws RayError naming it (validate_rays): each ray is checked
+    // as it is traced, and the batch is refused after the pass that found one. `stats` and
     // `hit_counts` are filled when not empty; each must then be as long as `rays`. With
     // RayOrder::coherent, closest and any queries without counters are traced in a Morton
     // order (ray_order.h); the answers are the same, in the caller's order.
-    void intersect(std::span<const Ray> rays, Mode mode, std::span<Hit> hits, std::span<TraversalStats> stats = {},
+    void intersect(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<TraversalStats> stats = {},
                    std::span<std::uint32_t> hit_counts = {}, int threads = 0,
                    RayOrder order = RayOrder::caller) const;
 

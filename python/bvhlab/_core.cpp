@@ -94,6 +94,16 @@ void check_rows(const Array& out, std::size_t n, const char* what) {
     if (out.shape(0) != n) throw std::invalid_argument(std::string(what) + " must have one row per ray");
 }
 
+// The four answer arrays of a batch (t, prim, u, v), one per ray each, as a HitSink.
+HitSink as_sink(Out<float, -1>& t, Out<std::int32_t, -1>& prim, Out<float, -1>& u, Out<float, -1>& v,
+                std::size_t n) {
+    check_rows(t, n, "t");
+    check_rows(prim, n, "prim");
+    check_rows(u, n, "u");
+    check_rows(v, n, "v");
+    return {{t.data(), prim.data(), u.data(), v.data()}, n};
+}
+
 std::vector<std::array<double, 3>> as_rows(std::span<const DVec3> v) {
     std::vector<std::array<double, 3>> out;
     for (const DVec3& p : v) out.push_back({p.x, p.y, p.z});
@@ -548,11 +558,12 @@ NB_MODULE(_core, m) {
             "out"_a)
         .def(
             "intersect",
-            [](const TriangleBvh& b, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
+            [](const TriangleBvh& b, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1> t,
+               Out<std::int32_t, -1> prim, Out<float, -1> u, Out<float, -1> v,
                std::optional<Out<std::uint32_t, -1, 4>> stats, std::optional<Out<std::uint32_t, -1>> counts,
                int threads, const std::string& order) {
                 const auto r = as_rays(rays);
-                check_rows(hits, r.size(), "hits");
+                const HitSink hits = as_sink(t, prim, u, v, r.size());
                 const RayOrder ro = as_order(order);
                 std::span<TraversalStats> s;
                 std::span<std::uint32_t> c;
@@ -566,9 +577,9 @@ NB_MODULE(_core, m) {
                 }
                 const Mode md = as_mode(mode);
                 nb::gil_scoped_release release;
-                b.intersect(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, c, threads, ro);
+                b.intersect(r, md, hits, s, c, threads, ro);
             },
-            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "counts"_a.none(), "threads"_a = 0,
+            "rays"_a, "mode"_a, "t"_a, "prim"_a, "u"_a, "v"_a, "stats"_a.none(), "counts"_a.none(), "threads"_a = 0,
             "order"_a = "caller")
         .def(
             "brute_force_all_hits_stats",
@@ -640,11 +651,12 @@ NB_MODULE(_core, m) {
              })
         .def(
             "trace",
-            [](const Scene& scene, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1, 4> hits,
+            [](const Scene& scene, const In<float, -1, 8>& rays, const std::string& mode, Out<float, -1> t,
+               Out<std::int32_t, -1> prim, Out<float, -1> u, Out<float, -1> v,
                std::optional<Out<std::int32_t, -1, int(kSceneCounterColumns.size())>> stats, std::optional<Out<std::uint32_t, -1, 4>> global_stats,
                int threads, const std::string& order) {
                 const auto r = as_rays(rays);
-                check_rows(hits, r.size(), "hits");
+                const HitSink hits = as_sink(t, prim, u, v, r.size());
                 const Mode md = as_mode(mode);
                 const RayOrder ro = as_order(order);
                 std::vector<SceneRayStats> s(stats ? r.size() : 0);
@@ -656,7 +668,7 @@ NB_MODULE(_core, m) {
                 }
                 {
                     nb::gil_scoped_release release;
-                    scene.trace(r, md, {reinterpret_cast<Hit*>(hits.data()), r.size()}, s, g, threads, ro);
+                    scene.trace(r, md, hits, s, g, threads, ro);
                 }
                 for (std::size_t i = 0; i < s.size(); ++i) {
                     const SceneRayStats& x = s[i];
@@ -670,7 +682,7 @@ NB_MODULE(_core, m) {
                     std::copy(std::begin(row), std::end(row), stats->data() + kSceneCounterColumns.size() * i);
                 }
             },
-            "rays"_a, "mode"_a, "hits"_a, "stats"_a.none(), "global_stats"_a.none(), "threads"_a,
+            "rays"_a, "mode"_a, "t"_a, "prim"_a, "u"_a, "v"_a, "stats"_a.none(), "global_stats"_a.none(), "threads"_a,
             "order"_a = "coherent")
         .def(
             "lookup",
@@ -749,18 +761,18 @@ NB_MODULE(_core, m) {
     m.def(
         "brute_force_intersect",
         [](const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces, const In<float, -1, 8>& rays,
-           const std::string& mode, Out<float, -1, 4> hits, Out<std::uint32_t, -1> counts) {
+           const std::string& mode, Out<float, -1> t, Out<std::int32_t, -1> prim, Out<float, -1> u,
+           Out<float, -1> v, Out<std::uint32_t, -1> counts) {
             const Mesh mesh = as_mesh(vertices, faces);
             mesh.validate();
             const auto r = as_rays(rays);
             validate_rays(r);
-            check_rows(hits, r.size(), "hits");
+            const HitSink hits = as_sink(t, prim, u, v, r.size());
             check_rows(counts, r.size(), "counts");
             const Mode md = as_mode(mode);
-            auto* out = reinterpret_cast<Hit*>(hits.data());
             nb::gil_scoped_release release;
-            for (std::size_t i = 0; i < r.size(); ++i) out[i] = brute_force_intersect(mesh, r[i], md, &counts.data()[i]);
+            for (std::size_t i = 0; i < r.size(); ++i) hits(i, brute_force_intersect(mesh, r[i], md, &counts.data()[i]));
         },
-        "vertices"_a, "faces"_a, "rays"_a, "mode"_a, "hits"_a, "counts"_a,
+        "vertices"_a, "faces"_a, "rays"_a, "mode"_a, "t"_a, "prim"_a, "u"_a, "v"_a, "counts"_a,
         "Reference answers: every triangle tested, in input order.");
 }

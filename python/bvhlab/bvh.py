@@ -40,9 +40,10 @@ NODE_DTYPE = np.dtype({"names": [f[0] for f in _core.NODE_FIELDS], "formats": [f
                        "offsets": [f[2] for f in _core.NODE_FIELDS], "itemsize": _core.NODE_SIZE})
 
 
-def answers(raw: np.ndarray) -> dict[str, np.ndarray]:
-    """t, prim, u, v from the core's (n, 4) float32 hit records (prim stored as int32 bits)."""
-    return dict(t=raw[:, 0].copy(), prim=raw[:, 1].copy().view(np.int32), u=raw[:, 2].copy(), v=raw[:, 3].copy())
+def answer_arrays(n: int) -> dict[str, np.ndarray]:
+    """Room for a batch's answers, t, prim, u and v, one array each: the core writes into them."""
+    return dict(t=np.empty(n, np.float32), prim=np.empty(n, np.int32), u=np.empty(n, np.float32),
+                v=np.empty(n, np.float32))
 
 
 ORDERS = _core.ORDERS
@@ -301,11 +302,11 @@ class Bvh:
             raise ParameterError(f"unknown mode '{mode}' (expected {_choices(MODES)})")
         check_order(order)
         n = rays.shape[0]
-        raw = np.empty((n, 4), dtype=np.float32)
+        out = answer_arrays(n)
         counters = np.empty((n, 4), dtype=np.uint32) if stats else None
         counts = np.empty(n, dtype=np.uint32) if mode == "all" else None
-        self._core.intersect(rays, mode, raw, counters, counts, _threads(threads), order)
-        hits = Hits(**answers(raw), hit_count=counts)
+        self._core.intersect(rays, mode, **out, stats=counters, counts=counts, threads=_threads(threads), order=order)
+        hits = Hits(**out, hit_count=counts)
         if counters is not None:
             hits.box_tests, hits.triangle_tests, hits.interior_visits, hits.leaf_visits = (
                 counters[:, k].copy() for k in range(4)
@@ -470,10 +471,10 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
 def brute_force_intersect(mesh: Mesh, rays: np.ndarray, mode: str = "closest") -> tuple[Hits, np.ndarray]:
     """Reference answers with every triangle tested (slow: for tests). Returns (hits, hit_count)."""
     rays = check_rays(rays)
-    raw = np.empty((rays.shape[0], 4), dtype=np.float32)
+    out = answer_arrays(rays.shape[0])
     counts = np.empty(rays.shape[0], dtype=np.uint32)
-    _core.brute_force_intersect(mesh.vertices, mesh.faces, rays, mode, raw, counts)
-    hits = Hits(**answers(raw))
+    _core.brute_force_intersect(mesh.vertices, mesh.faces, rays, mode, **out, counts=counts)
+    hits = Hits(**out)
     return hits, counts
 
 

@@ -9,7 +9,17 @@ import numpy as np
 
 from . import _core, saved
 from .area import InfluenceArea, area_from_spec
-from .bvh import MODES, ORDERS, Bvh, _choices, _threads, answers, build_params_dict, check_order, make_build_params
+from .bvh import (
+    MODES,
+    ORDERS,
+    Bvh,
+    _choices,
+    _threads,
+    answer_arrays,
+    build_params_dict,
+    check_order,
+    make_build_params,
+)
 from .errors import MeshError, ParameterError, SavedFileError
 from .mesh import Mesh
 from .rays import check_rays
@@ -221,11 +231,10 @@ class Scene:
             raise ParameterError(f"unknown mode '{mode}' (expected {_choices(MODES)})")
         check_order(order)
         n = len(rays)
-        raw = np.empty((n, 4), dtype=np.float32)
+        out = answer_arrays(n)
         counters = np.empty((n, len(_core.SCENE_COUNTER_COLUMNS)), dtype=np.int32) if stats else None
         glob = np.empty((n, 4), dtype=np.uint32) if compare_global else None
-        self._core.trace(rays, mode, raw, counters, glob, _threads(threads), order)
-        out = answers(raw)
+        self._core.trace(rays, mode, **out, stats=counters, global_stats=glob, threads=_threads(threads), order=order)
         lc, lt = self._local_params.c_box, self._local_params.c_tri
         gc, gt = self._global_params.c_box, self._global_params.c_tri
         if counters is not None:

@@ -47,8 +47,8 @@ def test_absurd_thread_counts_are_refused_not_crashed(suzanne, threads):
         bvhlab.Scene(suzanne, [], threads=threads)
     rays = bvhlab.rays.camera_for(suzanne.bounds, (4, 4))
     with pytest.raises(ValueError, match="at most 4096"):  # the core's own check
-        bvhlab.build_bvh(suzanne)._core.intersect(rays, "closest", np.empty((16, 4), np.float32), None, None,
-                                                   threads)
+        bvhlab.build_bvh(suzanne)._core.intersect(rays, "closest", **bvhlab.bvh.answer_arrays(16), stats=None,
+                                                   counts=None, threads=threads)
 
 
 def test_run_refuses_absurd_threads_before_anything_runs(tmp_path):
