@@ -355,16 +355,20 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
             const Ray& ray = sorted[j];
             const Part part = sorted_parts[j];
             Hit& hit = answers[j];
-            if (std::isnan(part.a)) {  // no local BVH, or a part before the volume: ray by ray
+            const std::size_t a = area_at(j);
+            NoStats none;
+            if (a >= areas_.size() || !locals_[a]) {  // no area, or one whose volume meets no triangle
+                hit = global_->intersect<mode>(ray, none);
+                continue;
+            }
+            if (std::isnan(part.a)) {  // a part before the volume, or the paper's protocol: ray by ray
                 hit = trace<mode, NoStats>(ray, unused);
                 continue;
             }
-            const std::size_t a = area_at(j);
             if (part.a <= part.b) {
                 Ray local = ray;
                 local.tmin = part.a;
                 local.tmax = part.b;
-                NoStats none;
                 hit = locals_[a]->intersect<mode>(local, none);
                 if (hit.found()) continue;
             }

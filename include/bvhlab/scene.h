@@ -138,7 +138,9 @@ private:
     template <Mode mode, class Counter>
     [[nodiscard]] Hit after_local(const Ray& ray, std::size_t area, const Plan& plan, SceneRayStats& stats) const;
     // A ray's local part [a, b] in a coherent batch (Plan, without the part before the volume),
-    // or a = NaN for a ray that takes the ray by ray path (no local BVH, or a part before).
+    // or a = NaN for a ray of an area with a local BVH that takes the ray by ray path (a part
+    // before the volume, the paper's protocol). A ray of no area, or of an area without a local
+    // BVH, goes to the global BVH whole.
     struct Part {
         float a, b;
     };

@@ -181,7 +181,9 @@ def test_bad_scenes():
     assert scene.local_bvh(0) is None
     rays = empty.sample_rays(100, seed=1)
     rays[:, 7] = np.inf
-    np.testing.assert_array_equal(scene.trace(rays).t, bvhlab.build_bvh(mesh).intersect(rays).t)
+    got, want = scene.trace(rays), bvhlab.build_bvh(mesh).intersect(rays)
+    np.testing.assert_array_equal(got.t, want.t)
+    np.testing.assert_array_equal(got.prim, want.prim)
     with pytest.raises(ValueError, match="unknown top-level index 'bsp'"):
         bvhlab.Scene(mesh, [], top_level="bsp")
     with pytest.raises(TypeError, match="unknown top-level parameter 'depth'"):
