@@ -187,7 +187,7 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
         s->locals_.push_back(in.value<std::uint8_t>("local flag") ? std::make_unique<TriangleBvh>(TriangleBvh::load(in))
                                                                   : nullptr);
     s->global_ = std::make_unique<TriangleBvh>(TriangleBvh::load(in));
-    s->mark_complete();
+    s->survey_trees();
     IndexParams index_params = s->params_.index_params;
     index_params.tolerance = s->tolerance_;
     s->index_ = make_index(s->params_.index, s->areas_, index_params);

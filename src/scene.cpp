@@ -90,13 +90,16 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
                                         : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
                                                                         std::span<const std::uint32_t>(faces)));
     }
-    mark_complete();
+    survey_trees();
     IndexParams index_params = params.index_params;
     index_params.tolerance = tolerance_;
     index_ = make_index(params.index, areas_, index_params);
 }
 
-void Scene::mark_complete() {
+void Scene::survey_trees() {
+    std::size_t bytes = global_->memory_bytes();
+    for (const auto& local : locals_) bytes += local ? local->memory_bytes() : 0;
+    sort_rays_ = bytes > params_.sort_above_bytes;
     const std::vector<std::uint32_t>& all = global_->bvh().prim_ids;
     complete_.assign(areas_.size(), 0);
     for (std::size_t i = 0; i < areas_.size(); ++i) {
@@ -280,7 +283,7 @@ template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 
-std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int& shift, std::vector<Part>& parts) const {
+std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift, std::vector<Part>& parts) const {
     const std::size_t n = rays.size();
     parts.resize(n);
     // The key of a ray: its affine area (rays of no area last), then a Morton key of where it
@@ -329,51 +332,51 @@ std::vector<std::uint64_t> Scene::coherent_order(std::span<const Ray> rays, int&
         if (!valid) all_valid = false;
     });
     if (!all_valid) validate_rays(rays);  // throws, naming the first bad ray
-    return radix_sort(key, area_bits + window_bits);
+    return key;
 }
 
 template <Mode mode>
 void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const {
     int shift = 0;
     std::vector<Part> parts;
-    const std::vector<std::uint64_t> order = coherent_order(rays, shift, parts);
+    const std::vector<std::uint32_t> keys = classify(rays, shift, parts);
     const std::size_t n = rays.size();
-    const auto area_at = [&](std::size_t j) { return std::size_t(order[j] >> (32 + shift)); };
+    // One ray, classified: its local part through its area's local BVH, or the global BVH.
+    const auto answer = [&](const Ray& ray, const Part& part, std::size_t a) -> Hit {
+        NoStats none;
+        if (a >= areas_.size() || !locals_[a]) return global_->intersect<mode>(ray, none);  // no area, or no triangle
+        SceneRayStats unused;
+        if (std::isnan(part.a)) return trace<mode, NoStats>(ray, unused);  // a part before, the paper's protocol
+        if (part.a <= part.b) {
+            Ray local = ray;
+            local.tmin = part.a;
+            local.tmax = part.b;
+            const Hit hit = locals_[a]->intersect<mode>(local, none);
+            if (hit.found()) return hit;
+        }
+        return after_local<mode, NoStats>(ray, a, {double(ray.tmin), part.a, part.b, false}, unused);
+    };
+    constexpr std::size_t kBlock = 1024;
+    const std::size_t blocks = (n + kBlock - 1) / kBlock;
+    if (!sort_rays_) {  // trees that fit in cache: the caller's order, with no sort
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+            for (std::size_t i = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); i < end; ++i)
+                hits(i, answer(rays[i], parts[i], keys[i] >> shift));
+        });
+        return;
+    }
+    const std::vector<std::uint64_t> order = radix_sort(keys, std::bit_width(areas_.size()) + shift);
     // The rays in that order, side by side (one pass of scattered reads, many in flight at once,
     // rather than a cache miss at each ray as it is traced), and their answers likewise.
     const std::span<const std::uint64_t> permutation(order);
     const std::vector<Ray> sorted = gather(rays, permutation);
     const std::vector<Part> sorted_parts = gather(std::span<const Part>(parts), permutation);
     std::vector<Hit> answers(n);
-    // Blocks of the order, each ray traced alone: its local part through its area's local BVH.
-    // (Packets of rays through the local BVH, tested against the same rays one by one in the
-    // same order, were slower: docs/coherent.md.)
-    constexpr std::size_t kBlock = 1024;
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, (n + kBlock - 1) / kBlock), [&](const auto& r) {
-        SceneRayStats unused;
-        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
-            const Ray& ray = sorted[j];
-            const Part part = sorted_parts[j];
-            Hit& hit = answers[j];
-            const std::size_t a = area_at(j);
-            NoStats none;
-            if (a >= areas_.size() || !locals_[a]) {  // no area, or one whose volume meets no triangle
-                hit = global_->intersect<mode>(ray, none);
-                continue;
-            }
-            if (std::isnan(part.a)) {  // a part before the volume, or the paper's protocol: ray by ray
-                hit = trace<mode, NoStats>(ray, unused);
-                continue;
-            }
-            if (part.a <= part.b) {
-                Ray local = ray;
-                local.tmin = part.a;
-                local.tmax = part.b;
-                hit = locals_[a]->intersect<mode>(local, none);
-                if (hit.found()) continue;
-            }
-            hit = after_local<mode, NoStats>(ray, a, {double(ray.tmin), part.a, part.b, false}, unused);
-        }
+    // Blocks of the order, each ray traced alone. (Packets of rays through the local BVH, tested
+    // against the same rays one by one in the same order, were slower: docs/coherent.md.)
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j)
+            answers[j] = answer(sorted[j], sorted_parts[j], std::size_t(order[j] >> (32 + shift)));
     });
     scatter(std::span<const Hit>(answers), permutation, hits);
 }
@@ -384,7 +387,8 @@ void Scene::trace(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<
         (!global_stats.empty() && global_stats.size() != rays.size()))
         throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
     if (areas_.empty() && stats.empty() && global_stats.empty()) {  // no area: the global BVH's batch
-        global_->intersect(rays, mode, hits, {}, {}, threads, order);
+        // In a Morton order only where a coherent batch of this scene is sorted at all.
+        global_->intersect(rays, mode, hits, {}, {}, threads, sort_rays_ ? order : RayOrder::caller);
         return;
     }
     if (order == RayOrder::coherent && stats.empty() && global_stats.empty() && mode != Mode::all) {

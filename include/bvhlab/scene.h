@@ -32,6 +32,10 @@ struct SceneParams {
     // triangles each local BVH holds (a vertex in a cell that lists the area) and which areas a
     // ray's origin is in (its cell's list). Not exact.
     bool paper_octree = false;
+    // A coherent batch is sorted only when the trees outgrow this many bytes: below that they
+    // stay in cache in any order, and the sort, gather and scatter cost more than they save
+    // (0: always sorted). Not saved with the scene.
+    std::size_t sort_above_bytes = std::size_t(1) << 20;
 
     SceneParams() { local.heuristic = Heuristic::pah; }
 };
@@ -117,8 +121,8 @@ private:
     [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
     // typed_ and eyes_ from areas_.
     void type_areas();
-    // complete_ from the trees.
-    void mark_complete();
+    // complete_ and sort_rays_ from the trees.
+    void survey_trees();
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {
@@ -144,12 +148,11 @@ private:
     struct Part {
         float a, b;
     };
-    // The batch's rays grouped by affine area, each group along a Morton curve of where its
-    // rays cross the area's window: (key << 32 | index) pairs in that order, where key >> shift
-    // is the ray's affine area (area_count() for none); and each ray's local part, in the
-    // caller's order.
-    [[nodiscard]] std::vector<std::uint64_t> coherent_order(std::span<const Ray> rays, int& shift,
-                                                            std::vector<Part>& parts) const;
+    // The first pass over a batch: each ray checked, and its key and local part, in the caller's
+    // order. The key groups rays by affine area, each group along a Morton curve of where its
+    // rays cross the area's window: key >> shift is the ray's affine area (area_count() for none).
+    [[nodiscard]] std::vector<std::uint32_t> classify(std::span<const Ray> rays, int& shift,
+                                                      std::vector<Part>& parts) const;
     // A batch in coherent order, in packets (closest and any modes, no counters).
     template <Mode mode>
     void trace_coherent(std::span<const Ray> rays, const HitSink& hits) const;
@@ -181,6 +184,7 @@ private:
     // Per area: its local BVH holds every triangle the global BVH holds, so it answers any
     // segment alone (the plan is then the whole segment).
     std::vector<char> complete_;
+    bool sort_rays_ = true;  // whether a coherent batch is sorted (SceneParams::sort_above_bytes)
     // The point areas, in order: a ray from one's eye is its ray. Their local BVHs also hold
     // every triangle between the eye and the near plane, so such a ray is traced locally from
     // its start.

@@ -29,6 +29,7 @@ TEST(Scene, AnswersExactlyAsTheGlobalBvhForEveryIndexKind) {
     for (const IndexKind kind : {IndexKind::list, IndexKind::octree, IndexKind::grid, IndexKind::kdtree}) {
         SceneParams params;
         params.index = kind;
+        params.sort_above_bytes = kind == IndexKind::grid ? 0 : SceneParams{}.sort_above_bytes;  // both batch orders
         const Scene scene(soup.mesh(), areas, params, 2);
         std::vector<Hit> hits(rays.size()), reference(rays.size());
         std::vector<SceneRayStats> stats(rays.size());
@@ -81,6 +82,7 @@ TEST(Scene, ManyAreasAnswerExactlyInCoherentOrder) {
     for (const IndexKind kind : {IndexKind::octree, IndexKind::kdtree}) {
         SceneParams params;
         params.index = kind;
+        params.sort_above_bytes = kind == IndexKind::kdtree ? 0 : SceneParams{}.sort_above_bytes;  // both batch orders
         const Scene scene(soup.mesh(), areas, params, 2);
         std::vector<Hit> fast(rays.size()), reference(rays.size());
         scene.trace(rays, Mode::closest, fast);
