@@ -286,11 +286,11 @@ template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift, std::vector<Part>& parts) const {
     const std::size_t n = rays.size();
     parts.resize(n);
-    // The key of a ray: its affine area (rays of no area last), then a Morton key of where it
-    // crosses the area's window, on a 256 by 256 grid (fine enough for a few rays a cell).
-    // Rays of no area keep the caller's order.
+    // The key of a ray: its affine area (rays of no area last), then, for a batch that is sorted,
+    // a Morton key of where it crosses the area's window, on a 256 by 256 grid (fine enough for
+    // a few rays a cell). Rays of no area keep the caller's order.
     const int area_bits = std::bit_width(areas_.size());
-    const int window_bits = area_bits + 16 <= 32 ? 16 : 0;
+    const int window_bits = sort_rays_ && area_bits + 16 <= 32 ? 16 : 0;
     shift = window_bits;
     const BitSpread spread(8, 2);
     std::vector<std::uint32_t> key(n);
@@ -304,21 +304,28 @@ std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift
         cells_per_unit[a] = {128 / areas_[a]->half_width(), 128 / areas_[a]->half_height()};
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         bool valid = true;
+        const Ray* in = rays.data();
+        std::uint32_t* keys = key.data();
+        Part* out = parts.data();
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
             // The rays are checked here, in the pass that reads them anyway.
-            valid &= valid_ray(rays[i]);
+            const Ray& ray = in[i];
+            valid &= valid_ray(ray);
             LookupStats lookup;
             Gaps gaps;
-            const Ray& ray = rays[i];
             const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(ray, &gaps) : affine_area(ray, lookup);
-            parts[i].a = std::numeric_limits<float>::quiet_NaN();
+            out[i].a = std::numeric_limits<float>::quiet_NaN();
             if (a < 0) {
-                key[i] = std::uint32_t(areas_.size()) << window_bits;
+                keys[i] = std::uint32_t(areas_.size()) << window_bits;
                 continue;
             }
             if (locals_[std::size_t(a)] && !params_.compat_paper) {
                 const Plan p = plan(ray, std::size_t(a), &gaps);
-                if (!p.before) parts[i] = {p.a, p.b};
+                if (!p.before) out[i] = {p.a, p.b};
+            }
+            if (!window_bits) {
+                keys[i] = std::uint32_t(a);
+                continue;
             }
             const Point2 w = window_point(ray, std::size_t(a));
             const Point2& scale = cells_per_unit[std::size_t(a)];
@@ -327,7 +334,7 @@ std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift
                 return f >= 0 && f < 256 ? std::uint32_t(f) : f >= 256 ? 255u : 0u;  // NaN: 0
             };
             const std::uint32_t m = spread(cell(w.x, scale.x)) | spread(cell(w.y, scale.y)) << 1;
-            key[i] = std::uint32_t(a) << window_bits | (window_bits ? m : 0);
+            keys[i] = std::uint32_t(a) << window_bits | m;
         }
         if (!valid) all_valid = false;
     });
@@ -352,7 +359,7 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
             local.tmin = part.a;
             local.tmax = part.b;
             const Hit hit = locals_[a]->intersect<mode>(local, none);
-            if (hit.found()) return hit;
+            if (hit.found() || complete_[a]) return hit;  // a complete local BVH traced the whole segment
         }
         return after_local<mode, NoStats>(ray, a, {double(ray.tmin), part.a, part.b, false}, unused);
     };
