@@ -394,8 +394,8 @@ void Scene::trace(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<
         (!global_stats.empty() && global_stats.size() != rays.size()))
         throw std::invalid_argument("Scene::trace: output arrays must be as long as the ray batch");
     if (areas_.empty() && stats.empty() && global_stats.empty()) {  // no area: the global BVH's batch
-        // In a Morton order only where a coherent batch of this scene is sorted at all.
-        global_->intersect(rays, mode, hits, {}, {}, threads, sort_rays_ ? order : RayOrder::caller);
+        // In the caller's order, as a coherent batch keeps the rays of no area.
+        global_->intersect(rays, mode, hits, {}, {}, threads, RayOrder::caller);
         return;
     }
     if (order == RayOrder::coherent && stats.empty() && global_stats.empty() && mode != Mode::all) {
