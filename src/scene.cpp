@@ -215,7 +215,8 @@ inline Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Gaps* gap
     double t_in = behind ? PlaneLanes::max(in[0], in[1]) : -kInf;
     // Outside a plane by more than the tolerance: a ray from a point area's eye (only scenes with
     // point areas look; any other affine ray starts in the volume).
-    const bool outside = !eyes_.empty() && (PlaneLanes::bits(gap[0] < -tolerance_) | PlaneLanes::bits(gap[1] < -tolerance_)) != 0;
+    const bool outside =
+        !eyes_.empty() && (PlaneLanes::bits(gap[0] < -tolerance_) | PlaneLanes::bits(gap[1] < -tolerance_)) != 0;
     // 50 tolerances along the ray, by the largest component rather than the length (no square
     // root): between 50 and 50 sqrt(3) < 100 tolerances, inside the reach the local BVH holds.
     const double margin =

@@ -70,8 +70,9 @@ public:
     // cost"). `stats` and `global_stats` (the global BVH alone on each ray) are filled when
     // not empty.
     // Without counters, closest and any queries are traced in coherent order (RayOrder::coherent,
-    // the default): grouped by affine area, each group along a Morton curve of its window, in
-    // packets through the local BVHs.
+    // the default): grouped by affine area, each group along a Morton curve of its window (where
+    // the trees outgrow SceneParams::sort_above_bytes), each ray's local part through its area's
+    // local BVH.
     void trace(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<SceneRayStats> stats = {},
                std::span<TraversalStats> global_stats = {}, int threads = 0,
                RayOrder order = RayOrder::coherent) const;
@@ -114,7 +115,8 @@ private:
         PlaneLanes::D half[2] = {};
     };
     // affine_area's answer, by testing every volume; with `gaps`, also those of the area found.
-    // Inlined (as plan is) into the batch's first pass, where their calls' frames cost as much as a volume test.
+    // Inlined (as plan is) into the batch's first pass: the calls' frames cost as much as a
+    // volume test.
     [[nodiscard, gnu::always_inline]] std::int32_t affine_area_directly(const Ray& ray, Gaps* gaps = nullptr) const;
     // The first point area before `found` (an area the ray is affine to, or -1: any) whose eye
     // the ray starts at, its direction inside the frustum; `found` if none.
@@ -153,7 +155,7 @@ private:
     // rays cross the area's window: key >> shift is the ray's affine area (area_count() for none).
     [[nodiscard]] std::vector<std::uint32_t> classify(std::span<const Ray> rays, int& shift,
                                                       std::vector<Part>& parts) const;
-    // A batch in coherent order, in packets (closest and any modes, no counters).
+    // A batch in coherent order, ray by ray from the first pass (closest and any modes, no counters).
     template <Mode mode>
     void trace_coherent(std::span<const Ray> rays, const HitSink& hits) const;
 
@@ -171,7 +173,9 @@ private:
     }
     [[nodiscard]] Point2 window_point(const Ray& ray, std::size_t area) const {
         const Typed& t = typed_[area];
-        return t.plane ? t.plane->window_point(ray) : t.point ? t.point->window_point(ray) : areas_[area]->window_point(ray);
+        return t.plane   ? t.plane->window_point(ray)
+               : t.point ? t.point->window_point(ray)
+                         : areas_[area]->window_point(ray);
     }
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
     std::unique_ptr<TriangleBvh> global_;

@@ -771,7 +771,8 @@ NB_MODULE(_core, m) {
             check_rows(counts, r.size(), "counts");
             const Mode md = as_mode(mode);
             nb::gil_scoped_release release;
-            for (std::size_t i = 0; i < r.size(); ++i) hits(i, brute_force_intersect(mesh, r[i], md, &counts.data()[i]));
+            for (std::size_t i = 0; i < r.size(); ++i)
+                hits(i, brute_force_intersect(mesh, r[i], md, &counts.data()[i]));
         },
         "vertices"_a, "faces"_a, "rays"_a, "mode"_a, "t"_a, "prim"_a, "u"_a, "v"_a, "counts"_a,
         "Reference answers: every triangle tested, in input order.");
