@@ -813,7 +813,8 @@ std::array<int, 3> split_orientations(Orientation orientation, const Aabb& box, 
         }
     }
     std::array<int, 3> order = {0, 1, 2};
-    std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return quality[std::size_t(a)] > quality[std::size_t(b)]; });
+    std::stable_sort(order.begin(), order.end(),
+                     [&](int a, int b) { return quality[std::size_t(a)] > quality[std::size_t(b)]; });
     return order;
 }
 

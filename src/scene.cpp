@@ -140,15 +140,13 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
         return -1;
     }
     for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
-        // InfluenceArea::contains(org, tolerance_), keeping the products for the gaps.
-        const PlaneLanes& l = areas_[i]->plane_lanes();
-        const PlaneLanes::D d0 = l.dot(ray.org, 0), d1 = l.dot(ray.org, 1);
-        const PlaneLanes::D o0 = PlaneLanes::load(l.offset, 0), o1 = PlaneLanes::load(l.offset, 1);
-        if ((PlaneLanes::bits(d0 <= o0 + tolerance_) & PlaneLanes::bits(d1 <= o1 + tolerance_)) != 0xf) continue;
+        // InfluenceArea::contains(org, tolerance_), keeping the gaps for the plan.
+        PlaneLanes::D g[2];
+        if (!areas_[i]->plane_lanes().holds(ray.org, tolerance_, g)) continue;
         if (len < 0) len = length_in_double(ray.dir);
         if (!affine_to(ray, i, len)) continue;
         found = std::int32_t(i);
-        if (gaps) *gaps = {found, {o0 - d0, o1 - d1}};
+        if (gaps) *gaps = {found, {g[0], g[1]}};
     }
     return eyes_.empty() ? found : eye_area_before(ray, found);
 }
@@ -200,9 +198,13 @@ inline Scene::Plan Scene::plan(const Ray& ray, std::size_t area, const Gaps* gap
     // Per plane (lanes 6 and 7: no plane, along 0), in two halves of four: how far inside it
     // the origin lies, and the direction's slope against its normal.
     D gap[2], out[2], in[2];
+    if (gaps && gaps->area == std::int32_t(area)) {
+        gap[0] = gaps->half[0];
+        gap[1] = gaps->half[1];
+    } else {
+        (void)lanes.holds(ray.org, 0, gap);
+    }
     for (int h = 0; h < 2; ++h) {
-        gap[h] = gaps && gaps->area == std::int32_t(area) ? gaps->half[h]
-                                                          : PlaneLanes::load(lanes.offset, h) - lanes.dot(ray.org, h);
         const D along = lanes.dot(ray.dir, h);
         const D t = gap[h] / along;
         out[h] = along > 0 ? t : PlaneLanes::splat(kInf);

@@ -61,6 +61,18 @@ struct PlaneLanes {
     [[nodiscard]] D dot(const Vec3& v, int h) const {
         return load(nx, h) * double(v.x) + load(ny, h) * double(v.y) + load(nz, h) * double(v.z);
     }
+    // Whether p lies within `slack` of the inner side of every plane (n . p <= offset + slack;
+    // lanes 6 and 7 pass every point the others can pass, a NaN fails them all), and its gaps
+    // offset - n . p, planes [4 h, 4 h + 4) in gaps[h].
+    [[nodiscard]] bool holds(const Vec3& p, double slack, D (&gaps)[2]) const {
+        unsigned in = 0xf;
+        for (int h = 0; h < 2; ++h) {
+            const D d = dot(p, h), o = load(offset, h);
+            in &= bits(d <= o + slack);
+            gaps[h] = o - d;
+        }
+        return in == 0xf;
+    }
     // Bit k set where lane k of a comparison is true.
     [[nodiscard]] static unsigned bits(M m) {
 #if defined(__AVX__)
@@ -147,10 +159,8 @@ public:
 
     // Is p in the closed volume (or within `slack` of each of its planes)?
     [[nodiscard]] bool contains(const Vec3& p, double slack = 0) const {
-        // Lanes 6 and 7 pass every point that lanes 0-5 can pass (a NaN fails them all).
-        const PlaneLanes& l = plane_lanes_;
-        return (PlaneLanes::bits(l.dot(p, 0) <= PlaneLanes::load(l.offset, 0) + slack) &
-                PlaneLanes::bits(l.dot(p, 1) <= PlaneLanes::load(l.offset, 1) + slack)) == 0xf;
+        PlaneLanes::D gaps[2];
+        return plane_lanes_.holds(p, slack, gaps);
     }
     // How much two boxes' projections overlap: |pi(a) n pi(b)| / |pi(a) u pi(b)| in the window
     // plane (0 when both are empty), with `culled` after clipping both to the window.

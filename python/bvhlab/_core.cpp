@@ -496,9 +496,9 @@ NB_MODULE(_core, m) {
         .def(
             "paper_cost",
             [](const TriangleBvh& b, const InfluenceArea* area, float c_box, float c_tri, bool paper_p, bool root_test) {
-                // The binary tree's estimate with the original's P (each at most 1) or the exact
-                // one, with or without the root's own box test (the original counted none).
-                // (The original clamped each P to 1; none exceeds it.)
+                // The binary tree's estimate with the original's P or the exact one, with or
+                // without the root's own box test (the original counted none). The original
+                // clamped each P to 1, which none exceeds.
                 if (b.bvh().empty()) return 0.0;
                 const CostConstants costs{c_box, c_tri};
                 const double root_term = root_test ? 0.0 : double(c_box);  // times P(root)
