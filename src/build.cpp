@@ -7,79 +7,35 @@
 
 #include <algorithm>
 #include <array>
-#include <limits>
 #include <chrono>
 #include <memory>
 #include <optional>
-#include <utility>
 #include <stdexcept>
+#include <utility>
 #include <vector>
 
-#include "parallel.h"
-#include "simd.h"
 #include "bvhlab/paper.h"
 #include "bvhlab/reinsert.h"
 #include "bvhlab/traverse.h"
+#include "box_probability.h"
+#include "object_split.h"
+#include "parallel.h"
+#include "spatial_split.h"
+#include "split.h"
 
 namespace bvhlab {
 namespace {
 
-constexpr std::size_t kBinningGrain = 8192;
-constexpr int kMaxBins = 256;
-
-// A primitive as the builder moves it: its box, with its index in the spare lane of `lo`
-// (never used in arithmetic). Partitioning moves these 32 bytes, so binning reads memory in
-// order. The split key is lo + hi, twice the box centre.
-struct PrimRef {
-    Box4 box;
-    [[nodiscard]] std::uint32_t id() const { return lane_bits(box.lo, 3); }
-    [[nodiscard]] V4 key() const { return xyz(box.lo) + box.hi; }
-};
-
-struct Bin {
-    Box4 box;
-    std::uint32_t count = 0;
-};
-
-// Bins of all three axes. Merging is exact (min, max, integer sums), so a parallel reduction
-// gives the same bins as a sequential pass whatever the split of the work.
-struct Binning {
-    int n = 0;
-    std::array<Bin, 3 * kMaxBins> bins;
-    void reset(int count) {
-        n = count;
-        for (int i = 0; i < 3 * n; ++i) bins[i] = Bin{};
-    }
-    void merge(const Binning& other) {
-        for (int i = 0; i < 3 * n; ++i) {
-            bins[i].box.extend(other.bins[i].box);
-            bins[i].count += other.bins[i].count;
-        }
-    }
-};
-
-// Maps a centre to its bin on each axis, relative to the node's centroid bounds.
-struct BinMap {
-    V4 origin, scale;
-    int last;
-    BinMap(const Box4& centroids, int bins) : origin(centroids.lo), last(bins - 1) {
-        const V4 e = centroids.hi - centroids.lo;
-        for (int k = 0; k < 3; ++k) scale[k] = e[k] > 0.0f ? float(bins) * (1.0f - 1e-6f) / e[k] : 0.0f;
-        scale[3] = 0.0f;
-    }
-    // All three axes at once; the key's spare lane is masked off before any arithmetic.
-    [[nodiscard]] I4 operator()(const V4& c) const {
-        const I4 b = __builtin_convertvector((xyz(c) - origin) * scale, I4);
-        return b < 0 ? I4{} : (b > last ? I4{} + last : b);
-    }
-    [[nodiscard]] int operator()(const V4& c, int axis) const {
-        return std::clamp(int((c[axis] - origin[axis]) * scale[axis]), 0, last);
-    }
-};
-
-// Bins per axis for a node of n primitives: fewer for small nodes, whose sweeps would
-// otherwise cost more than their binning.
-int bins_for(std::uint32_t n, int bins) { return std::clamp(int(n) / 4, std::min(bins, 4), bins); }
+using detail::aabb;
+using detail::AreaProbability;
+using detail::BinMap;
+using detail::Binning;
+using detail::Candidate;
+using detail::FunctionProbability;
+using detail::kBinningGrain;
+using detail::kMaxBins;
+using detail::PrimRef;
+using detail::SahProbability;
 
 // Temporary node. The children of an interior node whose primitives split at index m live at
 // 2m and 2m + 1: split indices are unique, so parallel subtrees never collide and the tree
@@ -90,13 +46,6 @@ struct TmpNode {
     std::uint32_t begin, end, split;  // split == 0: leaf
 };
 
-// A candidate split: plane `bin` on `axis`, with cost C_tri (P_L n_L + P_R n_R).
-struct Candidate {
-    int axis = -1, bin = -1;
-    double cost = kInf, p_left = 0, p_right = 0;
-    [[nodiscard]] bool valid() const { return axis >= 0; }
-};
-
 struct NodeRecord {
     SplitStrategy strategy = SplitStrategy::leaf;
     int orientations_tried = 0;
@@ -104,55 +53,6 @@ struct NodeRecord {
     double p_father = -1;  // < 0: not computed
     double seconds = 0;
 };
-
-Aabb aabb(const Box4& b) { return {{b.lo[0], b.lo[1], b.lo[2]}, {b.hi[0], b.hi[1], b.hi[2]}}; }
-
-// P(box) of SAH: SA(box) / SA(root).
-struct SahProbability {
-    double inv_root_area;
-    double operator()(const Box4& b) const { return b.half_area() * inv_root_area; }
-};
-
-// P(box) of PAH: the area's exact hit probability, blended with SAH's when regularised.
-struct AreaProbability {
-    const InfluenceArea* area;
-    double sah_weight;
-    SahProbability sah;
-    bool paper = false;  // the original program's P (paper.h)
-    double operator()(const Box4& b) const {
-        const double p = paper ? paper_probability(*area, aabb(b)) : area->probability(aabb(b));
-        return sah_weight > 0 ? (1 - sah_weight) * p + sah_weight * sah(b) : p;
-    }
-};
-
-// P(box) of a heuristic given as a function (Heuristic::custom), asked in batches by sweeps.
-struct FunctionProbability {
-    const BoxProbabilityFunction* function;
-    double operator()(const Box4& b) const {
-        const Aabb box = aabb(b);
-        double p = 0;
-        (*function)({&box, 1}, {&p, 1});
-        return p;
-    }
-    void batch(std::span<const Aabb> boxes, std::span<double> out) const { (*function)(boxes, out); }
-};
-
-// A box for scratch arrays: no initialisation (a sweep fills only the entries it uses).
-struct BoxCorners {
-    V4 lo, hi;
-};
-
-// P of many boxes: in one call where the probability takes batches, else one by one.
-template <class P>
-void probabilities(const P& probability, std::span<const BoxCorners> boxes, std::span<double> out) {
-    if constexpr (requires { probability.batch(std::span<const Aabb>{}, out); }) {
-        std::vector<Aabb> plain(boxes.size());
-        for (std::size_t i = 0; i < boxes.size(); ++i) plain[i] = aabb(Box4(boxes[i].lo, boxes[i].hi));
-        probability.batch(plain, out);
-    } else {
-        for (std::size_t i = 0; i < boxes.size(); ++i) out[i] = probability(Box4(boxes[i].lo, boxes[i].hi));
-    }
-}
 
 class Clock {
 public:
@@ -169,6 +69,9 @@ private:
 #endif
 };
 
+// The recursion: at each node the object split finder's plane, weighed against the spatial
+// split finder's (where spatial splits are on and the object split's children overlap), the
+// object median where the centres cannot be binned apart, and the leaf where no split pays.
 template <class Probability>
 class Builder {
 public:
@@ -177,7 +80,9 @@ public:
         : params_(params), area_(area), probability_(probability),
           splitter_(params.spatial_splits ? splitter : nullptr), primitives_(boxes.size()),
           refs_(capacity(boxes.size(), params, splitter_)),
-          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * refs_.size())) {
+          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * refs_.size())),
+          objects_(refs_, params.parallel_threshold) {
+        if (splitter_) spatial_.emplace(refs_, *splitter_, params.parallel_threshold);
         if (record) records_.resize(2 * refs_.size());
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
@@ -237,7 +142,7 @@ private:
             return params_.always_split || !fits || costs.leaf(n, p_father) > costs.interior(2, p_father) + split_cost;
         };
         const V4 spread = centroids.hi - centroids.lo;
-        const int nb = bins_for(n, params_.bins);
+        const int nb = detail::bins_for(n, params_.bins);
         Box4 left_box, right_box, left_c, right_c;
         Choice choice;
         std::optional<BinMap> map;
@@ -246,12 +151,9 @@ private:
         std::unique_ptr<Binning> large;
         if (spread[0] > 0.0f || spread[1] > 0.0f || spread[2] > 0.0f) {
             map.emplace(centroids, nb);
-            binning = &bin(begin, end, *map, scratch, large);
+            binning = &objects_.bin(begin, end, *map, scratch, large);
             choice = choose(*binning, n, box, spread, p_father, depth);
-            if (choice.split.valid()) {
-                const Bin* bins = &binning->bins[std::size_t(choice.split.axis) * nb];
-                for (int b = 0; b < nb; ++b) (b <= choice.split.bin ? left_box : right_box).extend(bins[b].box);
-            }
+            if (choice.split.valid()) (void)binning->sides(choice.split.axis, choice.split.bin, left_box, right_box);
         }
         const bool object = choice.split.valid();
         const double object_cost = object ? choice.split.cost : kInf;
@@ -259,16 +161,16 @@ private:
         // Spatial splits where there is room for duplicates, and the object split (if any) is the
         // heuristic's and its children overlap.
         const bool try_spatial =
-            splitter_ && limit - begin > n &&
+            spatial_ && limit - begin > n &&
             (!object || (choice.strategy == SplitStrategy::heuristic && overlapping(left_box, right_box)));
         if (try_spatial) {
             const unsigned axes = !object || params_.orientation == Orientation::all ? 7u : 1u << choice.split.axis;
-            const Candidate spatial = spatial_split(begin, end, box, nb, axes);
+            const Candidate spatial = spatial_->find(begin, end, box, nb, axes, probability_, c_tri);
             if (spatial.valid() && spatial.cost < object_cost) {
                 if (!worth(spatial.cost)) return;
                 Box4 sl, sr, slc, src;
-                right = spatial_partition(begin, end, limit, box, spatial, nl, nr, sl, sr, slc, src);
-                if (right != 0) {
+                if (spatial_->split(begin, end, limit, box, nb, spatial, nl, nr, sl, sr, slc, src)) {
+                    right = place_right(begin, begin + nl, begin + nl + nr, limit);
                     choice = {spatial, SplitStrategy::spatial, choice.tried};
                     left_box = sl, right_box = sr, left_c = slc, right_c = src;
                 }
@@ -276,7 +178,7 @@ private:
         }
         if (right == 0 && object) {
             if (!worth(object_cost)) return;
-            const std::uint32_t mid = partition(begin, end, *map, choice.split, left_c, right_c);
+            const std::uint32_t mid = objects_.partition(begin, end, *map, choice.split, left_c, right_c);
             right = place_right(begin, mid, end, limit);
             nl = mid - begin, nr = end - mid;
         }
@@ -285,7 +187,8 @@ private:
             choice = {};
             choice.strategy = SplitStrategy::median;
             left_box = right_box = left_c = right_c = Box4{};
-            const std::uint32_t mid = median_split(begin, end, centroids, left_box, right_box, left_c, right_c);
+            const std::uint32_t mid =
+                objects_.median_split(begin, end, centroids, left_box, right_box, left_c, right_c);
             right = place_right(begin, mid, end, limit);
             nl = mid - begin, nr = end - mid;
         }
@@ -334,117 +237,13 @@ private:
         return right;
     }
 
-    // Bins of all three axes. Small nodes are the many: they use one thread's scratch. (A
-    // thread waiting in parallel_reduce may run another node's task, so a large node's bins
-    // are its own.)
-    const Binning& bin(std::uint32_t begin, std::uint32_t end, const BinMap& map, Binning& scratch,
-                       std::unique_ptr<Binning>& large) const {
-        const int nb = map.last + 1;
-        if (end - begin < params_.parallel_threshold) {
-            scratch.reset(nb);
-            bin_range(scratch, map, begin, end);
-            return scratch;
-        }
-        auto identity = std::make_unique<Binning>();
-        identity->reset(nb);
-        large = reduce_bins(begin, end, *identity,
-                            [&](Binning& acc, std::uint32_t b, std::uint32_t e) { bin_range(acc, map, b, e); });
-        return *large;
-    }
-
-    // The bins of [begin, end) by a parallel reduction from `identity` (empty bins): exact
-    // merges, so the same bins for any split of the work.
-    template <class Bins, class Fill>
-    static std::unique_ptr<Bins> reduce_bins(std::uint32_t begin, std::uint32_t end, const Bins& identity,
-                                             const Fill& fill) {
-        return std::make_unique<Bins>(tbb::parallel_reduce(
-            tbb::blocked_range<std::uint32_t>(begin, end, kBinningGrain), identity,
-            [&](const tbb::blocked_range<std::uint32_t>& r, Bins acc) {
-                fill(acc, r.begin(), r.end());
-                return acc;
-            },
-            [](Bins a, const Bins& b) {
-                a.merge(b);
-                return a;
-            }));
-    }
-
-    void bin_range(Binning& binning, const BinMap& map, std::uint32_t begin, std::uint32_t end) const {
-        const int nb = binning.n;
-        for (std::uint32_t i = begin; i < end; ++i) {
-            const PrimRef& r = refs_[i];
-            const I4 b = map(r.key());
-            for (int k = 0; k < 3; ++k) {
-                Bin& bin = binning.bins[k * nb + b[k]];
-                bin.box.extend(r.box);
-                ++bin.count;
-            }
-        }
-    }
-
-    // The cheapest plane on one axis under P. An empty bin adds a plane that splits exactly
-    // as its neighbour does, so it is passed over (and P, dear under PAH, is not evaluated).
-    template <class P>
-    Candidate sweep(const Binning& binning, int axis, const P& probability) const {
-        const Bin* bins = &binning.bins[std::size_t(axis) * binning.n];
-        const auto count = [&](int b) { return bins[b].count; };
-        return cheapest_plane(
-            axis, binning.n, [&](int b) -> const Box4& { return bins[b].box; }, count, count, probability);
-    }
-
-    // The cheapest of the planes between nb bins on `axis` under P: plane b (between bins b and
-    // b + 1) has the bins 0..b on its left, with the references that start there (enter), and
-    // the bins b + 1.. on its right, with those that end there (exit); for object bins both
-    // are the bin's count. Planes after a bin with nothing in it repeat the one before (passed
-    // over), and planes with no reference on a side split nothing.
-    template <class BoxOf, class Enter, class Exit, class P>
-    Candidate cheapest_plane(int axis, int nb, const BoxOf& box_of, const Enter& enter, const Exit& exit,
-                             const P& probability) const {
-        std::array<BoxCorners, kMaxBins> right;
-        std::array<std::uint32_t, kMaxBins> right_n;
-        Box4 acc;
-        std::uint32_t count = 0;
-        for (int b = nb - 1; b > 0; --b) {
-            count += exit(b);
-            acc.extend(box_of(b));
-            right[b] = {acc.lo, acc.hi};
-            right_n[b] = count;
-        }
-        std::array<BoxCorners, 2 * kMaxBins> children;  // left, right of each plane weighed
-        std::array<int, kMaxBins> planes;
-        std::array<std::uint32_t, kMaxBins> left_n;
-        int weighed = 0;
-        acc = Box4{};
-        count = 0;
-        for (int b = 0; b < nb - 1; ++b) {
-            const Box4& box = box_of(b);
-            if (!(box.lo[axis] <= box.hi[axis])) continue;
-            acc.extend(box);
-            count += enter(b);
-            if (right_n[b + 1] == 0) break;
-            if (count == 0) continue;
-            planes[weighed] = b;
-            left_n[weighed] = count;
-            children[2 * weighed] = {acc.lo, acc.hi};
-            children[2 * weighed + 1] = right[b + 1];
-            ++weighed;
-        }
-        std::array<double, 2 * kMaxBins> p;
-        probabilities(probability, std::span<const BoxCorners>(children.data(), 2 * weighed),
-                      std::span<double>(p.data(), 2 * weighed));
-        Candidate best;
-        const double c_tri = params_.costs.c_tri;
-        for (int i = 0; i < weighed; ++i) {
-            const int b = planes[i];
-            const double cost = c_tri * (p[2 * i] * left_n[i] + p[2 * i + 1] * right_n[b + 1]);
-            if (cost < best.cost) best = {axis, b, cost, p[2 * i], p[2 * i + 1]};
-        }
-        return best;
-    }
-
     // The orientation loop of SPFH and LSPH, with the fallback.
     Choice choose(const Binning& binning, std::uint32_t n, const Box4& box, const V4& spread, double p_father,
                   int depth) const {
+        const double c_tri = params_.costs.c_tri;
+        const auto sweep = [&](int axis, const auto& probability) {
+            return detail::ObjectSplits::sweep(binning, axis, probability, c_tri);
+        };
         Choice choice;
         const bool pah_blind = params_.heuristic == Heuristic::pah && !(p_father > 0);
         if (depth < params_.max_non_fallback_levels && !pah_blind) {
@@ -452,7 +251,7 @@ private:
                 for (int k = 0; k < 3; ++k) {
                     if (!(spread[k] > 0.0f)) continue;
                     ++choice.tried;
-                    const Candidate c = sweep(binning, k, probability_);
+                    const Candidate c = sweep(k, probability_);
                     if (c.cost < choice.split.cost) choice.split = c;
                 }
                 if (choice.split.valid()) return choice;
@@ -463,7 +262,7 @@ private:
                     const int k = order[i];
                     if (!(spread[k] > 0.0f)) continue;
                     ++choice.tried;
-                    const Candidate c = sweep(binning, k, probability_);
+                    const Candidate c = sweep(k, probability_);
                     if (c.cost < choice.split.cost) choice.split = c;
                     if (!choice.split.valid()) continue;
                     const double q = (choice.split.p_left + choice.split.p_right) / p_father;
@@ -485,198 +284,17 @@ private:
         choice.split = {};
         for (const int k : axes) {
             if (!(spread[k] > 0.0f)) continue;
-            choice.split = sweep(binning, k, sah);
+            choice.split = sweep(k, sah);
             if (!choice.split.valid()) continue;
             // Costs and probabilities are reported under the build's heuristic.
-            const Bin* bins = &binning.bins[std::size_t(k) * binning.n];
             Box4 l, r;
-            std::uint32_t nl = 0;
-            for (int b = 0; b < binning.n; ++b) {
-                (b <= choice.split.bin ? l : r).extend(bins[b].box);
-                if (b <= choice.split.bin) nl += bins[b].count;
-            }
+            const std::uint32_t nl = binning.sides(k, choice.split.bin, l, r);
             choice.split.p_left = probability_(l);
             choice.split.p_right = probability_(r);
-            choice.split.cost = params_.costs.c_tri * (choice.split.p_left * nl + choice.split.p_right * (n - nl));
+            choice.split.cost = c_tri * (choice.split.p_left * nl + choice.split.p_right * (n - nl));
             break;
         }
         return choice;
-    }
-
-    // Spatial bins of one axis: the clipped parts of the references in each, and how many
-    // references start and end in each. Merging is exact, as for Binning.
-    struct SpatialBinning {
-        int n = 0;
-        unsigned axes = 0;
-        std::array<Box4, 3 * kMaxBins> box;
-        std::array<std::uint32_t, 3 * kMaxBins> enter, exit;
-        void reset(int count, unsigned which) {
-            n = count;
-            axes = which;
-            for (int i = 0; i < 3 * n; ++i) box[i] = Box4{}, enter[i] = exit[i] = 0;
-        }
-        void merge(const SpatialBinning& o) {
-            for (int i = 0; i < 3 * n; ++i) {
-                box[i].extend(o.box[i]);
-                enter[i] += o.enter[i];
-                exit[i] += o.exit[i];
-            }
-        }
-    };
-
-    // The position of plane b (between spatial bins b and b + 1) on an axis of the node's box.
-    static float plane(const Box4& box, int axis, int b, int nb) {
-        return box.lo[axis] + (box.hi[axis] - box.lo[axis]) * (float(b + 1) / float(nb));
-    }
-
-    // Chopped binning: a reference that spans several bins adds to each the part of its box
-    // between the bin's planes. (Clipping the primitive itself to every bin, as Stich et al.
-    // do, made the build 3x slower for 1% of the tree's cost on Sponza; the split that is made
-    // clips the primitive exactly, spatial_partition.)
-    void spatial_bin_range(SpatialBinning& sb, const Box4& box, std::uint32_t begin, std::uint32_t end) const {
-        const int nb = sb.n;
-        for (int k = 0; k < 3; ++k) {
-            if (!(sb.axes >> k & 1u)) continue;
-            const float lo = box.lo[k], scale = float(nb) / (box.hi[k] - box.lo[k]);
-            Box4* bins = &sb.box[std::size_t(k) * nb];
-            std::array<float, kMaxBins> planes;
-            for (int b = 0; b + 1 < nb; ++b) planes[b] = plane(box, k, b, nb);
-            for (std::uint32_t i = begin; i < end; ++i) {
-                const PrimRef& r = refs_[i];
-                const int first = std::clamp(int((r.box.lo[k] - lo) * scale), 0, nb - 1);
-                const int last = std::clamp(int((r.box.hi[k] - lo) * scale), first, nb - 1);
-                ++sb.enter[std::size_t(k) * nb + first];
-                ++sb.exit[std::size_t(k) * nb + last];
-                Box4 part(xyz(r.box.lo), r.box.hi);
-                for (int b = first; b <= last; ++b) {
-                    Box4 slab = part;
-                    if (b > first) slab.lo[k] = planes[b - 1];
-                    if (b < last) slab.hi[k] = planes[b];
-                    bins[b].extend(slab);
-                }
-            }
-        }
-    }
-
-    // The cheapest spatial split on the given axes (bits), under the heuristic.
-    Candidate spatial_split(std::uint32_t begin, std::uint32_t end, const Box4& box, int nb, unsigned axes) const {
-        for (int k = 0; k < 3; ++k)
-            if (!(box.hi[k] > box.lo[k])) axes &= ~(1u << k);
-        if (axes == 0) return {};
-        thread_local SpatialBinning local;
-        std::unique_ptr<SpatialBinning> large;
-        const SpatialBinning* sb = &local;
-        if (end - begin < params_.parallel_threshold) {
-            local.reset(nb, axes);
-            spatial_bin_range(local, box, begin, end);
-        } else {
-            auto identity = std::make_unique<SpatialBinning>();
-            identity->reset(nb, axes);
-            large = reduce_bins(begin, end, *identity, [&](SpatialBinning& acc, std::uint32_t b, std::uint32_t e) {
-                spatial_bin_range(acc, box, b, e);
-            });
-            sb = large.get();
-        }
-        Candidate best;
-        for (int k = 0; k < 3; ++k) {
-            if (!(axes >> k & 1u)) continue;
-            const std::size_t at = std::size_t(k) * nb;
-            const Candidate c = cheapest_plane(
-                k, nb, [&](int b) -> const Box4& { return sb->box[at + b]; }, [&](int b) { return sb->enter[at + b]; },
-                [&](int b) { return sb->exit[at + b]; }, probability_);
-            if (c.cost < best.cost) best = c;
-        }
-        return best;
-    }
-
-    // Splits the references at the spatial split's plane: those wholly on one side go there,
-    // those across it are clipped to both sides. Returns where the right child's references
-    // start (see place_right), or 0 when the split would leave a side empty or the references
-    // would not fit below `limit`.
-    std::uint32_t spatial_partition(std::uint32_t begin, std::uint32_t end, std::uint32_t limit, const Box4& box,
-                                    const Candidate& split, std::uint32_t& nl, std::uint32_t& nr, Box4& left_box,
-                                    Box4& right_box, Box4& left_c, Box4& right_c) {
-        thread_local std::vector<PrimRef> left, right;
-        left.clear();
-        right.clear();
-        const int k = split.axis;
-        const float position = plane(box, k, split.bin, bins_for(end - begin, params_.bins));
-        const auto add = [](std::vector<PrimRef>& side, std::uint32_t id, const Aabb& part) {
-            PrimRef& r = side.emplace_back();
-            r.box = Box4(part);
-            set_lane_bits(r.box.lo, 3, id);
-        };
-        for (std::uint32_t i = begin; i < end; ++i) {
-            const PrimRef& r = refs_[i];
-            if (r.box.hi[k] <= position) {
-                left.push_back(r);
-            } else if (r.box.lo[k] >= position) {
-                right.push_back(r);
-            } else {
-                Aabb l, rr;
-                (*splitter_)(r.id(), aabb(r.box), k, position, l, rr);
-                if (l.empty() && rr.empty()) {  // nothing of it in the box: keep it whole
-                    left.push_back(r);
-                    continue;
-                }
-                if (!l.empty()) add(left, r.id(), l);
-                if (!rr.empty()) add(right, r.id(), rr);
-            }
-        }
-        nl = std::uint32_t(left.size());
-        nr = std::uint32_t(right.size());
-        if (nl == 0 || nr == 0 || std::uint64_t(nl) + nr > limit - begin) return 0;
-        for (const PrimRef& r : left) left_box.extend(r.box), left_c.extend(r.key());
-        for (const PrimRef& r : right) right_box.extend(r.box), right_c.extend(r.key());
-        const auto mid = std::copy(left.begin(), left.end(), refs_.begin() + begin);
-        std::copy(right.begin(), right.end(), mid);
-        return place_right(begin, begin + nl, begin + nl + nr, limit);
-    }
-
-    // Moves the primitives left of the split plane to the front (in order) and the others to
-    // the back (in reverse order); returns the first right index. Branch-free, through a scratch
-    // buffer: which side a primitive goes is data, and mispredicted branches would cost more
-    // than the copy.
-    std::uint32_t partition(std::uint32_t begin, std::uint32_t end, const BinMap& map, const Candidate& split,
-                            Box4& left_c, Box4& right_c) {
-        thread_local std::vector<PrimRef> scratch;
-        scratch.resize(std::max<std::size_t>(scratch.size(), end - begin));
-        std::uint32_t l = 0, r = end - begin;
-        const V4 inf = V4{} + kInf, neg_inf = V4{} - kInf;
-        Box4 lc = left_c, rc = right_c;  // locals: no aliasing with the stores below
-        for (std::uint32_t i = begin; i < end; ++i) {
-            const PrimRef& p = refs_[i];
-            const V4 c = p.key();
-            const bool left = map(c, split.axis) <= split.bin;
-            scratch[left ? l : r - 1] = p;
-            l += left;
-            r -= !left;
-            lc.extend(Box4(left ? c : inf, left ? c : neg_inf));
-            rc.extend(Box4(left ? inf : c, left ? neg_inf : c));
-        }
-        left_c = lc;
-        right_c = rc;
-        std::copy(scratch.begin(), scratch.begin() + (end - begin), refs_.begin() + begin);
-        return begin + l;
-    }
-
-    // Object median along the longest centroid axis (input order breaks ties), for nodes SAH
-    // cannot or may not split.
-    std::uint32_t median_split(std::uint32_t begin, std::uint32_t end, const Box4& centroids, Box4& left_box,
-                               Box4& right_box, Box4& left_c, Box4& right_c) {
-        const std::uint32_t mid = begin + (end - begin) / 2;
-        const V4 e = centroids.hi - centroids.lo;
-        const int axis = e[0] >= e[1] && e[0] >= e[2] ? 0 : (e[1] >= e[2] ? 1 : 2);
-        std::nth_element(refs_.begin() + begin, refs_.begin() + mid, refs_.begin() + end,
-                         [&](const PrimRef& a, const PrimRef& b) {
-                             const float ca = a.key()[axis], cb = b.key()[axis];
-                             return ca < cb || (ca == cb && a.id() < b.id());
-                         });
-        for (std::uint32_t i = begin; i < end; ++i) {
-            (i < mid ? left_box : right_box).extend(refs_[i].box);
-            (i < mid ? left_c : right_c).extend(refs_[i].key());
-        }
-        return mid;
     }
 
     // Lays the temporary tree out depth first: each sibling pair is emitted when its parent
@@ -746,6 +364,8 @@ private:
     double root_p_ = 0;
     std::vector<PrimRef> refs_;  // in leaf ranges, with free slots between them (spatial splits)
     std::unique_ptr<TmpNode[]> tmp_;
+    detail::ObjectSplits objects_;
+    std::optional<detail::SpatialSplits> spatial_;  // with spatial splits
     std::vector<NodeRecord> records_;  // by temporary index, when an observer listens
 };
 
