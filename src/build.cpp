@@ -79,10 +79,9 @@ public:
             bool record, const ReferenceSplitter* splitter)
         : params_(params), area_(area), probability_(probability),
           splitter_(params.spatial_splits ? splitter : nullptr), primitives_(boxes.size()),
-          refs_(capacity(boxes.size(), params, splitter_)),
-          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * refs_.size())),
-          objects_(refs_, params.parallel_threshold) {
-        if (splitter_) spatial_.emplace(refs_, *splitter_, params.parallel_threshold);
+          refs_(capacity(boxes.size(), params, splitter_)), other_(refs_.size()),
+          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * refs_.size())), objects_(params.parallel_threshold) {
+        if (splitter_) spatial_.emplace(*splitter_, params.parallel_threshold);
         if (record) records_.resize(2 * refs_.size());
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
@@ -95,7 +94,7 @@ public:
     Bvh run(const Box4& box, const Box4& centroids, BuildObserver* observer) {
         Bvh bvh;
         root_p_ = probability_(box);
-        build(0, 0, std::uint32_t(primitives_), std::uint32_t(refs_.size()), box, centroids, 0);
+        build(0, 0, std::uint32_t(primitives_), std::uint32_t(refs_.size()), box, centroids, 0, false);
         flatten(bvh, observer);
         if (observer) observer->on_finish(bvh);
         return bvh;
@@ -113,10 +112,20 @@ private:
         int tried = 0;
     };
 
-    // Node `index` over the references [begin, end), with room for its subtree's duplicated
-    // references up to `limit` (spatial splits; without them limit == end).
+    // Node `index` over the references [begin, end) of refs_ (of other_ where `in_other`),
+    // with room for its subtree's duplicated references up to `limit` (spatial splits; without
+    // them limit == end). A split writes the children's references into the other array (no
+    // copy back), so the references pass from one array to the other down the tree; a leaf's
+    // end in refs_, which the layout reads.
     void build(std::uint32_t index, std::uint32_t begin, std::uint32_t end, std::uint32_t limit, const Box4& box,
-               const Box4& centroids, int depth) {
+               const Box4& centroids, int depth, bool in_other) {
+        if (!split(index, begin, end, limit, box, centroids, depth, in_other) && in_other)
+            std::copy(other_.begin() + begin, other_.begin() + end, refs_.begin() + begin);
+    }
+
+    // Splits node `index` and builds its children; false where it stays a leaf.
+    bool split(std::uint32_t index, std::uint32_t begin, std::uint32_t end, std::uint32_t limit, const Box4& box,
+               const Box4& centroids, int depth, bool in_other) {
         const Clock clock;
         TmpNode& node = tmp_[index];
         node.lo = box.lo;
@@ -125,7 +134,7 @@ private:
         node.end = end;
         node.split = 0;
         const std::uint32_t n = end - begin;
-        if (n <= std::uint32_t(params_.max_triangles_per_leaf) || depth >= params_.max_levels) return;
+        if (n <= std::uint32_t(params_.max_triangles_per_leaf) || depth >= params_.max_levels) return false;
 
         const double p_father = probability_(box);
         if (!records_.empty()) records_[index].p_father = p_father;
@@ -134,13 +143,16 @@ private:
         if ((params_.max_leaf_cost > 0 && costs.leaf(n, p_father) <= params_.max_leaf_cost) ||
             (params_.max_leaf_area > 0 && 2 * box.half_area() <= params_.max_leaf_area) ||
             (params_.max_leaf_hit_probability > 0 && p_father <= params_.max_leaf_hit_probability))
-            return;
+            return false;
 
         const bool fits = n <= std::uint32_t(params_.max_leaf_size);
         // A split is worth making unless the node fits a leaf that costs no more.
         const auto worth = [&](double split_cost) {
             return params_.always_split || !fits || costs.leaf(n, p_father) > costs.interior(2, p_father) + split_cost;
         };
+        PrimRef* const refs = in_other ? other_.data() : refs_.data();
+        PrimRef* const out = in_other ? refs_.data() : other_.data();
+        bool children_in_other = !in_other;  // where a split writes the children's references
         const V4 spread = centroids.hi - centroids.lo;
         const int nb = detail::bins_for(n, params_.bins);
         Box4 left_box, right_box, left_c, right_c;
@@ -151,7 +163,7 @@ private:
         std::unique_ptr<Binning> large;
         if (spread[0] > 0.0f || spread[1] > 0.0f || spread[2] > 0.0f) {
             map.emplace(centroids, nb);
-            binning = &objects_.bin(begin, end, *map, scratch, large);
+            binning = &objects_.bin(refs, begin, end, *map, scratch, large);
             choice = choose(*binning, n, box, spread, p_father, depth);
             if (choice.split.valid()) (void)binning->sides(choice.split.axis, choice.split.bin, left_box, right_box);
         }
@@ -165,31 +177,33 @@ private:
             (!object || (choice.strategy == SplitStrategy::heuristic && overlapping(left_box, right_box)));
         if (try_spatial) {
             const unsigned axes = !object || params_.orientation == Orientation::all ? 7u : 1u << choice.split.axis;
-            const Candidate spatial = spatial_->find(begin, end, box, nb, axes, probability_, c_tri);
+            const Candidate spatial = spatial_->find(refs, begin, end, box, nb, axes, probability_, c_tri);
             if (spatial.valid() && spatial.cost < object_cost) {
-                if (!worth(spatial.cost)) return;
+                if (!worth(spatial.cost)) return false;
                 Box4 sl, sr, slc, src;
-                if (spatial_->split(begin, end, limit, box, nb, spatial, nl, nr, sl, sr, slc, src)) {
-                    right = place_right(begin, begin + nl, begin + nl + nr, limit);
+                if (spatial_->split(refs, out, begin, end, limit, box, nb, spatial, nl, nr, sl, sr, slc, src)) {
+                    right = place_right(out, begin, begin + nl, begin + nl + nr, limit);
                     choice = {spatial, SplitStrategy::spatial, choice.tried};
                     left_box = sl, right_box = sr, left_c = slc, right_c = src;
                 }
             }
         }
         if (right == 0 && object) {
-            if (!worth(object_cost)) return;
-            const std::uint32_t mid = objects_.partition(begin, end, *map, choice.split, left_c, right_c);
-            right = place_right(begin, mid, end, limit);
+            if (!worth(object_cost)) return false;
+            const std::uint32_t mid =
+                detail::ObjectSplits::partition(refs, out, begin, end, *map, choice.split, left_c, right_c);
+            right = place_right(out, begin, mid, end, limit);
             nl = mid - begin, nr = end - mid;
         }
         if (right == 0) {  // the centroids cannot be told apart
-            if (fits) return;
+            if (fits) return false;
             choice = {};
             choice.strategy = SplitStrategy::median;
             left_box = right_box = left_c = right_c = Box4{};
             const std::uint32_t mid =
-                objects_.median_split(begin, end, centroids, left_box, right_box, left_c, right_c);
-            right = place_right(begin, mid, end, limit);
+                detail::ObjectSplits::median_split(refs, begin, end, centroids, left_box, right_box, left_c, right_c);
+            right = place_right(refs, begin, mid, end, limit);  // in place
+            children_in_other = in_other;
             nl = mid - begin, nr = end - mid;
         }
         node.split = right;
@@ -206,14 +220,19 @@ private:
             r.seconds = clock.seconds();
         }
 
-        auto build_left = [&] { build(2 * right, begin, begin + nl, right, left_box, left_c, depth + 1); };
-        auto build_right = [&] { build(2 * right + 1, right, right + nr, limit, right_box, right_c, depth + 1); };
+        auto build_left = [&] {
+            build(2 * right, begin, begin + nl, right, left_box, left_c, depth + 1, children_in_other);
+        };
+        auto build_right = [&] {
+            build(2 * right + 1, right, right + nr, limit, right_box, right_c, depth + 1, children_in_other);
+        };
         if (n >= params_.parallel_threshold) {
             tbb::parallel_invoke(build_left, build_right);
         } else {
             build_left();
             build_right();
         }
+        return true;
     }
 
     // Whether an object split's children overlap enough for spatial splits to be weighed: P of
@@ -229,11 +248,11 @@ private:
     // share of the free slots up to `limit` (in proportion to its references); returns where
     // they start. No move without spatial splits. Every interior node's right child starts at
     // a different slot, so the children's temporary indices (2 right, 2 right + 1) are unique.
-    std::uint32_t place_right(std::uint32_t begin, std::uint32_t mid, std::uint32_t end, std::uint32_t limit) {
+    static std::uint32_t place_right(PrimRef* refs, std::uint32_t begin, std::uint32_t mid, std::uint32_t end,
+                                     std::uint32_t limit) {
         const std::uint64_t nl = mid - begin, n = end - begin, spare = (limit - begin) - n;
         const auto right = std::uint32_t(mid + spare * nl / n);
-        if (right != mid)
-            std::copy_backward(refs_.begin() + mid, refs_.begin() + end, refs_.begin() + (right + (end - mid)));
+        if (right != mid) std::copy_backward(refs + mid, refs + end, refs + (right + (end - mid)));
         return right;
     }
 
@@ -363,6 +382,7 @@ private:
     std::size_t primitives_;
     double root_p_ = 0;
     std::vector<PrimRef> refs_;  // in leaf ranges, with free slots between them (spatial splits)
+    std::vector<PrimRef> other_;  // the array a split writes into where the node's are in refs_ (build)
     std::unique_ptr<TmpNode[]> tmp_;
     detail::ObjectSplits objects_;
     std::optional<detail::SpatialSplits> spatial_;  // with spatial splits

@@ -65,28 +65,27 @@ struct BinMap {
     }
 };
 
+// Each call reads a node's references [begin, end) from the array it is given.
 class ObjectSplits {
 public:
-    // Over the builder's references; nodes of at least `parallel_threshold` references are
-    // binned in parallel.
-    ObjectSplits(std::vector<PrimRef>& refs, std::size_t parallel_threshold)
-        : refs_(refs), parallel_threshold_(parallel_threshold) {}
+    // Nodes of at least `parallel_threshold` references are binned in parallel.
+    explicit ObjectSplits(std::size_t parallel_threshold) : parallel_threshold_(parallel_threshold) {}
 
     // Bins of all three axes. Small nodes are the many: they use one thread's scratch. (A
     // thread waiting in parallel_reduce may run another node's task, so a large node's bins
     // are its own, in `large`.)
-    const Binning& bin(std::uint32_t begin, std::uint32_t end, const BinMap& map, Binning& scratch,
-                       std::unique_ptr<Binning>& large) const {
+    const Binning& bin(const PrimRef* refs, std::uint32_t begin, std::uint32_t end, const BinMap& map,
+                       Binning& scratch, std::unique_ptr<Binning>& large) const {
         const int nb = map.last + 1;
         if (end - begin < parallel_threshold_) {
             scratch.reset(nb);
-            bin_range(scratch, map, begin, end);
+            bin_range(refs, scratch, map, begin, end);
             return scratch;
         }
         auto empty = std::make_unique<Binning>();
         empty->reset(nb);
         large = reduce_bins(begin, end, *empty,
-                            [&](Binning& acc, std::uint32_t b, std::uint32_t e) { bin_range(acc, map, b, e); });
+                            [&](Binning& acc, std::uint32_t b, std::uint32_t e) { bin_range(refs, acc, map, b, e); });
         return *large;
     }
 
@@ -100,22 +99,20 @@ public:
             axis, binning.n, [&](int b) -> const Box4& { return bins[b].box; }, count, count, probability, c_tri);
     }
 
-    // Moves the references left of the split plane to the front (in order) and the others to
-    // the back (in reverse order), and gives each side's centroid bounds; returns the first
-    // right index. Branch-free, through a scratch buffer: which side a reference goes is data,
-    // and mispredicted branches would cost more than the copy.
-    std::uint32_t partition(std::uint32_t begin, std::uint32_t end, const BinMap& map, const Candidate& split,
-                            Box4& left_c, Box4& right_c) {
-        thread_local std::vector<PrimRef> scratch;
-        scratch.resize(std::max<std::size_t>(scratch.size(), end - begin));
-        std::uint32_t l = 0, r = end - begin;
+    // Writes the references of `from` left of the split plane to the front of the same range
+    // of `to` (in order) and the others to its back (in reverse order), and gives each side's
+    // centroid bounds; returns the first right index. Branch-free, into another array: which
+    // side a reference goes is data, and mispredicted branches would cost more than the stores.
+    static std::uint32_t partition(const PrimRef* from, PrimRef* to, std::uint32_t begin, std::uint32_t end,
+                                   const BinMap& map, const Candidate& split, Box4& left_c, Box4& right_c) {
+        std::uint32_t l = begin, r = end;
         const V4 inf = V4{} + kInf, neg_inf = V4{} - kInf;
         Box4 lc = left_c, rc = right_c;  // locals: no aliasing with the stores below
         for (std::uint32_t i = begin; i < end; ++i) {
-            const PrimRef& p = refs_[i];
+            const PrimRef& p = from[i];
             const V4 c = p.key();
             const bool left = map(c, split.axis) <= split.bin;
-            scratch[left ? l : r - 1] = p;
+            to[left ? l : r - 1] = p;
             l += left;
             r -= !left;
             lc.extend(Box4(left ? c : inf, left ? c : neg_inf));
@@ -123,34 +120,34 @@ public:
         }
         left_c = lc;
         right_c = rc;
-        std::copy(scratch.begin(), scratch.begin() + (end - begin), refs_.begin() + begin);
-        return begin + l;
+        return l;
     }
 
     // Object median along the longest centroid axis (input order breaks ties), for nodes the
     // bins cannot or may not split; gives each side's box and centroid bounds.
-    std::uint32_t median_split(std::uint32_t begin, std::uint32_t end, const Box4& centroids, Box4& left_box,
-                               Box4& right_box, Box4& left_c, Box4& right_c) {
+    static std::uint32_t median_split(PrimRef* refs, std::uint32_t begin, std::uint32_t end, const Box4& centroids,
+                                      Box4& left_box, Box4& right_box, Box4& left_c, Box4& right_c) {
         const std::uint32_t mid = begin + (end - begin) / 2;
         const V4 e = centroids.hi - centroids.lo;
         const int axis = e[0] >= e[1] && e[0] >= e[2] ? 0 : (e[1] >= e[2] ? 1 : 2);
-        std::nth_element(refs_.begin() + begin, refs_.begin() + mid, refs_.begin() + end,
+        std::nth_element(refs + begin, refs + mid, refs + end,
                          [&](const PrimRef& a, const PrimRef& b) {
                              const float ca = a.key()[axis], cb = b.key()[axis];
                              return ca < cb || (ca == cb && a.id() < b.id());
                          });
         for (std::uint32_t i = begin; i < end; ++i) {
-            (i < mid ? left_box : right_box).extend(refs_[i].box);
-            (i < mid ? left_c : right_c).extend(refs_[i].key());
+            (i < mid ? left_box : right_box).extend(refs[i].box);
+            (i < mid ? left_c : right_c).extend(refs[i].key());
         }
         return mid;
     }
 
 private:
-    void bin_range(Binning& binning, const BinMap& map, std::uint32_t begin, std::uint32_t end) const {
+    static void bin_range(const PrimRef* refs, Binning& binning, const BinMap& map, std::uint32_t begin,
+                          std::uint32_t end) {
         const int nb = binning.n;
         for (std::uint32_t i = begin; i < end; ++i) {
-            const PrimRef& r = refs_[i];
+            const PrimRef& r = refs[i];
             const I4 b = map(r.key());
             for (int k = 0; k < 3; ++k) {
                 Bin& bin = binning.bins[k * nb + b[k]];
@@ -160,7 +157,6 @@ private:
         }
     }
 
-    std::vector<PrimRef>& refs_;
     std::size_t parallel_threshold_;
 };
 

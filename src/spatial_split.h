@@ -36,12 +36,13 @@ struct SpatialBinning {
     }
 };
 
+// Each call reads a node's references [begin, end) from the array it is given.
 class SpatialSplits {
 public:
-    // Over the builder's references, clipped by `splitter`; nodes of at least
-    // `parallel_threshold` references are binned in parallel.
-    SpatialSplits(std::vector<PrimRef>& refs, const ReferenceSplitter& splitter, std::size_t parallel_threshold)
-        : refs_(refs), splitter_(splitter), parallel_threshold_(parallel_threshold) {}
+    // References clipped by `splitter`; nodes of at least `parallel_threshold` references are
+    // binned in parallel.
+    SpatialSplits(const ReferenceSplitter& splitter, std::size_t parallel_threshold)
+        : splitter_(splitter), parallel_threshold_(parallel_threshold) {}
 
     // The position of plane b (between spatial bins b and b + 1) on an axis of the node's box.
     [[nodiscard]] static float plane(const Box4& box, int axis, int b, int nb) {
@@ -51,8 +52,8 @@ public:
     // The cheapest spatial split of the references [begin, end) in `box` with nb bins, on the
     // given axes (bits), under P.
     template <class P>
-    [[nodiscard]] Candidate find(std::uint32_t begin, std::uint32_t end, const Box4& box, int nb, unsigned axes,
-                                 const P& probability, double c_tri) const {
+    [[nodiscard]] Candidate find(const PrimRef* refs, std::uint32_t begin, std::uint32_t end, const Box4& box, int nb,
+                                 unsigned axes, const P& probability, double c_tri) const {
         for (int k = 0; k < 3; ++k)
             if (!(box.hi[k] > box.lo[k])) axes &= ~(1u << k);
         if (axes == 0) return {};
@@ -61,12 +62,12 @@ public:
         const SpatialBinning* sb = &local;
         if (end - begin < parallel_threshold_) {
             local.reset(nb, axes);
-            bin_range(local, box, begin, end);
+            bin_range(refs, local, box, begin, end);
         } else {
             auto empty = std::make_unique<SpatialBinning>();
             empty->reset(nb, axes);
             large = reduce_bins(begin, end, *empty, [&](SpatialBinning& acc, std::uint32_t b, std::uint32_t e) {
-                bin_range(acc, box, b, e);
+                bin_range(refs, acc, box, b, e);
             });
             sb = large.get();
         }
@@ -82,14 +83,14 @@ public:
         return best;
     }
 
-    // Splits the references [begin, end) at the split's plane (nb bins in `box`): those wholly on
-    // one side go there, those across it are clipped to both sides. The left side's nl
-    // references are written from `begin`, the right side's nr after them, with each side's box
-    // and centroid bounds; false (nothing moved) when the split would leave a side empty or the
-    // references would not fit below `limit`.
-    bool split(std::uint32_t begin, std::uint32_t end, std::uint32_t limit, const Box4& box, int nb,
-               const Candidate& split, std::uint32_t& nl, std::uint32_t& nr, Box4& left_box, Box4& right_box,
-               Box4& left_c, Box4& right_c) {
+    // Splits the references [begin, end) of `from` at the split's plane (nb bins in `box`): those
+    // wholly on one side go there, those across it are clipped to both sides. The left side's
+    // nl references are written to `to` from `begin`, the right side's nr after them, with each
+    // side's box and centroid bounds; false (nothing written) when the split would leave a side
+    // empty or the references would not fit below `limit`.
+    bool split(const PrimRef* from, PrimRef* to, std::uint32_t begin, std::uint32_t end, std::uint32_t limit,
+               const Box4& box, int nb, const Candidate& split, std::uint32_t& nl, std::uint32_t& nr,
+               Box4& left_box, Box4& right_box, Box4& left_c, Box4& right_c) const {
         thread_local std::vector<PrimRef> left, right;
         left.clear();
         right.clear();
@@ -101,7 +102,7 @@ public:
             set_lane_bits(r.box.lo, 3, id);
         };
         for (std::uint32_t i = begin; i < end; ++i) {
-            const PrimRef& r = refs_[i];
+            const PrimRef& r = from[i];
             if (r.box.hi[k] <= position) {
                 left.push_back(r);
             } else if (r.box.lo[k] >= position) {
@@ -122,7 +123,7 @@ public:
         if (nl == 0 || nr == 0 || std::uint64_t(nl) + nr > limit - begin) return false;
         for (const PrimRef& r : left) left_box.extend(r.box), left_c.extend(r.key());
         for (const PrimRef& r : right) right_box.extend(r.box), right_c.extend(r.key());
-        const auto mid = std::copy(left.begin(), left.end(), refs_.begin() + begin);
+        const auto mid = std::copy(left.begin(), left.end(), to + begin);
         std::copy(right.begin(), right.end(), mid);
         return true;
     }
@@ -132,7 +133,8 @@ private:
     // between the bin's planes. (Clipping the primitive itself to every bin, as Stich et al.
     // do, made the build 3x slower for 1% of the tree's cost on Sponza; the split that is made
     // clips the primitive exactly, `split`.)
-    void bin_range(SpatialBinning& sb, const Box4& box, std::uint32_t begin, std::uint32_t end) const {
+    static void bin_range(const PrimRef* refs, SpatialBinning& sb, const Box4& box, std::uint32_t begin,
+                          std::uint32_t end) {
         const int nb = sb.n;
         for (int k = 0; k < 3; ++k) {
             if (!(sb.axes >> k & 1u)) continue;
@@ -141,7 +143,7 @@ private:
             std::array<float, kMaxBins> planes;
             for (int b = 0; b + 1 < nb; ++b) planes[b] = plane(box, k, b, nb);
             for (std::uint32_t i = begin; i < end; ++i) {
-                const PrimRef& r = refs_[i];
+                const PrimRef& r = refs[i];
                 const int first = std::clamp(int((r.box.lo[k] - lo) * scale), 0, nb - 1);
                 const int last = std::clamp(int((r.box.hi[k] - lo) * scale), first, nb - 1);
                 ++sb.enter[std::size_t(k) * nb + first];
@@ -157,7 +159,6 @@ private:
         }
     }
 
-    std::vector<PrimRef>& refs_;
     const ReferenceSplitter& splitter_;
     std::size_t parallel_threshold_;
 };
