@@ -4,13 +4,20 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstring>
 #include <string>
 
 #include "bvhlab/errors.h"
+#include "bvhlab/lanes.h"
 #include "parallel.h"
 
 namespace bvhlab {
+
+namespace {
+constexpr int kCellLanes = 8;  // cells a `reach` step tests
+}  // namespace
 
 Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int resolution, int threads)
     : area_(&area), resolution_(resolution) {
@@ -19,7 +26,14 @@ Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int re
     const std::size_t cells = std::size_t(resolution) * std::size_t(resolution);
     cell_w_ = 2 * area.half_width() / resolution;
     cell_h_ = 2 * area.half_height() / resolution;
-    box_rays_.resize(cells, BoxRay(Ray{}));
+    const std::size_t padded = cells + kCellLanes;  // `reach` reads up to kCellLanes - 1 cells past the last
+    for (int k = 0; k < 3; ++k) {
+        cell_rays_.org[k].resize(padded);
+        cell_rays_.inv[k].resize(padded);
+        cell_rays_.inv_far[k].resize(padded);
+        cell_rays_.negative[k].resize(padded);
+    }
+    cell_rays_.far.resize(padded);
     depth_.resize(cells);
     weight_.resize(cells);
     detail::run_with_threads(threads, [&] {
@@ -27,11 +41,18 @@ Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int re
             for (std::size_t c = r.begin(); c < r.end(); ++c) {
                 const auto [x0, y0] = cell_corner(c);
                 const Ray ray = cell_ray(c);
-                box_rays_[c] = BoxRay(ray);
+                const BoxRay box_ray(ray);
+                for (int k = 0; k < 3; ++k) {
+                    cell_rays_.org[k][c] = box_ray.org[k];
+                    cell_rays_.inv[k][c] = box_ray.inv_dir[k];
+                    cell_rays_.inv_far[k][c] = box_ray.inv_dir_far[k];
+                    cell_rays_.negative[k][c] = -std::int32_t(box_ray.near_index[k] != k);
+                }
                 weight_[c] = area.measure({{x0, y0}, {x0 + cell_w_, y0}, {x0 + cell_w_, y0 + cell_h_}, {x0, y0 + cell_h_}});
                 NoStats none;
                 const Hit hit = bvh.intersect<Mode::closest>(ray, none);
                 depth_[c] = hit.found() ? hit.t : ray.tmax;
+                cell_rays_.far[c] = BoxRay::far_distance(depth_[c]);
             }
         });
     });
@@ -75,13 +96,40 @@ double Visibility::reach(const Aabb& box) const {
     const int i1 = std::min(resolution_ - 1, cell(x_hi, area_->half_width(), cell_w_) + 1);
     const int j0 = std::max(0, cell(y_lo, area_->half_height(), cell_h_) - 1);
     const int j1 = std::min(resolution_ - 1, cell(y_hi, area_->half_height(), cell_h_) + 1);
-    const float corners[8] = {box.lo.x, box.lo.y, box.lo.z, 0, box.hi.x, box.hi.y, box.hi.z, 0};
+    // Eight cells of a row at once: lane for lane BoxRay::enter(box, 0, depth)'s arithmetic (tmin
+    // 0: ray_through's segments start at 0), so the cells counted are those the scalar test
+    // counts, added in the same order.
+    using F = Lanes<kCellLanes>::F;
+    using I = Lanes<kCellLanes>::I;
+    const CellRays& cr = cell_rays_;
+    F lo[3], hi[3];
+    for (int k = 0; k < 3; ++k) {
+        lo[k] = splat<kCellLanes>(box.lo[k]);
+        hi[k] = splat<kCellLanes>(box.hi[k]);
+    }
+    I lane;
+    for (int l = 0; l < kCellLanes; ++l) lane[l] = l;
+    const F zero = splat<kCellLanes>(0.0f), inf = splat<kCellLanes>(kInf);
     double reached = 0;
-    for (int j = j0; j <= j1; ++j)
-        for (int i = i0; i <= i1; ++i) {
-            const std::size_t c = std::size_t(j) * std::size_t(resolution_) + std::size_t(i);
-            if (box_rays_[c].enter(corners, 0.0f, depth_[c]) != kInf) reached += weight_[c];  // tmin 0: ray_through
+    for (int j = j0; j <= j1; ++j) {
+        const std::size_t row = std::size_t(j) * std::size_t(resolution_);
+        for (int i = i0; i <= i1; i += kCellLanes) {
+            const std::size_t c = row + std::size_t(i);
+            F t0 = zero, t1 = load_lanes<kCellLanes>(&cr.far[c]);
+            for (int k = 0; k < 3; ++k) {
+                I negative;
+                std::memcpy(&negative, &cr.negative[k][c], sizeof(negative));
+                const F org = load_lanes<kCellLanes>(&cr.org[k][c]);
+                const F tn = ((negative ? hi[k] : lo[k]) - org) * load_lanes<kCellLanes>(&cr.inv[k][c]);
+                const F tf = ((negative ? lo[k] : hi[k]) - org) * load_lanes<kCellLanes>(&cr.inv_far[k][c]);
+                t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
+                t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
+            }
+            const I in_row = lane <= I{} + (i1 - i);
+            unsigned met = mask_bits<kCellLanes>((t0 <= t1) & (t0 != inf) & in_row);
+            for (; met != 0; met &= met - 1) reached += weight_[c + std::size_t(std::countr_zero(met))];
         }
+    }
     return reached;
 }
 

@@ -4,6 +4,7 @@
 // the all-hits P (docs/visibility.md).
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include "bvhlab/area.h"
@@ -44,8 +45,15 @@ private:
     const InfluenceArea* area_;
     int resolution_;
     double cell_w_, cell_h_;  // a cell's size in window coordinates
-    // Each cell ray's box test, set up once for every box `reach` is asked about.
-    std::vector<BoxRay> box_rays_;
+    // Each cell ray's box test, set up once for every box `reach` is asked about: BoxRay's
+    // data stored per field, cell by cell (and 8 cells of padding), so that `reach` tests 8
+    // cells of a row at once.
+    struct CellRays {
+        std::vector<float> org[3], inv[3], inv_far[3];
+        std::vector<std::int32_t> negative[3];  // all ones where the axis' near plane is the box's upper one
+        std::vector<float> far;                 // BoxRay::far_distance of the cell's depth
+    };
+    CellRays cell_rays_;
     std::vector<float> depth_;
     std::vector<double> weight_;
 };

@@ -1,0 +1,69 @@
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+#include <vector>
+
+#include "bvhlab/visibility.h"
+#include "random_scene.h"
+
+using namespace bvhlab;
+
+namespace {
+
+// P_reach by its definition: the weights, in cell order, of the cells whose ray the scalar box
+// test lets into the box on the segment up to its first hit.
+double reach_by_definition(const Visibility& vis, const Aabb& box) {
+    const std::vector<Ray> rays = vis.rays();
+    const float corners[8] = {box.lo.x, box.lo.y, box.lo.z, 0, box.hi.x, box.hi.y, box.hi.z, 0};
+    double reached = 0;
+    for (std::size_t c = 0; c < rays.size(); ++c)
+        if (BoxRay(rays[c]).enter(corners, 0.0f, vis.depth()[c]) != kInf) reached += vis.weight()[c];
+    return reached;
+}
+
+}  // namespace
+
+// The SIMD cell loop of Visibility::reach counts exactly the cells the scalar test counts:
+// random boxes, flat boxes, boxes whose faces pass through a cell ray's origin, the whole scene,
+// on a raster whose rows are not a multiple of the lanes.
+TEST(Visibility, ReachIsTheWeightOfTheCellsWhoseRayEntersTheBoxBeforeItsFirstHit) {
+    const test::Soup soup = test::random_soup(5, 400);
+    const Mesh mesh = soup.mesh();
+    const PlaneArea plane({5, 5, -3}, {0.1f, 0.05f, 1}, 12, 11, 20);
+    const PointArea eye({5, 5, -10}, {0, 0.1f, 1}, 70, 60, 1, 30);
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<float> pos(-2.0f, 12.0f), size(0.0f, 6.0f);
+    std::uniform_int_distribution<int> pick(0, 2);
+    for (const InfluenceArea* area : {static_cast<const InfluenceArea*>(&plane), static_cast<const InfluenceArea*>(&eye)}) {
+        const Visibility vis(*area, mesh, 37);
+        const std::vector<Ray> rays = vis.rays();
+        std::uniform_int_distribution<std::size_t> cell(0, rays.size() - 1);
+        Aabb scene;
+        for (const Vec3& v : soup.vertices) scene.extend(v);
+        std::vector<Aabb> boxes = {scene, {{-100, -100, -100}, {100, 100, 100}}};
+        for (int i = 0; i < 300; ++i) {
+            Aabb b;
+            b.lo = {pos(rng), pos(rng), pos(rng)};
+            b.hi = b.lo + Vec3{size(rng), size(rng), size(rng)};
+            const int k = pick(rng);
+            const Ray& r = rays[cell(rng)];
+            if (i % 3 == 1) b.hi[k] = b.lo[k];  // flat
+            if (i % 3 == 2) {  // a face through a cell ray's origin, another through its first hit
+                b.lo[k] = r.org[k];
+                b.hi[k] = std::max(b.hi[k], b.lo[k]);
+                const int k2 = (k + 1) % 3;
+                b.hi[k2] = (r.org + r.dir * vis.depth()[std::size_t(&r - rays.data())])[k2];
+                b.lo[k2] = std::min(b.lo[k2], b.hi[k2]);
+            }
+            boxes.push_back(b);
+        }
+        double total = 0;
+        for (const Aabb& b : boxes) {
+            const double expected = reach_by_definition(vis, b);
+            EXPECT_EQ(vis.reach(b), expected);
+            total += expected;
+        }
+        EXPECT_GT(total, 1.0);  // the boxes do meet cell rays
+    }
+}
