@@ -56,6 +56,35 @@ Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int re
             }
         });
     });
+    tiles_per_row_ = (resolution + kTile - 1) / kTile;
+    tiles_.resize(std::size_t(tiles_per_row_) * std::size_t(tiles_per_row_));
+    for (auto& t : tiles_) t.org_lo = {kInf, kInf, kInf}, t.org_hi = {-kInf, -kInf, -kInf};
+    for (std::size_t c = 0; c < cells; ++c) {
+        const std::size_t i = c % std::size_t(resolution), j = c / std::size_t(resolution);
+        Tile& t = tiles_[(j / kTile) * std::size_t(tiles_per_row_) + i / kTile];
+        const Ray ray = cell_ray(c);
+        for (int k = 0; k < 3; ++k) {
+            t.org_lo[k] = std::min(t.org_lo[k], ray.org[k]);
+            t.org_hi[k] = std::max(t.org_hi[k], ray.org[k]);
+        }
+        const double d = std::sqrt(double(ray.dir.x) * ray.dir.x + double(ray.dir.y) * ray.dir.y +
+                                   double(ray.dir.z) * ray.dir.z);
+        t.dir_max = std::max(t.dir_max, d);
+        t.far_max = std::max(t.far_max, cell_rays_.far[c]);
+    }
+}
+
+bool Visibility::out_of_reach(const Tile& t, const Aabb& box) {
+    // A ray from o that the box test lets in has, on every axis, its origin short of the slab's
+    // far side, so its entry distance is at least the origin's distance to the slab over |d|
+    // on each axis: at least g / |d|, g the largest such gap (the box's L-infinity distance to
+    // o, no less than to the tile's origins). The test's rounded entry distance is within a few
+    // float steps of it (relative), and its exit no farther than the segment's end: a margin of
+    // 1e-5 covers the rounding, so a skipped tile holds no cell the test counts.
+    double gap = 0;
+    for (int k = 0; k < 3; ++k)
+        gap = std::max({gap, double(box.lo[k]) - t.org_hi[k], double(t.org_lo[k]) - box.hi[k]});
+    return gap * (1 - 1e-5) > double(t.far_max) * t.dir_max;
 }
 
 Point2 Visibility::cell_corner(std::size_t c) const {
@@ -110,10 +139,25 @@ double Visibility::reach(const Aabb& box) const {
     I lane;
     for (int l = 0; l < kCellLanes; ++l) lane[l] = l;
     const F zero = splat<kCellLanes>(0.0f), inf = splat<kCellLanes>(kInf);
+    // The tiles under the box that no cell ray of theirs can reach it through (hidden behind
+    // their first hits, or simply far from it), found first, so that the cells are still added
+    // row by row.
+    const int ti0 = i0 / kTile, ti1 = i1 / kTile, tj0 = j0 / kTile, tj1 = j1 / kTile;
+    const int tile_columns = ti1 - ti0 + 1;
+    thread_local std::vector<unsigned char> skipped;
+    skipped.resize(std::size_t(tile_columns) * std::size_t(tj1 - tj0 + 1));
+    for (int tj = tj0; tj <= tj1; ++tj)
+        for (int ti = ti0; ti <= ti1; ++ti)
+            skipped[std::size_t(tj - tj0) * std::size_t(tile_columns) + std::size_t(ti - ti0)] =
+                out_of_reach(tiles_[std::size_t(tj) * std::size_t(tiles_per_row_) + std::size_t(ti)], box);
+    static_assert(kTile == kCellLanes, "a row of a tile is one step of lanes");
     double reached = 0;
     for (int j = j0; j <= j1; ++j) {
         const std::size_t row = std::size_t(j) * std::size_t(resolution_);
-        for (int i = i0; i <= i1; i += kCellLanes) {
+        const unsigned char* skip_row = &skipped[std::size_t(j / kTile - tj0) * std::size_t(tile_columns)];
+        for (int ti = ti0; ti <= ti1; ++ti) {
+            if (skip_row[ti - ti0]) continue;
+            const int i = ti * kTile;
             const std::size_t c = row + std::size_t(i);
             F t0 = zero, t1 = load_lanes<kCellLanes>(&cr.far[c]);
             for (int k = 0; k < 3; ++k) {
@@ -125,7 +169,7 @@ double Visibility::reach(const Aabb& box) const {
                 t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
                 t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
             }
-            const I in_row = lane <= I{} + (i1 - i);
+            const I in_row = (lane >= I{} + (i0 - i)) & (lane <= I{} + (i1 - i));
             unsigned met = mask_bits<kCellLanes>((t0 <= t1) & (t0 != inf) & in_row);
             for (; met != 0; met &= met - 1) reached += weight_[c + std::size_t(std::countr_zero(met))];
         }

@@ -41,6 +41,9 @@ private:
     // Cell c's lower left corner in window coordinates, and the ray through its centre.
     [[nodiscard]] Point2 cell_corner(std::size_t c) const;
     [[nodiscard]] Ray cell_ray(std::size_t c) const;
+    struct Tile;
+    // Whether no ray of the tile can be let into the box before its segment's end.
+    [[nodiscard]] static bool out_of_reach(const Tile& tile, const Aabb& box);
 
     const InfluenceArea* area_;
     int resolution_;
@@ -54,6 +57,18 @@ private:
         std::vector<float> far;                 // BoxRay::far_distance of the cell's depth
     };
     CellRays cell_rays_;
+    // Tiles of kTile x kTile cells (the last of a row or column may be cut short), row by row:
+    // the bounds of their rays' origins, the longest direction and the farthest segment end
+    // (BoxRay::far_distance of the depth). A box farther from every origin than any of the
+    // tile's rays reaches is met by none of them (`reach` skips the tile).
+    static constexpr int kTile = 8;
+    struct Tile {
+        Vec3 org_lo, org_hi;
+        double dir_max = 0;
+        float far_max = 0;
+    };
+    int tiles_per_row_ = 0;
+    std::vector<Tile> tiles_;
     std::vector<float> depth_;
     std::vector<double> weight_;
 };

@@ -24,11 +24,17 @@ double reach_by_definition(const Visibility& vis, const Aabb& box) {
 
 }  // namespace
 
-// The SIMD cell loop of Visibility::reach counts exactly the cells the scalar test counts:
-// random boxes, flat boxes, boxes whose faces pass through a cell ray's origin, the whole scene,
+// The SIMD cell loop of Visibility::reach, with its tiles out of the box's reach skipped,
+// counts exactly the cells the scalar test counts: random boxes (many behind a wall), flat
+// boxes, boxes whose faces pass through a cell ray's origin or its first hit, the whole scene,
 // on a raster whose rows are not a multiple of the lanes.
 TEST(Visibility, ReachIsTheWeightOfTheCellsWhoseRayEntersTheBoxBeforeItsFirstHit) {
-    const test::Soup soup = test::random_soup(5, 400);
+    test::Soup soup = test::random_soup(5, 400);
+    // A wall across the middle, so that many tiles of cells are hidden from boxes behind it.
+    const auto base = std::uint32_t(soup.vertices.size());
+    soup.vertices.insert(soup.vertices.end(), {{1, 1, 4}, {9, 1, 4}, {9, 9, 4}, {1, 9, 4}});
+    soup.faces.push_back({base, base + 1, base + 2});
+    soup.faces.push_back({base, base + 2, base + 3});
     const Mesh mesh = soup.mesh();
     const PlaneArea plane({5, 5, -3}, {0.1f, 0.05f, 1}, 12, 11, 20);
     const PointArea eye({5, 5, -10}, {0, 0.1f, 1}, 70, 60, 1, 30);
