@@ -14,6 +14,7 @@
 #include <string>
 
 #include "bvhlab/ray_order.h"
+#include "bvhlab/visibility.h"
 #include "parallel.h"
 
 namespace bvhlab {
@@ -38,6 +39,9 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     if (!(params.affinity_deg >= 0 && params.affinity_deg <= 180))
         throw ParameterError("scene parameter 'affinity_deg' must be in [0, 180], got " +
                                     std::to_string(params.affinity_deg));
+    if (params.local_closest && params.local.heuristic != Heuristic::pah)
+        throw ParameterError("scene: local trees built for closest hits (query 'closest') take the area's P_reach, "
+                             "which needs heuristic 'pah'");
     cos_tolerance_ = std::cos(params.affinity_deg * std::numbers::pi / 180);
     global_ = std::make_unique<TriangleBvh>(mesh, params.global, threads);
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
@@ -86,9 +90,22 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         holds_all_.push_back(all);
         // An area whose volume meets no triangle has no local BVH: its rays go on to the global one.
         BuildObserver* observer = local_observers.empty() ? nullptr : local_observers[i];
-        locals_.push_back(faces.empty() ? nullptr
-                                        : std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
-                                                                        std::span<const std::uint32_t>(faces)));
+        if (faces.empty()) {
+            locals_.push_back(nullptr);
+        } else if (params.local_closest) {
+            // P_reach from the area's visibility through the global BVH (what its rays meet first).
+            const Visibility visibility(a, *global_, params.visibility_resolution, threads);
+            const BoxProbabilityFunction reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
+                for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = visibility.reach(boxes[b]);
+            };
+            BuildParams local = params.local;
+            local.heuristic = Heuristic::custom;
+            locals_.push_back(std::make_unique<TriangleBvh>(mesh, local, threads, &a, observer,
+                                                            std::span<const std::uint32_t>(faces), &reach));
+        } else {
+            locals_.push_back(std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
+                                                            std::span<const std::uint32_t>(faces)));
+        }
     }
     survey_trees();
     IndexParams index_params = params.index_params;

@@ -391,8 +391,29 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
     return core_params, heuristic, orientation
 
 
+BUILD_QUERIES = ("all", "closest")
+
+
+def check_build_query(query, heuristic: str, visibility_resolution) -> None:
+    """The query a tree is built for, checked: "all" (the heuristic's P: the all-hits cost) or
+    "closest" (PAH on the area's P_reach, from its visibility at `visibility_resolution`:
+    docs/visibility.md)."""
+    if query == "any":
+        raise ParameterError("query 'any' cannot be built for: which hit ends an any-hit traversal depends on the "
+                             "order leaves are met (expected 'all' or 'closest')")
+    if query not in BUILD_QUERIES:
+        raise ParameterError(f"unknown query {query!r} (expected {_choices(BUILD_QUERIES)})")
+    if query == "closest" and heuristic != "pah":
+        raise ParameterError(f"query 'closest' builds PAH on the area's P_reach: it needs heuristic 'pah', "
+                             f"got {heuristic!r}")
+    if isinstance(visibility_resolution, bool) or not isinstance(visibility_resolution, (int, np.integer)) or \
+            not 1 <= visibility_resolution <= 2048:
+        raise ParameterError(f"visibility_resolution must be an integer in [1, 2048], got {visibility_resolution!r}")
+
+
 def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *, orientation: str | None = None,
-              area=None, triangles=None, probability=None, quality: str | None = None, **params) -> Bvh:
+              area=None, triangles=None, probability=None, quality: str | None = None, query: str = "all",
+              visibility_resolution: int = 256, **params) -> Bvh:
     """Builds a BVH over `mesh`, or over the faces listed in `triangles`.
 
     `heuristic`: "sah" (surface area), "pah" (projected area under `area`, an influence
@@ -422,6 +443,12 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     (bvhlab.paper, docs/reproduction.md). `threads=None` uses all cores; the tree is the same
     for every thread count.
 
+    `query` ("all" or "closest"; with heuristic "pah"): "closest" builds on the area's P_reach
+    instead of its P, the share of its rays that meet a box before their first hit, from the
+    area's visibility through the whole mesh on a raster of `visibility_resolution` squared cells
+    (docs/visibility.md): a tree for closest-hit cost, as heuristic="custom" with
+    probability=area.visibility(mesh) builds it.
+
     `quality` ("fast", "medium" or "high"; default "medium") starts from a preset, as Embree's
     build qualities: "fast" builds with 8 bins and leaves of up to 8 triangles (a third less
     time than "medium" on the bunny and Sponza, for 4-10% more SAH cost), "high" with spatial
@@ -447,6 +474,10 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     if (heuristic == "pah" or orientation == "facing") and area is None:
         raise ParameterError(f"heuristic '{heuristic}' with orientation '{orientation}' needs an influence area "
                              "(area=...)")
+    check_build_query(query, heuristic, visibility_resolution)
+    if query == "closest":  # P_reach in the core, from the area's visibility
+        probability = area.visibility(mesh, resolution=int(visibility_resolution), threads=threads)
+        core_params.heuristic = _core.Heuristic.custom
     subset = None
     if triangles is not None:
         subset = np.asarray(triangles)

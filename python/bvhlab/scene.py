@@ -17,6 +17,7 @@ from .bvh import (
     _threads,
     answer_arrays,
     build_params_dict,
+    check_build_query,
     check_order,
     make_build_params,
 )
@@ -66,7 +67,9 @@ class Scene:
     >>> hits = scene.trace(area.sample_rays(10000), stats=True)           # doctest: +SKIP
 
     `local` and `global_` take build_bvh's heuristic, orientation and parameters (local:
-    PAH over every axis by default; global: SAH over every axis). `top_level` is "list", "octree",
+    PAH over every axis by default; global: SAH over every axis); `local` also its `query`:
+    "closest" builds each local tree on its area's P_reach, from the area's visibility through
+    the global BVH at `visibility_resolution` (docs/visibility.md). `top_level` is "list", "octree",
     "grid" or "kdtree" (a BSP over the volumes' face planes); `top_level_params`: `max_depth`
     (octree, kdtree; 5) and `resolution` (grid cells per axis; 16). A ray is affine to an
     area when its origin is in the volume and its direction is within `affinity_deg` of the
@@ -96,7 +99,8 @@ class Scene:
         try:
             self._core = _core.Scene(mesh.vertices, mesh.faces, [a._core for a in self.areas], self._local_params,
                                      self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
-                                     self.affinity_deg, compat == "paper", self.paper_octree, _threads(threads),
+                                     self.affinity_deg, compat == "paper", self.paper_octree,
+                                     self._local_query[0] == "closest", self._local_query[1], _threads(threads),
                                      self._records)
         except MeshError as e:
             raise MeshError(f"{mesh.name}: {e}") from e
@@ -129,8 +133,11 @@ class Scene:
         if width is not None:  # for both trees, unless their own parameters say otherwise
             local.setdefault("width", width)
             global_.setdefault("width", width)
+        query, resolution = local.pop("query", "all"), local.pop("visibility_resolution", 256)
         self._local_params, local_heuristic, local_orientation = make_build_params(
             local.pop("heuristic", "pah"), local.pop("orientation", None), **local)
+        check_build_query(query, local_heuristic, resolution)
+        self._local_query = (query, int(resolution))
         self._global_params, *self._global_names = make_build_params(global_.pop("heuristic", "sah"),
                                                                   global_.pop("orientation", None), **global_)
         if self._global_params.heuristic == _core.Heuristic.pah or \
@@ -151,6 +158,7 @@ class Scene:
     def to_bytes(self) -> bytes:
         """What `save` writes (and what pickling a Scene stores)."""
         local = dict(zip(("heuristic", "orientation"), self._local_names, strict=True))
+        local |= dict(zip(("query", "visibility_resolution"), self._local_query, strict=True))
         global_ = dict(zip(("heuristic", "orientation"), self._global_names, strict=True))
         header = dict(areas=[a.spec() for a in self.areas], top_level=self.top_level,
                       top_level_params=self.top_level_params, affinity_deg=self.affinity_deg, compat=self.compat,

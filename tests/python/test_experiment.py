@@ -145,12 +145,30 @@ def test_overrides_and_sweeps(tmp_path):
      r"builds\.pah\.local\.quality: unknown value 'best'"),
     (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", reference_budget = 20.0 }'),
      r"builds\.pah\.local: build parameter 'reference_budget' must be in \[0, 16\]"),
+    (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", query = "any" }'),
+     r"builds\.pah\.local\.query: unknown value 'any'"),
+    (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "sah", query = "closest" }'),
+     r"builds\.pah\.local: query 'closest' builds PAH on the area's P_reach: it needs heuristic 'pah'"),
+    (('local = { heuristic = "pah", orientation = "all" }',
+      'local = { heuristic = "pah", query = "closest", visibility_resolution = 0 }'),
+     r"builds\.pah\.local\.visibility_resolution: must be in \[1, 2048\], got 0"),
 ])
 def test_schema_errors_name_the_file_and_key(tmp_path, edit, where):
     old, new = edit
     assert old in SMALL
     with pytest.raises(ExperimentError, match=where):
         Experiment.from_toml(write(tmp_path, SMALL.replace(old, new, 1)))
+
+
+def test_a_build_takes_local_trees_for_closest_hits(tmp_path):
+    text = SMALL.replace('local = { heuristic = "pah", orientation = "all" }',
+                         'local = { heuristic = "pah", orientation = "all", query = "closest", '
+                         'visibility_resolution = 64 }')
+    r = Experiment.from_toml(write(tmp_path, text), {"cases.rays.count": 2000}).run(progress=False)
+    assert len(r.results) > 0 and (r.results["heuristics"] == "pah+all/closest").any()
+    with pytest.raises(ExperimentError, match=r"builds\.sah\.global\.query: unknown key"):
+        text = SMALL.replace("[builds.sah]", '[builds.sah]\nglobal = { query = "closest" }')
+        Experiment.from_toml(write(tmp_path, text))
 
 
 def test_builds_take_a_quality_preset_and_the_modern_builder_parameters(tmp_path):

@@ -103,3 +103,47 @@ def test_a_build_on_p_reach_in_the_core_is_the_one_a_python_function_makes():
         np.testing.assert_array_equal(core.nodes(), python.nodes())
         assert core.cost(area=vis.area, query="closest", visibility=vis) == python.cost(
             area=vis.area, query="closest", visibility=vis)
+
+
+def test_a_tree_built_for_closest_hits_is_the_build_on_the_visibility(bunny):
+    area = areas_for(bunny)["plane"]
+    tris = area.select_triangles(bunny)
+    closest = bvhlab.build_bvh(bunny, heuristic="pah", area=area, triangles=tris, query="closest",
+                               visibility_resolution=64, width=8)
+    custom = bvhlab.build_bvh(bunny, heuristic="custom", probability=area.visibility(bunny, resolution=64),
+                              triangles=tris, width=8)
+    np.testing.assert_array_equal(closest.nodes(), custom.nodes())
+    with pytest.raises(bvhlab.ParameterError, match="query 'any' cannot be built for"):
+        bvhlab.build_bvh(bunny, heuristic="pah", area=area, query="any")
+    with pytest.raises(bvhlab.ParameterError, match="unknown query 'first'"):
+        bvhlab.build_bvh(bunny, heuristic="pah", area=area, query="first")
+    with pytest.raises(bvhlab.ParameterError, match="needs heuristic 'pah', got 'sah'"):
+        bvhlab.build_bvh(bunny, query="closest")
+    with pytest.raises(bvhlab.ParameterError, match=r"visibility_resolution must be an integer in \[1, 2048\]"):
+        bvhlab.build_bvh(bunny, heuristic="pah", area=area, query="closest", visibility_resolution=4096)
+
+
+def test_a_scene_with_local_trees_for_closest_hits_answers_as_the_global_bvh(bunny, tmp_path):
+    areas = areas_for(bunny)
+    chosen = [areas["plane"], areas["image"]]
+    scene = bvhlab.Scene(bunny, chosen, local=dict(query="closest", visibility_resolution=64), width=8)
+    plain = bvhlab.Scene(bunny, chosen, width=8)
+    rays = np.concatenate([a.sample_rays(3000, seed=i) for i, a in enumerate(chosen)]
+                          + [bvhlab.rays.random_in_bounds(bunny.bounds, 2000, seed=5)])
+    reference = bvhlab.build_bvh(bunny)
+    for mode in ("closest", "any", "all"):
+        got, want = scene.trace(rays, mode=mode), reference.intersect(rays, mode=mode)
+        np.testing.assert_array_equal(got.prim >= 0, want.prim >= 0)
+        if mode == "closest":
+            np.testing.assert_array_equal(got.prim, want.prim)
+            np.testing.assert_array_equal(got.t, want.t)
+    # Trees of their own, over the same triangles as the all-hits PAH trees.
+    for i in range(len(chosen)):
+        mine, pah = scene.local_bvh(i), plain.local_bvh(i)
+        assert mine.triangle_count == pah.triangle_count
+        assert not np.array_equal(mine.nodes(), pah.nodes())
+    path = scene.save(tmp_path / "closest.scene")
+    again = bvhlab.load_scene(path)
+    np.testing.assert_array_equal(again.trace(rays).t, scene.trace(rays).t)
+    with pytest.raises(bvhlab.ParameterError, match="needs heuristic 'pah', got 'sah'"):
+        bvhlab.Scene(bunny, chosen, local=dict(heuristic="sah", query="closest"))

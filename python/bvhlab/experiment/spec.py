@@ -11,7 +11,15 @@ from pathlib import Path
 
 from .. import _core
 from ..area import DISTRIBUTIONS, PlaneArea, PointArea
-from ..bvh import BUILD_PARAMETERS, HEURISTICS, ORIENTATIONS, QUALITIES, make_build_params
+from ..bvh import (
+    BUILD_PARAMETERS,
+    BUILD_QUERIES,
+    HEURISTICS,
+    ORIENTATIONS,
+    QUALITIES,
+    check_build_query,
+    make_build_params,
+)
 from ..errors import AreaError, ParameterError
 from ..mesh import scene_path
 from ..paper import SWITCHES
@@ -221,10 +229,15 @@ def _check_rays(check, key, spec, seed, base: Path):
             "up": check.vector(f"{key}.up", spec.get("up", [0, 1, 0]))}
 
 
-def _check_bvh_params(check, key, spec, default_heuristic):
+def _check_bvh_params(check, key, spec, default_heuristic, local: bool):
     check.table(key, spec)
-    check.keys(key, spec, {"heuristic", "orientation", "quality", *BUILD_PARAMETERS})
+    query_keys = {"query", "visibility_resolution"} if local else set()  # a local tree's: it has an area
+    check.keys(key, spec, {"heuristic", "orientation", "quality", *query_keys, *BUILD_PARAMETERS})
     out = dict(spec)
+    if local:
+        out["query"] = check.string(f"{key}.query", spec.get("query", "all"), list(BUILD_QUERIES))
+        out["visibility_resolution"] = check.integer(f"{key}.visibility_resolution",
+                                                     spec.get("visibility_resolution", 256), lo=1, hi=2048)
     # Experiments study the cost model of the binary tree (the paper's) unless told otherwise.
     out["width"] = check.integer(f"{key}.width", spec.get("width", 2), lo=2, hi=8)
     # A custom heuristic is a Python function: it is built with build_bvh, not named in a file.
@@ -235,7 +248,7 @@ def _check_bvh_params(check, key, spec, default_heuristic):
         out["quality"] = check.string(f"{key}.quality", spec["quality"], list(QUALITIES))
     defaults = _core.BuildParams()  # each parameter's type is the core's
     for name, value in spec.items():
-        if name in ("heuristic", "orientation", "width", "quality"):
+        if name in ("heuristic", "orientation", "width", "quality", *query_keys):
             continue
         kind = type(getattr(defaults, name))
         if kind is bool:
@@ -246,7 +259,10 @@ def _check_bvh_params(check, key, spec, default_heuristic):
         else:
             check.number(f"{key}.{name}", value, lo=0)
     try:  # the builder's own checks (ranges, combinations) name the parameter
-        make_build_params(**out)
+        params = {k: v for k, v in out.items() if k not in query_keys}
+        make_build_params(**params)
+        if local:
+            check_build_query(out["query"], out["heuristic"], out["visibility_resolution"])
     except (ParameterError, TypeError) as e:
         check.fail(key, str(e))
     return out
@@ -269,8 +285,8 @@ def _check_build(check, key, spec):
         if not isinstance(value, bool):
             check.fail(f"{key}.{name}", f"expected true or false, got {value!r}")
         paper[name] = value
-    local = _check_bvh_params(check, f"{key}.local", spec.get("local", {}), "pah")
-    global_ = _check_bvh_params(check, f"{key}.global", spec.get("global", {}), "sah")
+    local = _check_bvh_params(check, f"{key}.local", spec.get("local", {}), "pah", local=True)
+    global_ = _check_bvh_params(check, f"{key}.global", spec.get("global", {}), "sah", local=False)
     for params, heuristic in ((local, True), (global_, False)):
         if paper["paper_splits"]:
             params["paper_splits"] = True
@@ -375,7 +391,8 @@ def heuristics_label(build: dict) -> str:
     if build.get("label"):
         return build["label"]
     local = build["local"]
-    return f"{local['heuristic']}+{ORIENTATION_NAMES.get(local['orientation'], local['orientation'])}"
+    label = f"{local['heuristic']}+{ORIENTATION_NAMES.get(local['orientation'], local['orientation'])}"
+    return label + ("/closest" if local.get("query") == "closest" else "")
 
 
 def read_document(path: Path) -> dict:
