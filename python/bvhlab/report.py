@@ -208,15 +208,21 @@ def plot_comparison(results, pairs=None, path=None):
 
 
 def plot_predicted_vs_measured(results, path=None):
-    fig = _figure(figsize=(11, 4.5))
-    axes = fig.subplots(1, 2)
-    for ax, col, title in [(axes[0], "estimated_pah_cost", "PAH estimate"),
-                           (axes[1], "estimated_sah_cost", "SAH estimate")]:
+    """The all-hits estimates (PAH, SAH) and, where the run has them, the closest-hit estimate
+    (P_reach) against the measured costs of the local BVH."""
+    panels = [("estimated_pah_cost", "real_cost_without_fallback", "PAH estimate", "all-hits"),
+              ("estimated_sah_cost", "real_cost_without_fallback", "SAH estimate", "all-hits")]
+    if "estimated_closest_cost" in results and results.estimated_closest_cost.notna().any():
+        panels.append(("estimated_closest_cost", "closest_cost_without_fallback", "closest-hit estimate",
+                       "closest-hit"))
+    fig = _figure(figsize=(5.5 * len(panels), 4.5))
+    axes = fig.subplots(1, len(panels))
+    for ax, (col, measured, title, query) in zip(axes, panels, strict=True):
         for label, g in results.groupby("heuristics"):
-            ax.scatter(g.real_cost_without_fallback, g[col], label=label, s=18, alpha=0.8)
-        lim = [0, max(results.real_cost_without_fallback.max(), results[col].max()) * 1.05]
+            ax.scatter(g[measured], g[col], label=label, s=18, alpha=0.8)
+        lim = [0, max(results[measured].max(), results[col].max()) * 1.05]
         ax.plot(lim, lim, color="grey", lw=1, ls="--")
-        ax.set_xlabel("measured all-hits cost (local BVH)")
+        ax.set_xlabel(f"measured {query} cost (local BVH)")
         ax.set_ylabel(title)
         ax.set_title(f"{title} against measurement")
         ax.legend(fontsize=8)

@@ -74,8 +74,12 @@ def test_small_experiment_measures_what_it_predicts(tmp_path):
                 "real_cost_with_fallback", "intersections_with_fallback", "real_cost_without_fallback",
                 "intersections_without_fallback", "only_fallback_cost", "fallback_bvh_cost", "hit_percentage",
                 "overlapping_pct_1", "overlapping_pct_culled_1", "max_level", "closest_cost_with_fallback",
-                "lookup_cost", "h", "h_star", "verdict", "node_count", "leaf_count", "memory_local_bytes"):
+                "lookup_cost", "h", "h_star", "verdict", "node_count", "leaf_count", "memory_local_bytes",
+                "estimated_closest_cost", "closest_estimate_error"):
         assert col in r.columns, col
+    # The closest-hit prediction is a little below the measured cost (docs/visibility.md).
+    ratio = r.estimated_closest_cost / r.closest_cost_without_fallback
+    assert ((ratio > 0.8) & (ratio < 1.05)).all(), ratio.tolist()
     # The PAH estimate is the expected all-hits cost of the area's rays (4 sigma).
     rays = result.rays
     for (_, row), (_, g) in zip(r.iterrows(), rays.groupby(["name", "build"], sort=False), strict=True):

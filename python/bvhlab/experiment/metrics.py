@@ -75,6 +75,14 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
         estimated_sah = own.paper_cost(None, root_test=root_test)
     else:
         estimated_pah, estimated_sah = own.cost(area=area), own.cost()
+    # The closest-hit prediction (docs/visibility.md): P_reach from the area's visibility through
+    # the global BVH, at the build's visibility resolution; none for the original's cost counting.
+    closest_real = float(closest.local_cost.mean())
+    estimated_closest = float("nan")
+    if not (paper["paper_probability"] or paper["paper_cost_counting"]):
+        vis = area.visibility(scene.global_bvh, resolution=int(build["local"].get("visibility_resolution", 256)),
+                              threads=threads)
+        estimated_closest = own.cost(area=area, query="closest", visibility=vis)
     if paper["paper_cost_counting"]:
         glob = scene.global_bvh
         real = _paper_costs(allhits, (own.c_box, own.c_tri), (glob.c_box, glob.c_tri))
@@ -101,8 +109,10 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
         "pah_estimate_error": (estimated_pah - real_without) / real_without if real_without else 0.0,
         "sah_estimate_error": (estimated_sah - real_without) / real_without if real_without else 0.0,
         "closest_cost_with_fallback": float((closest.local_cost + closest.fallback_cost).mean()),
-        "closest_cost_without_fallback": float(closest.local_cost.mean()),
+        "closest_cost_without_fallback": closest_real,
         "closest_global_cost": float(closest.global_cost.mean()),
+        "estimated_closest_cost": estimated_closest,
+        "closest_estimate_error": (estimated_closest - closest_real) / closest_real if closest_real else 0.0,
         "lookup_cost": float(closest.lookup_cost.mean()),
         "h": be["h"], "h_star": be["h_star"], "verdict": be["verdict"],
         **{k: v for k, v in summary.items() if k.startswith("overlapping_pct")},
