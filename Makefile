@@ -129,6 +129,7 @@ bench: install
 	$(PY) bench/vs_embree.py
 	$(PY) bench/files_and_fitting.py
 	$(PY) bench/closest_cost.py
+	$(PY) bench/closest_builds.py
 	$(PY) bench/build_quality.py
 
 clean:

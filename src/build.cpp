@@ -264,8 +264,10 @@ private:
             return detail::ObjectSplits::sweep(binning, axis, probability, c_tri);
         };
         Choice choice;
-        const bool pah_blind = params_.heuristic == Heuristic::pah && !(p_father > 0);
-        if (depth < params_.max_non_fallback_levels && !pah_blind) {
+        // A node no ray of the distribution reaches (P = 0 under PAH or a custom P, such as
+        // P_reach behind the first hits) gives every split the same cost: SAH tells them apart.
+        const bool blind = params_.heuristic != Heuristic::sah && !(p_father > 0);
+        if (depth < params_.max_non_fallback_levels && !blind) {
             if (params_.orientation == Orientation::all) {
                 for (int k = 0; k < 3; ++k) {
                     if (!(spread[k] > 0.0f)) continue;

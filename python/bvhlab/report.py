@@ -54,12 +54,13 @@ def point_label(point: dict) -> str:
 
 
 def default_pairs(results) -> list[tuple[str, str]]:
-    """(build, baseline) pairs: each build whose local heuristic is not SAH against the first
-    build with SAH and the same orientation policy."""
+    """(build, baseline) pairs: each build whose local heuristic is not SAH (for all or closest
+    hits) against the first build with SAH and the same orientation policy."""
     builds = list(dict.fromkeys(zip(results.build, results.heuristics, strict=True)))
     pairs = []
     for build, label in builds:
         heuristic, _, orientation = label.partition("+")
+        orientation = orientation.removesuffix("/closest")  # a tree for closest hits: against SAH's
         if heuristic == "sah":
             continue
         baseline = next((b for b, other in builds if other == f"sah+{orientation}"), None)
