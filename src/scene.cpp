@@ -10,6 +10,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <stdexcept>
 #include <string>
 
@@ -92,20 +93,23 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         BuildObserver* observer = local_observers.empty() ? nullptr : local_observers[i];
         if (faces.empty()) {
             locals_.push_back(nullptr);
-        } else if (params.local_closest) {
-            // P_reach from the area's visibility through the global BVH (what its rays meet first).
-            const Visibility visibility(a, *global_, params.visibility_resolution, threads);
-            const BoxProbabilityFunction reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
-                for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = visibility.reach(boxes[b]);
-            };
-            BuildParams local = params.local;
-            local.heuristic = Heuristic::custom;
-            locals_.push_back(std::make_unique<TriangleBvh>(mesh, local, threads, &a, observer,
-                                                            std::span<const std::uint32_t>(faces), &reach));
-        } else {
-            locals_.push_back(std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
-                                                            std::span<const std::uint32_t>(faces)));
+            continue;
         }
+        // For closest hits, P_reach from the area's visibility through the global BVH (what its
+        // rays meet first) in place of the area's P.
+        BuildParams local = params.local;
+        std::optional<Visibility> visibility;
+        BoxProbabilityFunction reach;
+        if (params.local_closest) {
+            visibility.emplace(a, *global_, params.visibility_resolution, threads);
+            reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
+                for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = visibility->reach(boxes[b]);
+            };
+            local.heuristic = Heuristic::custom;
+        }
+        locals_.push_back(std::make_unique<TriangleBvh>(mesh, local, threads, &a, observer,
+                                                        std::span<const std::uint32_t>(faces),
+                                                        params.local_closest ? &reach : nullptr));
     }
     survey_trees();
     IndexParams index_params = params.index_params;

@@ -34,6 +34,7 @@ Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int re
         cell_rays_.negative[k].resize(padded);
     }
     cell_rays_.far.resize(padded);
+    std::vector<double> dir_length(cells);  // for the tiles
     depth_.resize(cells);
     weight_.resize(cells);
     detail::run_with_threads(threads, [&] {
@@ -53,23 +54,21 @@ Visibility::Visibility(const InfluenceArea& area, const TriangleBvh& bvh, int re
                 const Hit hit = bvh.intersect<Mode::closest>(ray, none);
                 depth_[c] = hit.found() ? hit.t : ray.tmax;
                 cell_rays_.far[c] = BoxRay::far_distance(depth_[c]);
+                dir_length[c] = std::sqrt(double(ray.dir.x) * ray.dir.x + double(ray.dir.y) * ray.dir.y +
+                                          double(ray.dir.z) * ray.dir.z);
             }
         });
     });
     tiles_per_row_ = (resolution + kTile - 1) / kTile;
     tiles_.resize(std::size_t(tiles_per_row_) * std::size_t(tiles_per_row_));
-    for (auto& t : tiles_) t.org_lo = {kInf, kInf, kInf}, t.org_hi = {-kInf, -kInf, -kInf};
     for (std::size_t c = 0; c < cells; ++c) {
         const std::size_t i = c % std::size_t(resolution), j = c / std::size_t(resolution);
         Tile& t = tiles_[(j / kTile) * std::size_t(tiles_per_row_) + i / kTile];
-        const Ray ray = cell_ray(c);
         for (int k = 0; k < 3; ++k) {
-            t.org_lo[k] = std::min(t.org_lo[k], ray.org[k]);
-            t.org_hi[k] = std::max(t.org_hi[k], ray.org[k]);
+            t.org_lo[k] = std::min(t.org_lo[k], cell_rays_.org[k][c]);
+            t.org_hi[k] = std::max(t.org_hi[k], cell_rays_.org[k][c]);
         }
-        const double d = std::sqrt(double(ray.dir.x) * ray.dir.x + double(ray.dir.y) * ray.dir.y +
-                                   double(ray.dir.z) * ray.dir.z);
-        t.dir_max = std::max(t.dir_max, d);
+        t.dir_max = std::max(t.dir_max, dir_length[c]);
         t.far_max = std::max(t.far_max, cell_rays_.far[c]);
     }
 }

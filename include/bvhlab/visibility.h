@@ -63,7 +63,7 @@ private:
     // tile's rays reaches is met by none of them (`reach` skips the tile).
     static constexpr int kTile = 8;
     struct Tile {
-        Vec3 org_lo, org_hi;
+        Vec3 org_lo{kInf, kInf, kInf}, org_hi{-kInf, -kInf, -kInf};
         double dir_max = 0;
         float far_max = 0;
     };

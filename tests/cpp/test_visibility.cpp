@@ -53,13 +53,14 @@ TEST(Visibility, ReachIsTheWeightOfTheCellsWhoseRayEntersTheBoxBeforeItsFirstHit
             b.lo = {pos(rng), pos(rng), pos(rng)};
             b.hi = b.lo + Vec3{size(rng), size(rng), size(rng)};
             const int k = pick(rng);
-            const Ray& r = rays[cell(rng)];
+            const std::size_t c = cell(rng);
+            const Ray& r = rays[c];
             if (i % 3 == 1) b.hi[k] = b.lo[k];  // flat
             if (i % 3 == 2) {  // a face through a cell ray's origin, another through its first hit
                 b.lo[k] = r.org[k];
                 b.hi[k] = std::max(b.hi[k], b.lo[k]);
                 const int k2 = (k + 1) % 3;
-                b.hi[k2] = (r.org + r.dir * vis.depth()[std::size_t(&r - rays.data())])[k2];
+                b.hi[k2] = (r.org + r.dir * vis.depth()[c])[k2];
                 b.lo[k2] = std::min(b.lo[k2], b.hi[k2]);
             }
             boxes.push_back(b);
