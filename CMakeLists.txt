@@ -37,6 +37,7 @@ add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
   src/mesh.cpp
   src/paper_build.cpp
   src/paper_octree.cpp
+  src/packet_trace.cpp
   src/paper_probability.cpp
   src/polygon.cpp
   src/ray_order.cpp

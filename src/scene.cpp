@@ -403,11 +403,46 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
     const std::vector<Ray> sorted = gather(rays, permutation);
     const std::vector<Part> sorted_parts = gather(std::span<const Part>(parts), permutation);
     std::vector<Hit> answers(n);
-    // Blocks of the order, each ray traced alone. (Packets of rays through the local BVH, tested
-    // against the same rays one by one in the same order, were slower: docs/coherent.md.)
+    // Blocks of the order. The local parts of an area's rays go through its local BVH in runs
+    // (TriangleBvh::intersect_run: rays of one direction, a plane area's, as packets), and
+    // what a local part leaves after a miss as in `answer`; other rays one by one.
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
-        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j)
-            answers[j] = answer(sorted[j], sorted_parts[j], std::size_t(order[j] >> (32 + shift)));
+        constexpr int kRun = 64;
+        Ray run[kRun];
+        Hit found[kRun];
+        std::size_t at[kRun];
+        std::size_t run_area = 0;
+        int m = 0;
+        const auto flush = [&] {
+            locals_[run_area]->intersect_run<mode>(std::span<const Ray>(run, std::size_t(m)), found);
+            for (int q = 0; q < m; ++q) {
+                const std::size_t j = at[q];
+                if (found[q].found() || complete_[run_area]) {
+                    answers[j] = found[q];
+                    continue;
+                }
+                SceneRayStats unused;
+                const Part& part = sorted_parts[j];
+                answers[j] = after_local<mode, NoStats>(sorted[j], run_area, {double(sorted[j].tmin), part.a, part.b, false},
+                                                        unused);
+            }
+            m = 0;
+        };
+        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
+            const auto a = std::size_t(order[j] >> (32 + shift));
+            const Part& part = sorted_parts[j];
+            if (a >= areas_.size() || !locals_[a] || !(part.a <= part.b)) {  // NaN: the ray by ray path
+                answers[j] = answer(sorted[j], part, a);
+                continue;
+            }
+            if (m == kRun || (m > 0 && a != run_area)) flush();
+            run_area = a;
+            run[m] = sorted[j];
+            run[m].tmin = part.a;
+            run[m].tmax = part.b;
+            at[m++] = j;
+        }
+        if (m > 0) flush();
     });
     scatter(std::span<const Hit>(answers), permutation, hits);
 }

@@ -196,11 +196,9 @@ void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, const H
     const std::size_t n = rays.size();
     const std::vector<Ray> sorted = gather(rays, std::span<const std::uint32_t>(order));
     std::vector<Hit> answers(n);
+    // Neighbours in the order that share a direction go as packets (intersect_run).
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const auto& r) {
-        for (std::size_t i = r.begin(); i < r.end(); ++i) {
-            NoStats none;
-            answers[i] = accel.intersect<mode>(sorted[i], none);
-        }
+        accel.intersect_run<mode>(std::span<const Ray>(sorted).subspan(r.begin(), r.size()), answers.data() + r.begin());
     });
     scatter(std::span<const Hit>(answers), std::span<const std::uint32_t>(order), hits);
 }

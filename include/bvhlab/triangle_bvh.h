@@ -89,6 +89,17 @@ public:
                    std::span<std::uint32_t> hit_counts = {}, int threads = 0,
                    RayOrder order = RayOrder::caller) const;
 
+    // Rays that travel together (a coherent order's neighbours), closest or any hit, their
+    // answers to hits[i]: runs of up to RayPacket::kLanes consecutive rays of one direction
+    // (ray_packet.h; tmin >= 0) are traced as packets through a
+    // wide tree, one SIMD lane a ray, a packet continuing as single rays where fewer than
+    // kPacketMinLanes of its rays are left in a subtree; other rays, and every ray of a binary
+    // tree, ray by ray. The answers are intersect<mode>'s ray by ray (any mode: a hit wherever
+    // it finds one). src/packet_trace.cpp.
+    template <Mode mode>
+    void intersect_run(std::span<const Ray> rays, Hit* hits) const;
+    static constexpr int kPacketMinLanes = 2;
+
     // The tree as a file (ArchiveKind::triangle_bvh; src/save.cpp), and a tree read back from
     // one: it answers every query as the saved tree did. The build parameters are not kept.
     // load checks the file (ArchiveReader) and the tree's structure, and throws ArchiveError.
@@ -213,6 +224,13 @@ private:
         if (hit_count) *hit_count = mode == Mode::all ? record.hits : std::uint32_t(record.hit.found());
         return record.hit;
     }
+
+    // A packet of rays[0, count) (one shape) through a wide tree, and the walk of one of its
+    // rays from a subtree on, as intersect does it (src/packet_trace.cpp).
+    template <Mode mode, int N>
+    void trace_packet(const WideBvh<N>& tree, const Ray* rays, int count, Hit* hits) const;
+    template <Mode mode, int N>
+    void walk_from(const WideBvh<N>& tree, const Ray& ray, TraversalEntry from, Record<mode>& record) const;
 
     template <int N>
     void pack_leaves(WideBvh<N>& wide);

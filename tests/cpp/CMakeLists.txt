@@ -9,7 +9,8 @@ add_executable(bvhlab_tests
   test_ray_order.cpp
   test_save.cpp
   test_paper.cpp
-  test_visibility.cpp)
+  test_visibility.cpp
+  test_packet.cpp)
 target_link_libraries(bvhlab_tests PRIVATE bvhlab GTest::gtest_main)
 target_compile_options(bvhlab_tests PRIVATE -Wall -Wextra $<$<BOOL:${BVHLAB_WERROR}>:-Werror>)
 include(GoogleTest)
