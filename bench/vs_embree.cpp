@@ -206,8 +206,8 @@ int main(int argc, char** argv) {
     Embree embree(input, threads, quality);
     embree.commit();
     // The two tracers take turns, so that a change in the machine's load hits both alike.
-    std::vector<double> ours_s, theirs_s, stream_s, occluded_s;
-    std::vector<Hit> streamed(input.rays.size());
+    std::vector<double> ours_s, coherent_s, theirs_s, stream_s, occluded_s;
+    std::vector<Hit> streamed(input.rays.size()), coherent(input.rays.size());
     std::vector<char> occluded(input.rays.size());
     arena.execute([&] {
         for (int i = 0; i < repeats; ++i) {
@@ -216,6 +216,10 @@ int main(int argc, char** argv) {
                     NoStats none;
                     return bvh.intersect<Mode::closest>(r, none);
                 });
+            }));
+            // The batch call in its coherent order (a Morton sort, packets of rays of one direction).
+            coherent_s.push_back(median_seconds(1, [&] {
+                bvh.intersect(input.rays, Mode::closest, coherent, {}, {}, threads, RayOrder::coherent);
             }));
             theirs_s.push_back(median_seconds(1, [&] {
                 trace_all(input.rays, theirs, [&](const Ray& r) { return embree.intersect(r); });
@@ -238,6 +242,7 @@ int main(int argc, char** argv) {
         }
     });
     std::sort(ours_s.begin(), ours_s.end());
+    std::sort(coherent_s.begin(), coherent_s.end());
     std::sort(theirs_s.begin(), theirs_s.end());
     std::sort(stream_s.begin(), stream_s.end());
     std::sort(occluded_s.begin(), occluded_s.end());
@@ -247,6 +252,11 @@ int main(int argc, char** argv) {
     trace_bvhlab = ours_s[ours_s.size() / 2];
     trace_embree = theirs_s[theirs_s.size() / 2];
     const double trace_stream = stream_s[stream_s.size() / 2];
+    const double trace_coherent = coherent_s[coherent_s.size() / 2];
+    std::size_t coherent_differ = 0;  // the coherent batch against the same tree ray by ray, to the bit
+    for (std::size_t i = 0; i < ours.size(); ++i)
+        coherent_differ += coherent[i].prim != ours[i].prim || coherent[i].t != ours[i].t ||
+                           coherent[i].u != ours[i].u || coherent[i].v != ours[i].v;
 
     // Rays whose answers differ are settled by brute force: `wrong` counts bvhlab's errors.
     std::size_t differ = 0, wrong = 0, other_prim = 0, hits = 0;
@@ -267,9 +277,11 @@ int main(int argc, char** argv) {
     std::printf(
         "{\"build_bvhlab_s\": %.6g, \"build_embree_s\": %.6g, \"trace_bvhlab_s\": %.6g, \"trace_embree_s\": %.6g, "
         "\"trace_embree_stream_s\": %.6g, \"trace_embree_occluded_s\": %.6g, \"occluded_differ\": %zu, "
+        "\"trace_bvhlab_coherent_s\": %.6g, \"coherent_differ\": %zu, "
         "\"rays\": %zu, \"hits\": %zu, \"differ\": %zu, \"wrong\": %zu, \"tie_prims\": %zu, \"sah_cost\": %.6g, "
         "\"nodes\": %zu, \"width\": %d}\n",
-        build_bvhlab, build_embree, trace_bvhlab, trace_embree, trace_stream, trace_occluded, occluded_differ, ours.size(),
+        build_bvhlab, build_embree, trace_bvhlab, trace_embree, trace_stream, trace_occluded, occluded_differ,
+        trace_coherent, coherent_differ, ours.size(),
         hits, differ, wrong, other_prim,
         bvh.sah_cost(), bvh.traced_node_count(), bvh.width());
 }

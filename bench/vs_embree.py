@@ -10,9 +10,12 @@ two orthographic grids and a perspective camera that frame each mesh's silhouett
 most rays hit), and rays from uniform points of the bounds in uniform directions (random).
 The trace table (`trace`) prints medians (each run times bvhlab and Embree in turns) and the
 bvhlab/Embree ratios per width (build: lower is better, Embree's medium-quality
-rtcCommitScene; Mrays/s: higher is better, Embree's rtcIntersect1), the share of rays that hit,
-and how many rays bvhlab answers wrongly (rays whose hits differ from Embree's are settled by
-brute force over every triangle).
+rtcCommitScene; Mrays/s: higher is better, Embree's rtcIntersect1), then the widest tree's batch
+call in its coherent order (its Morton sort included; packets of rays of one direction) against
+Embree's coherent stream (rtcIntersect1M) on the rays as given, the share of rays that hit, and
+how many rays bvhlab answers wrongly (rays whose hits differ from Embree's are settled by brute
+force over every triangle; the coherent batch must answer as the same tree ray by ray, to the
+bit).
 
 The quality table (`quality`) puts bvhlab's quality="high" build (spatial splits, reinsertion)
 against Embree's high-quality build (spatial splits; RTC_BUILD_QUALITY_HIGH), one thread, on the
@@ -265,8 +268,8 @@ def trace_table(paths: list[Path], args, console: Console) -> int:
     widths = args.widths
     table = Table(title=f"bvhlab vs Embree 3 ({args.rays} rays per set, median of {args.repeats})")
     for col in ("mesh", "tris", "rays", "threads", "build ms Embree", *[f"build w{w}" for w in widths],
-                "Mrays/s Embree", *[f"Mrays/s w{w}" for w in widths], *[f"ratio w{w}" for w in widths], "hit %",
-                "wrong"):
+                "Mrays/s Embree", *[f"Mrays/s w{w}" for w in widths], *[f"ratio w{w}" for w in widths],
+                "Mrays/s stream", f"Mrays/s w{widths[-1]} coherent", "coherent/stream", "hit %", "wrong"):
         table.add_column(col, justify="right" if col not in ("mesh", "rays") else "left")
     worst = 0
     notes = []
@@ -279,7 +282,7 @@ def trace_table(paths: list[Path], args, console: Console) -> int:
                     for w in widths:
                         status.update(f"{path.name}: {name}, {threads} thread(s), width {w}")
                         runs[w] = run_case(mesh, rays, threads, args.repeats, w)
-                        worst = max(worst, runs[w]["wrong"])
+                        worst = max(worst, runs[w]["wrong"], runs[w]["coherent_differ"])
                         if runs[w]["details"] and threads == 1:
                             notes += [f"{path.name}, {name}, width {w}: {line}"
                                       for line in runs[w]["details"].splitlines()]
@@ -292,13 +295,20 @@ def trace_table(paths: list[Path], args, console: Console) -> int:
                         f"{embree:.2f}",
                         *[f"{r['rays'] / r['trace_bvhlab_s'] / 1e6:.2f}" for r in runs.values()],
                         *[f"{r['trace_embree_s'] / r['trace_bvhlab_s']:.2f}x" for r in runs.values()],
-                        f"{100 * last['hits'] / last['rays']:.1f}", str(max(r["wrong"] for r in runs.values())),
+                        f"{last['rays'] / last['trace_embree_stream_s'] / 1e6:.2f}",
+                        f"{last['rays'] / last['trace_bvhlab_coherent_s'] / 1e6:.2f}",
+                        f"{last['trace_embree_stream_s'] / last['trace_bvhlab_coherent_s']:.2f}x",
+                        f"{100 * last['hits'] / last['rays']:.1f}",
+                        str(max(max(r["wrong"], r["coherent_differ"]) for r in runs.values())),
                     )
     console.print(table)
     for line in notes:
         console.print(line, soft_wrap=True)
     console.print("build wN: bvhlab time / Embree time at width N (lower is better); ratio wN: bvhlab Mrays/s at "
-                  "width N / Embree's, each pair timed in turns in one run (higher is better).")
+                  "width N / Embree's, each pair timed in turns in one run (higher is better). stream: Embree's "
+                  "rtcIntersect1M (coherent flag) on the rays as given; coherent: bvhlab's batch call with "
+                  "order=\"coherent\" (its Morton sort included; packets of rays of one direction), its answers "
+                  "checked against the same tree ray by ray (counted in wrong).")
     return worst
 
 

@@ -5,6 +5,7 @@
 // against every lane (RayPacket::intersect). Each lane culls with its own segment, so it meets
 // exactly the boxes it meets alone, and its closest hit (ties to the smaller index) is the
 // single ray's, whatever the order. Where few lanes are left in a subtree, each goes on alone.
+#include <algorithm>
 #include <bit>
 
 #include "bvhlab/ray_packet.h"
@@ -187,10 +188,25 @@ template <Mode mode>
 void TriangleBvh::intersect_run(std::span<const Ray> rays, Hit* hits) const {
     NoStats none;
     const std::size_t n = rays.size();
+    // Rays of one direction make a packet only when their origins lie close together (within
+    // kPacketSpread of the tree's extent on every axis): spread over the scene, its lanes part
+    // at once, and it costs more than they save (a plane area's rays in the order sampled).
+    float spread = 0;
+    if (width_ != 2 && !bvh_.nodes.empty()) {
+        const Aabb box = bvh_.nodes[0].bounds();
+        spread = kPacketSpread * std::max({box.hi.x - box.lo.x, box.hi.y - box.lo.y, box.hi.z - box.lo.z});
+    }
     for (std::size_t i = 0; i < n;) {
         std::size_t j = i + 1;
-        if (width_ != 2)
-            while (j < n && j - i < std::size_t(K) && RayPacket::joins(rays[i], rays[j])) ++j;
+        if (spread > 0) {
+            Vec3 lo = rays[i].org, hi = rays[i].org;
+            for (; j < n && j - i < std::size_t(K) && RayPacket::joins(rays[i], rays[j]); ++j) {
+                const Vec3 o = rays[j].org;
+                lo = {std::min(lo.x, o.x), std::min(lo.y, o.y), std::min(lo.z, o.z)};
+                hi = {std::max(hi.x, o.x), std::max(hi.y, o.y), std::max(hi.z, o.z)};
+                if (!(std::max({hi.x - lo.x, hi.y - lo.y, hi.z - lo.z}) <= spread)) break;
+            }
+        }
         if (j - i < std::size_t(kPacketMinLanes)) {
             for (; i < j; ++i) hits[i] = intersect<mode>(rays[i], none);
             continue;

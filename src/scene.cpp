@@ -120,7 +120,11 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
 void Scene::survey_trees() {
     std::size_t bytes = global_->memory_bytes();
     for (const auto& local : locals_) bytes += local ? local->memory_bytes() : 0;
-    sort_rays_ = bytes > params_.sort_above_bytes;
+    // A plane area's rays share a direction: in coherent order they go as packets, which pays for
+    // the sort whatever the trees' size.
+    const bool parallel_rays =
+        std::any_of(typed_.begin(), typed_.end(), [](const Typed& t) { return t.plane != nullptr; });
+    sort_rays_ = bytes > params_.sort_above_bytes || parallel_rays;
     const std::vector<std::uint32_t>& all = global_->bvh().prim_ids;
     complete_.assign(areas_.size(), 0);
     for (std::size_t i = 0; i < areas_.size(); ++i) {

@@ -32,9 +32,9 @@ struct SceneParams {
     // triangles each local BVH holds (a vertex in a cell that lists the area) and which areas a
     // ray's origin is in (its cell's list). Not exact.
     bool paper_octree = false;
-    // A coherent batch is sorted only when the trees outgrow this many bytes: below that they
-    // stay in cache in any order, and the sort, gather and scatter cost more than they save
-    // (0: always sorted). Not saved with the scene.
+    // A coherent batch is sorted only when the trees outgrow this many bytes, or when a plane
+    // area's rays can go as packets: below that they stay in cache in any order, and the sort,
+    // gather and scatter cost more than they save (0: always sorted). Not saved with the scene.
     std::size_t sort_above_bytes = std::size_t(1) << 20;
     // The local trees' query: false builds them on the area's P (PAH: all-hits cost), true on
     // P_reach, the share of its rays that meet a box before their first hit, from the area's

@@ -91,7 +91,8 @@ public:
 
     // Rays that travel together (a coherent order's neighbours), closest or any hit, their
     // answers to hits[i]: runs of up to RayPacket::kLanes consecutive rays of one direction
-    // (ray_packet.h; tmin >= 0) are traced as packets through a
+    // (ray_packet.h; tmin >= 0) whose origins lie within kPacketSpread of the tree's extent
+    // of each other are traced as packets through a
     // wide tree, one SIMD lane a ray, a packet continuing as single rays where fewer than
     // kPacketMinLanes of its rays are left in a subtree; other rays, and every ray of a binary
     // tree, ray by ray. The answers are intersect<mode>'s ray by ray (any mode: a hit wherever
@@ -99,6 +100,7 @@ public:
     template <Mode mode>
     void intersect_run(std::span<const Ray> rays, Hit* hits) const;
     static constexpr int kPacketMinLanes = 2;
+    static constexpr float kPacketSpread = 1.0f / 32;
 
     // The tree as a file (ArchiveKind::triangle_bvh; src/save.cpp), and a tree read back from
     // one: it answers every query as the saved tree did. The build parameters are not kept.
