@@ -162,7 +162,6 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
             throw AreaError("area " + std::to_string(i) + " is not the one the scene was saved with");
     }
     s->areas_.assign(areas.begin(), areas.end());
-    s->type_areas();
     const auto compat = in.value<std::uint8_t>("compat");
     if (compat > 3) in.fail("compatibility flags " + std::to_string(compat));
     s->params_.compat_paper = (compat & 1) != 0;
@@ -187,6 +186,7 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
         s->locals_.push_back(in.value<std::uint8_t>("local flag") ? std::make_unique<TriangleBvh>(TriangleBvh::load(in))
                                                                   : nullptr);
     s->global_ = std::make_unique<TriangleBvh>(TriangleBvh::load(in));
+    s->type_areas();  // after the affinity, which it reads
     s->survey_trees();
     IndexParams index_params = s->params_.index_params;
     index_params.tolerance = s->tolerance_;

@@ -8,6 +8,7 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numbers>
 #include <optional>
@@ -168,20 +169,36 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
         // InfluenceArea::contains(org, tolerance_), keeping the gaps for the plan.
         PlaneLanes::D g[2];
         if (!areas_[i]->plane_lanes().holds(ray.org, tolerance_, g)) continue;
-        if (len < 0) len = length_in_double(ray.dir);
-        if (!affine_to(ray, i, len)) continue;
+        // A plane area's own direction, to the bit, has its answer kept (typed_).
+        const Typed& t = typed_[i];
+        if (t.plane && std::memcmp(&ray.dir, &t.direction, sizeof(Vec3)) == 0) {
+            if (!t.own_direction_affine) continue;
+        } else {
+            if (len < 0) len = length_in_double(ray.dir);
+            if (!affine_to(ray, i, len)) continue;
+        }
         found = std::int32_t(i);
         if (gaps) *gaps = {found, {g[0], g[1]}};
     }
-    return eyes_.empty() ? found : eye_area_before(ray, found);
+    // Only a point area before the one found can take the ray from its eye.
+    if (eyes_.empty() || (found >= 0 && std::int32_t(eyes_.front()) >= found)) return found;
+    return eye_area_before(ray, found);
 }
 
 void Scene::type_areas() {
     typed_.clear();
     eyes_.clear();
     for (std::size_t i = 0; i < areas_.size(); ++i) {
-        typed_.push_back({dynamic_cast<const PlaneArea*>(areas_[i]), dynamic_cast<const PointArea*>(areas_[i])});
-        if (typed_.back().point) eyes_.push_back(std::uint32_t(i));
+        Typed t{dynamic_cast<const PlaneArea*>(areas_[i]), dynamic_cast<const PointArea*>(areas_[i])};
+        if (t.plane) {
+            t.direction = t.plane->direction_at({});
+            const Ray own{{}, 0.0f, t.direction, kInf};
+            typed_.push_back(t);  // affine_to reads typed_
+            typed_.back().own_direction_affine = affine_to(own, i, length_in_double(t.direction));
+        } else {
+            typed_.push_back(t);
+        }
+        if (t.point) eyes_.push_back(std::uint32_t(i));
     }
 }
 
@@ -407,9 +424,9 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
     const std::vector<Ray> sorted = gather(rays, permutation);
     const std::vector<Part> sorted_parts = gather(std::span<const Part>(parts), permutation);
     std::vector<Hit> answers(n);
-    // Blocks of the order. The local parts of an area's rays go through its local BVH in runs
-    // (TriangleBvh::intersect_run: rays of one direction, a plane area's, as packets), and
-    // what a local part leaves after a miss as in `answer`; other rays one by one.
+    // Blocks of the order. The local parts of a plane area's rays go through its local BVH in
+    // runs (TriangleBvh::intersect_run: rays of one direction as packets), and what a local part
+    // leaves after a miss as in `answer`; other rays one by one.
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
         constexpr int kRun = 64;
         Ray run[kRun];
@@ -435,7 +452,8 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
         for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
             const auto a = std::size_t(order[j] >> (32 + shift));
             const Part& part = sorted_parts[j];
-            if (a >= areas_.size() || !locals_[a] || !(part.a <= part.b)) {  // NaN: the ray by ray path
+            // Runs only of a plane area's rays: only rays of one direction make packets.
+            if (a >= areas_.size() || !locals_[a] || !typed_[a].plane || !(part.a <= part.b)) {  // NaN: ray by ray
                 answers[j] = answer(sorted[j], part, a);
                 continue;
             }

@@ -127,7 +127,7 @@ private:
     // The first point area before `found` (an area the ray is affine to, or -1: any) whose eye
     // the ray starts at, its direction inside the frustum; `found` if none.
     [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
-    // typed_ and eyes_ from areas_.
+    // typed_ and eyes_ from areas_ (and the affinity: cos_tolerance_, compat_paper).
     void type_areas();
     // complete_ and sort_rays_ from the trees.
     void survey_trees();
@@ -171,6 +171,10 @@ private:
     struct Typed {
         const PlaneArea* plane = nullptr;
         const PointArea* point = nullptr;
+        // A plane area's direction, and whether a ray of exactly that direction is affine to it
+        // (affine_to, made once: a plane area's alignment does not depend on the origin).
+        Vec3 direction{};
+        bool own_direction_affine = false;
     };
     std::vector<Typed> typed_;
     [[nodiscard]] double alignment(const Ray& ray, std::size_t area) const {
