@@ -184,39 +184,48 @@ void TriangleBvh::trace_packet(const WideBvh<N>& tree, const Ray* rays, int coun
     for (int i = 0; i < count; ++i) hits[i] = {hit_t[i], hit_prim[i], hit_u[i], hit_v[i]};
 }
 
+float TriangleBvh::packet_spread() const {
+    if (width_ == 2 || bvh_.nodes.empty()) return 0;
+    const Aabb box = bvh_.nodes[0].bounds();
+    return kPacketSpread * std::max({box.hi.x - box.lo.x, box.hi.y - box.lo.y, box.hi.z - box.lo.z});
+}
+
+std::size_t TriangleBvh::packet_end(std::span<const Ray> rays, std::size_t i, float spread) const {
+    std::size_t j = i + 1;
+    if (!(spread > 0)) return j;
+    Vec3 lo = rays[i].org, hi = lo;
+    for (; j < rays.size() && j - i < std::size_t(K) && RayPacket::joins(rays[i], rays[j]); ++j) {
+        const Vec3 o = rays[j].org;
+        lo = {std::min(lo.x, o.x), std::min(lo.y, o.y), std::min(lo.z, o.z)};
+        hi = {std::max(hi.x, o.x), std::max(hi.y, o.y), std::max(hi.z, o.z)};
+        if (!(std::max({hi.x - lo.x, hi.y - lo.y, hi.z - lo.z}) <= spread)) break;
+    }
+    return j;
+}
+
+template <Mode mode>
+void TriangleBvh::intersect_packet(std::span<const Ray> rays, Hit* hits) const {
+    if (width_ == 4) trace_packet<mode>(wide4_, rays.data(), int(rays.size()), hits);
+    else trace_packet<mode>(wide8_, rays.data(), int(rays.size()), hits);
+}
+
 template <Mode mode>
 void TriangleBvh::intersect_run(std::span<const Ray> rays, Hit* hits) const {
     NoStats none;
-    const std::size_t n = rays.size();
-    // Rays of one direction make a packet only when their origins lie close together (within
-    // kPacketSpread of the tree's extent on every axis): spread over the scene, its lanes part
-    // at once, and it costs more than they save (a plane area's rays in the order sampled).
-    float spread = 0;
-    if (width_ != 2 && !bvh_.nodes.empty()) {
-        const Aabb box = bvh_.nodes[0].bounds();
-        spread = kPacketSpread * std::max({box.hi.x - box.lo.x, box.hi.y - box.lo.y, box.hi.z - box.lo.z});
-    }
-    for (std::size_t i = 0; i < n;) {
-        std::size_t j = i + 1;
-        if (spread > 0) {
-            Vec3 lo = rays[i].org, hi = rays[i].org;
-            for (; j < n && j - i < std::size_t(K) && RayPacket::joins(rays[i], rays[j]); ++j) {
-                const Vec3 o = rays[j].org;
-                lo = {std::min(lo.x, o.x), std::min(lo.y, o.y), std::min(lo.z, o.z)};
-                hi = {std::max(hi.x, o.x), std::max(hi.y, o.y), std::max(hi.z, o.z)};
-                if (!(std::max({hi.x - lo.x, hi.y - lo.y, hi.z - lo.z}) <= spread)) break;
-            }
-        }
+    const float spread = packet_spread();
+    for (std::size_t i = 0; i < rays.size();) {
+        const std::size_t j = packet_end(rays, i, spread);
         if (j - i < std::size_t(kPacketMinLanes)) {
             for (; i < j; ++i) hits[i] = intersect<mode>(rays[i], none);
             continue;
         }
-        if (width_ == 4) trace_packet<mode>(wide4_, rays.data() + i, int(j - i), hits + i);
-        else trace_packet<mode>(wide8_, rays.data() + i, int(j - i), hits + i);
+        intersect_packet<mode>(rays.subspan(i, j - i), hits + i);
         i = j;
     }
 }
 
+template void TriangleBvh::intersect_packet<Mode::closest>(std::span<const Ray>, Hit*) const;
+template void TriangleBvh::intersect_packet<Mode::any>(std::span<const Ray>, Hit*) const;
 template void TriangleBvh::intersect_run<Mode::closest>(std::span<const Ray>, Hit*) const;
 template void TriangleBvh::intersect_run<Mode::any>(std::span<const Ray>, Hit*) const;
 

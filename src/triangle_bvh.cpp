@@ -6,10 +6,12 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <stdexcept>
 
 #include "bvhlab/clip.h"
 #include "bvhlab/paper.h"
+#include "bvhlab/ray_packet.h"
 #include "parallel.h"
 
 namespace bvhlab {
@@ -169,12 +171,37 @@ template <Mode mode>
 bool trace_batch(const TriangleBvh& accel, std::span<const Ray> rays, const HitSink& hits,
                  std::span<TraversalStats> stats, std::span<std::uint32_t> counts) {
     std::atomic<bool> all_valid = true;
+    const float spread = accel.packet_spread();
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 256), [&](const auto& r) {
         bool valid = true;
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
             if (!valid_ray(rays[i])) {
                 valid = false;
                 continue;
+            }
+            if constexpr (mode != Mode::all) {
+                // Neighbours of one direction close together (an orthographic camera's rows, a
+                // plane wave) go as a packet.
+                // (The next ray is looked at here first: most batches have no such neighbours.)
+                const bool pair = i + 1 < r.end() && RayPacket::joins(rays[i], rays[i + 1]) &&
+                                  std::fabs(rays[i + 1].org.x - rays[i].org.x) <= spread &&
+                                  std::fabs(rays[i + 1].org.y - rays[i].org.y) <= spread &&
+                                  std::fabs(rays[i + 1].org.z - rays[i].org.z) <= spread;
+                if (pair && stats.empty() && counts.empty()) {
+                    std::size_t j = accel.packet_end(rays.first(r.end()), i, spread);
+                    for (std::size_t k = i + 1; k < j; ++k)
+                        if (!valid_ray(rays[k])) {
+                            j = k;  // the bad ray is the loop's to report
+                            break;
+                        }
+                    if (j - i >= std::size_t(TriangleBvh::kPacketMinLanes)) {
+                        Hit packet[RayPacket::kLanes];
+                        accel.intersect_packet<mode>(rays.subspan(i, j - i), packet);
+                        for (std::size_t k = i; k < j; ++k) hits(k, packet[k - i]);
+                        i = j - 1;
+                        continue;
+                    }
+                }
             }
             std::uint32_t* count = counts.empty() ? nullptr : &counts[i];
             if (stats.empty()) {

@@ -90,15 +90,23 @@ public:
                    RayOrder order = RayOrder::caller) const;
 
     // Rays that travel together (a coherent order's neighbours), closest or any hit, their
-    // answers to hits[i]: runs of up to RayPacket::kLanes consecutive rays of one direction
-    // (ray_packet.h; tmin >= 0) whose origins lie within kPacketSpread of the tree's extent
-    // of each other are traced as packets through a
-    // wide tree, one SIMD lane a ray, a packet continuing as single rays where fewer than
-    // kPacketMinLanes of its rays are left in a subtree; other rays, and every ray of a binary
-    // tree, ray by ray. The answers are intersect<mode>'s ray by ray (any mode: a hit wherever
-    // it finds one). src/packet_trace.cpp.
+    // answers to hits[i]: each packet_end run of at least kPacketMinLanes rays goes through
+    // intersect_packet, the others (and every ray of a binary tree) ray by ray. The answers are
+    // intersect<mode>'s ray by ray (any mode: a hit wherever it finds one). src/packet_trace.cpp.
     template <Mode mode>
     void intersect_run(std::span<const Ray> rays, Hit* hits) const;
+    // Up to RayPacket::kLanes rays of one direction (ray_packet.h: RayPacket::joins) through the
+    // wide tree as one packet, one SIMD lane a ray, continuing as single rays where fewer than
+    // kPacketMinLanes of them are left in a subtree. Width 4 or 8 only.
+    template <Mode mode>
+    void intersect_packet(std::span<const Ray> rays, Hit* hits) const;
+    // Where the packet that starts at rays[i] ends: the rays after it that join it (one
+    // direction, tmin >= 0) while all their origins lie within `spread` of each other on every
+    // axis, at most RayPacket::kLanes in all; i + 1 when spread is 0. packet_spread() is
+    // kPacketSpread of the tree's largest extent (0 for a binary tree): rays of one direction
+    // spread over the scene part at the root, and cost more as a packet than alone.
+    [[nodiscard]] std::size_t packet_end(std::span<const Ray> rays, std::size_t i, float spread) const;
+    [[nodiscard]] float packet_spread() const;
     static constexpr int kPacketMinLanes = 2;
     static constexpr float kPacketSpread = 1.0f / 32;
 

@@ -291,8 +291,8 @@ class Bvh:
 
         With order="coherent", closest and any queries without stats are traced in a Morton
         order of the rays' origins and directions (faster for rays that travel together:
-        cameras, plane waves, shadow rays to a light); the answers are the same, in the
-        caller's order.
+        cameras, plane waves, shadow rays to a light), neighbours of one direction eight at a
+        time as SIMD packets (a wide tree); the answers are the same, in the caller's order.
 
         >>> hits = bvh.intersect(rays, mode="closest", stats=True)  # doctest: +SKIP
         >>> hits.t, hits.prim, hits.cost                             # doctest: +SKIP

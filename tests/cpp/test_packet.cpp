@@ -1,10 +1,11 @@
-// Packets of rays (TriangleBvh::intersect_run, ray_packet.h) answer every ray as it is answered
-// alone, to the bit, and as brute force does.
+// Packets of rays (TriangleBvh::intersect_run and the batch call, ray_packet.h) answer every ray
+// as it is answered alone, to the bit, and as brute force does.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bvhlab/reference.h"
@@ -32,6 +33,7 @@ std::vector<Ray> plane_waves(std::uint32_t seed, int runs, int run, float spacin
                   0.0f, d, kInf};
             if (k % 3 == 1) r.tmax = len(rng);
             if (k % 5 == 2) r.tmin = len(rng) * 0.25f;
+            if (r.tmax < r.tmin) std::swap(r.tmin, r.tmax);
             if (k % 11 == 7) r.tmax = r.tmin;  // an empty segment
             if (g % 4 == 3 && k == run / 2) r.tmin = -1.0f;                   // from behind: alone
             if (g % 5 == 4 && k == run / 3) r.dir = Vec3{0, 0, 0} - r.dir;   // another direction
@@ -44,25 +46,30 @@ std::vector<Ray> plane_waves(std::uint32_t seed, int runs, int run, float spacin
 void expect_packets_match(const TriangleBvh& bvh, const Mesh& mesh, const std::vector<Ray>& rays,
                           const std::string& what, bool brute_force = false) {
     for (const Mode mode : {Mode::closest, Mode::any}) {
-        std::vector<Hit> got(rays.size());
-        if (mode == Mode::closest) bvh.intersect_run<Mode::closest>(rays, got.data());
-        else bvh.intersect_run<Mode::any>(rays, got.data());
+        // Runs as packets, and the batch call in the caller's order (whose neighbours of one
+        // direction go as packets too).
+        std::vector<Hit> run(rays.size()), batch(rays.size());
+        if (mode == Mode::closest) bvh.intersect_run<Mode::closest>(rays, run.data());
+        else bvh.intersect_run<Mode::any>(rays, run.data());
+        bvh.intersect(rays, mode, batch, {}, {}, 1, RayOrder::caller);
         int found = 0;
         for (std::size_t i = 0; i < rays.size(); ++i) {
             NoStats none;
             const Hit want = mode == Mode::closest ? bvh.intersect<Mode::closest>(rays[i], none)
                                                    : bvh.intersect<Mode::any>(rays[i], none);
             found += want.found();
-            ASSERT_EQ(got[i].found(), want.found()) << what << " ray " << i;
-            if (mode == Mode::any) continue;
-            ASSERT_EQ(got[i].prim, want.prim) << what << " ray " << i;
-            ASSERT_EQ(got[i].t, want.t) << what << " ray " << i;
-            ASSERT_EQ(got[i].u, want.u) << what << " ray " << i;
-            ASSERT_EQ(got[i].v, want.v) << what << " ray " << i;
-            if (brute_force) {
+            for (const Hit& got : {run[i], batch[i]}) {
+                ASSERT_EQ(got.found(), want.found()) << what << " ray " << i;
+                if (mode == Mode::any) continue;
+                ASSERT_EQ(got.prim, want.prim) << what << " ray " << i;
+                ASSERT_EQ(got.t, want.t) << what << " ray " << i;
+                ASSERT_EQ(got.u, want.u) << what << " ray " << i;
+                ASSERT_EQ(got.v, want.v) << what << " ray " << i;
+            }
+            if (mode == Mode::closest && brute_force) {
                 const Hit ref = brute_force_intersect(mesh, rays[i], Mode::closest);
-                ASSERT_EQ(got[i].prim, ref.prim) << what << " ray " << i;
-                ASSERT_EQ(got[i].t, ref.t) << what << " ray " << i;
+                ASSERT_EQ(run[i].prim, ref.prim) << what << " ray " << i;
+                ASSERT_EQ(run[i].t, ref.t) << what << " ray " << i;
             }
         }
         EXPECT_GT(found, int(rays.size()) / 20) << what << ": too few hits to test anything";
