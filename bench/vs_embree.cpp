@@ -211,11 +211,10 @@ int main(int argc, char** argv) {
     std::vector<char> occluded(input.rays.size());
     arena.execute([&] {
         for (int i = 0; i < repeats; ++i) {
+            // The batch call as the rays are given (each ray checked; neighbours of one direction
+            // close together go as packets), against rtcIntersect1 ray by ray.
             ours_s.push_back(median_seconds(1, [&] {
-                trace_all(input.rays, ours, [&](const Ray& r) {
-                    NoStats none;
-                    return bvh.intersect<Mode::closest>(r, none);
-                });
+                bvh.intersect(input.rays, Mode::closest, ours, {}, {}, threads, RayOrder::caller);
             }));
             // The batch call in its coherent order (a Morton sort, packets of rays of one direction).
             coherent_s.push_back(median_seconds(1, [&] {

@@ -10,7 +10,9 @@ two orthographic grids and a perspective camera that frame each mesh's silhouett
 most rays hit), and rays from uniform points of the bounds in uniform directions (random).
 The trace table (`trace`) prints medians (each run times bvhlab and Embree in turns) and the
 bvhlab/Embree ratios per width (build: lower is better, Embree's medium-quality
-rtcCommitScene; Mrays/s: higher is better, Embree's rtcIntersect1), then the widest tree's batch
+rtcCommitScene; Mrays/s: higher is better, bvhlab's batch call on the rays as given, every ray
+checked and neighbours of one direction close together traced as packets, against Embree's
+rtcIntersect1 ray by ray), then the widest tree's batch
 call in its coherent order (its Morton sort included; packets of rays of one direction) against
 Embree's coherent stream (rtcIntersect1M) on the rays as given, the share of rays that hit, and
 how many rays bvhlab answers wrongly (rays whose hits differ from Embree's are settled by brute
