@@ -176,39 +176,15 @@ struct RayPacket {
         F t, u, v;
     };
 
-    // Lane `j` of triangle packet `p` against every lane's ray, on [tmin, tmax]: PacketRay's
-    // test with the roles of lanes exchanged, so lane by lane the same operations.
+    // Lane `j` of triangle packet `p` against every lane's ray, on [tmin, tmax]: the test of
+    // PacketRay (watertight_lanes) with the roles of lanes exchanged.
     [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, int j, F tmax) const {
-        const auto vertex = [&](int i, int axis) { return splat<kLanes>(p.v[i][axis][j]); };
-        const auto shear = [](F a, F s, F z) {
-#if defined(__FMA__)
-            return F(_mm256_fnmadd_ps(__m256(s), __m256(z), __m256(a)));
-#else
-            using D = double __attribute__((vector_size(64)));
-            const D r = __builtin_convertvector(a, D) - __builtin_convertvector(s, D) * __builtin_convertvector(z, D);
-            return __builtin_convertvector(r, F);
-#endif
-        };
-        const F az = vertex(0, kz) - oz, bz = vertex(1, kz) - oz, cz = vertex(2, kz) - oz;
-        const F ax = shear(vertex(0, kx) - ox, sx, az), ay = shear(vertex(0, ky) - oy, sy, az);
-        const F bx = shear(vertex(1, kx) - ox, sx, bz), by = shear(vertex(1, ky) - oy, sy, bz);
-        const F cx = shear(vertex(2, kx) - ox, sx, cz), cy = shear(vertex(2, ky) - oy, sy, cz);
-        const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
-        const F inf = splat<kLanes>(kInf), zero = splat<kLanes>(0.0f);
-        const I negative = (fu < zero) | (fv < zero) | (fw < zero);
-        const I positive = (fu > zero) | (fv > zero) | (fw > zero);
-        const I outside = negative & positive;
-        const F det = (fu + fv) + fw;
-        const I sure = (fu != zero) & (fv != zero) & (fw != zero) & (det < inf) & (det > -inf);
-        const F scaled_t = (fu * (sz * az) + fv * (sz * bz)) + fw * (sz * cz);
-        const F inv_det = splat<kLanes>(1.0f) / det;
-        Result r;
-        r.t = scaled_t * inv_det;
-        r.u = fv * inv_det;
-        r.v = fw * inv_det;
-        const I in_range = (r.t >= tmin) & (r.t <= tmax) & (r.t < inf);
-        r.hits = mask_bits<kLanes>(~outside & sure & in_range);
-        r.scalar = mask_bits<kLanes>(~outside & ~sure);
+        const int axes[3] = {kx, ky, kz};
+        F v[3][3];
+        for (int i = 0; i < 3; ++i)
+            for (int k = 0; k < 3; ++k) v[i][k] = splat<kLanes>(p.v[i][axes[k]][j]);
+        const WatertightLanes<kLanes> w = watertight_lanes<kLanes>(v, ox, oy, oz, sx, sy, sz, tmin, tmax);
+        Result r{mask_bits<kLanes>(w.inside), mask_bits<kLanes>(w.unsure), w.t, w.u, w.v};
         if (r.hits != 0) {
             const unsigned far_off = r.hits & ~reaches(p, j, r.t);
             r.hits &= ~far_off;

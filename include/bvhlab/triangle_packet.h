@@ -1,13 +1,15 @@
 // Four triangles stored per coordinate, for the leaves of wide trees, and the watertight test
-// of TriangleRay (intersect.h) for four at once. Each lane performs the scalar test's float
-// path, operation for operation, so where that path applies (all three edge functions finite
-// and nonzero, a finite determinant) a lane's answer is the scalar test's to the bit. Edge
-// functions of opposite signs are a miss for both; the few lanes left are handed to the
+// of TriangleRay (intersect.h) for many lanes at once (watertight_lanes: four triangles and one
+// ray here, one triangle and eight rays in ray_packet.h). Each lane performs the scalar test's
+// float path, operation for operation, so where that path applies (all three edge functions
+// finite and nonzero, a finite determinant) a lane's answer is the scalar test's to the bit.
+// Edge functions of opposite signs are a miss for both; the few lanes left are handed to the
 // scalar test.
 #pragma once
 
 #include <cmath>
 #include <cstdint>
+#include <type_traits>
 
 #include "bvhlab/intersect.h"
 #include "bvhlab/lanes.h"
@@ -27,6 +29,66 @@ struct alignas(16) TrianglePacket {
 };
 static_assert(sizeof(TrianglePacket) == 160);
 
+// TriangleRay's float path, lane by lane, for N lanes of triangles (one ray: PacketRay) or of
+// rays (one triangle: RayPacket, ray_packet.h): the three vertices' coordinates kx, ky, kz
+// (v[vertex][0..2]) and the ray's origin (the same coordinates) and shear as lanes.
+template <int N>
+struct WatertightLanes {
+    using F = typename Lanes<N>::F;
+    using I = typename Lanes<N>::I;
+    I inside;  // hit inside [tmin, tmax], finished in float (`reaches` not yet asked)
+    I unsure;  // not outside, but an edge function zero or the determinant not finite
+    F t, u, v;
+};
+
+template <int N>
+[[nodiscard, gnu::always_inline]] inline WatertightLanes<N> watertight_lanes(
+    const typename Lanes<N>::F (&v)[3][3], typename Lanes<N>::F ox, typename Lanes<N>::F oy, typename Lanes<N>::F oz,
+    typename Lanes<N>::F sx, typename Lanes<N>::F sy, typename Lanes<N>::F sz, typename Lanes<N>::F tmin,
+    typename Lanes<N>::F tmax) {
+    using F = typename Lanes<N>::F;
+    using I = typename Lanes<N>::I;
+    // TriangleRay::shear, lane by lane: a - s z rounded once.
+    const auto shear = [](F a, F s, F z) {
+#if defined(__FMA__)
+        if constexpr (N == 4) return F(_mm_fnmadd_ps(__m128(s), __m128(z), __m128(a)));
+        else return F(_mm256_fnmadd_ps(__m256(s), __m256(z), __m256(a)));
+#else
+        using D4 = double __attribute__((vector_size(32)));
+        using D8 = double __attribute__((vector_size(64)));
+        using D = std::conditional_t<N == 4, D4, D8>;
+        const D d = __builtin_convertvector(a, D) - __builtin_convertvector(s, D) * __builtin_convertvector(z, D);
+        return __builtin_convertvector(d, F);
+#endif
+    };
+    const F az = v[0][2] - oz, bz = v[1][2] - oz, cz = v[2][2] - oz;
+    const F ax = shear(v[0][0] - ox, sx, az), ay = shear(v[0][1] - oy, sy, az);
+    const F bx = shear(v[1][0] - ox, sx, bz), by = shear(v[1][1] - oy, sy, bz);
+    const F cx = shear(v[2][0] - ox, sx, cz), cy = shear(v[2][1] - oy, sy, cz);
+    const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
+    const F inf = splat<N>(kInf), zero = splat<N>(0.0f);
+    // Two edge functions of opposite signs put the ray outside, whatever the third: the sign
+    // of a float edge function that is neither zero nor NaN is its exact sign (rounding is
+    // monotone), so the scalar test, in float or in double, decides the same miss.
+    const I negative = (fu < zero) | (fv < zero) | (fw < zero);
+    const I positive = (fu > zero) | (fv > zero) | (fw > zero);
+    const I outside = negative & positive;
+    const F det = (fu + fv) + fw;
+    // Otherwise the float path is the scalar test's where no edge function is zero and the
+    // determinant is finite, which it is only where all three are.
+    const I sure = (fu != zero) & (fv != zero) & (fw != zero) & (det < inf) & (det > -inf);
+    const F scaled_t = (fu * (sz * az) + fv * (sz * bz)) + fw * (sz * cz);
+    const F inv_det = splat<N>(1.0f) / det;
+    WatertightLanes<N> r;
+    r.t = scaled_t * inv_det;
+    r.u = fv * inv_det;
+    r.v = fw * inv_det;
+    const I in_range = (r.t >= tmin) & (r.t <= tmax) & (r.t < inf);
+    r.inside = ~outside & sure & in_range;
+    r.unsure = ~outside & ~sure;
+    return r;
+}
+
 struct PacketRay {
     using F = Lanes<4>::F;
     using I = Lanes<4>::I;
@@ -45,45 +107,17 @@ struct PacketRay {
     };
 
     [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
-        const auto row = [&](int vertex, int axis) { return load_lanes<4>(p.v[vertex][axis]); };
-        // TriangleRay::shear, lane by lane: a - s z rounded once.
-        const auto shear = [](F a, F s, F z) {
-#if defined(__FMA__)
-            return F(_mm_fnmadd_ps(__m128(s), __m128(z), __m128(a)));
-#else
-            using D = double __attribute__((vector_size(32)));
-            const D d = __builtin_convertvector(a, D) - __builtin_convertvector(s, D) * __builtin_convertvector(z, D);
-            return __builtin_convertvector(d, F);
-#endif
-        };
-        const F az = row(0, kz) - oz, bz = row(1, kz) - oz, cz = row(2, kz) - oz;
-        const F ax = shear(row(0, kx) - ox, sx, az), ay = shear(row(0, ky) - oy, sy, az);
-        const F bx = shear(row(1, kx) - ox, sx, bz), by = shear(row(1, ky) - oy, sy, bz);
-        const F cx = shear(row(2, kx) - ox, sx, cz), cy = shear(row(2, ky) - oy, sy, cz);
-        const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
-        const F inf = splat<4>(kInf), zero = splat<4>(0.0f);
-        // Two edge functions of opposite signs put the ray outside, whatever the third: the sign
-        // of a float edge function that is neither zero nor NaN is its exact sign (rounding is
-        // monotone), so the scalar test, in float or in double, decides the same miss.
-        const I negative = (fu < zero) | (fv < zero) | (fw < zero);
-        const I positive = (fu > zero) | (fv > zero) | (fw > zero);
-        const I outside = negative & positive;
-        const F det = (fu + fv) + fw;
-        // Otherwise the float path is the scalar test's where no edge function is zero and the
-        // determinant is finite, which it is only where all three are.
-        const I sure = (fu != zero) & (fv != zero) & (fw != zero) & (det < inf) & (det > -inf);
-        const F scaled_t = (fu * (sz * az) + fv * (sz * bz)) + fw * (sz * cz);
-        const F inv_det = splat<4>(1.0f) / det;
-        Result r;
-        r.t = scaled_t * inv_det;
-        r.u = fv * inv_det;
-        r.v = fw * inv_det;
+        const int axes[3] = {kx, ky, kz};
+        F v[3][3];
+        for (int i = 0; i < 3; ++i)
+            for (int k = 0; k < 3; ++k) v[i][k] = load_lanes<4>(p.v[i][axes[k]]);
+        const WatertightLanes<4> w = watertight_lanes<4>(v, ox, oy, oz, sx, sy, sz, splat<4>(tmin), splat<4>(tmax));
+        Result r{0, 0, w.t, w.u, w.v};
         I prims;
         std::memcpy(&prims, p.prim, sizeof(prims));
         const I used = prims >= 0;
-        const I in_range = (r.t >= splat<4>(tmin)) & (r.t <= splat<4>(tmax)) & (r.t < inf);
-        r.hits = mask_bits<4>(used & ~outside & sure & in_range);
-        r.scalar = mask_bits<4>(used & ~outside & ~sure);
+        r.hits = mask_bits<4>(used & w.inside);
+        r.scalar = mask_bits<4>(used & w.unsure);
         if (r.hits != 0) {
             // A hit that fails TriangleRay::reaches is the scalar test's to settle.
             const unsigned far_off = r.hits & ~reaches(p, tmin, r.t);
