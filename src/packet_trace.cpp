@@ -1,7 +1,8 @@
-// Packets of rays through a wide tree (TriangleBvh::intersect_run): the loop of traverse.h with
-// a packet in place of a ray. A node's children are tested one at a time against every lane
-// (RayPacket::meet); each child met by some lane is visited with the lanes that met it, nearest
-// first by the nearest lane's entry distance; a leaf's triangles are tested one at a time
+// Packets of rays through a wide tree (TriangleBvh::intersect_packet, intersect_run): the loop of
+// traverse.h with a packet in place of a ray. A node's children are culled all at once on the
+// packet's bounds (RayPacket::candidates), and those left are tested one at a time against every
+// lane (RayPacket::meet); each child met by some lane is visited with the lanes that met it,
+// nearest first by the nearest lane's entry distance; a leaf's triangles are tested one at a time
 // against every lane (RayPacket::intersect). Each lane culls with its own segment, so it meets
 // exactly the boxes it meets alone, and its closest hit (ties to the smaller index) is the
 // single ray's, whatever the order. Where few lanes are left in a subtree, each goes on alone.
@@ -105,7 +106,9 @@ void TriangleBvh::trace_packet(const WideBvh<N>& tree, const Ray* rays, int coun
                 if (hit != 0) {
                     const I h = lanes_of(hit);
                     const I p_lanes = I{} + prim;
-                    const I take = mode == Mode::any ? h : h & ((r.t < hit_t) | ((r.t == hit_t) & (p_lanes < hit_prim)));
+                    // Record's rule, lane by lane: nearer, or as near and a smaller index.
+                    const I nearer = (r.t < hit_t) | ((r.t == hit_t) & (p_lanes < hit_prim));
+                    const I take = mode == Mode::any ? h : h & nearer;
                     hit_t = take ? r.t : hit_t;
                     hit_u = take ? r.u : hit_u;
                     hit_v = take ? r.v : hit_v;
@@ -151,7 +154,8 @@ void TriangleBvh::trace_packet(const WideBvh<N>& tree, const Ray* rays, int coun
                 F t;
                 const unsigned lanes = packet.meet(node.bounds, c, far, t) & current.lanes;
                 if (lanes == 0) continue;
-                const PacketEntry e{t, node.first[c], node.count[c], lanes, RayPacket::smallest(lanes_of(lanes) ? t : splat<K>(kInf))};
+                const float nearest = RayPacket::smallest(lanes_of(lanes) ? t : splat<K>(kInf));
+                const PacketEntry e{t, node.first[c], node.count[c], lanes, nearest};
                 int j = size++;
                 for (; j > base && stack[j - 1].nearest < e.nearest; --j) stack[j] = stack[j - 1];
                 stack[j] = e;
@@ -205,8 +209,16 @@ std::size_t TriangleBvh::packet_end(std::span<const Ray> rays, std::size_t i, fl
 
 template <Mode mode>
 void TriangleBvh::intersect_packet(std::span<const Ray> rays, Hit* hits) const {
-    if (width_ == 4) trace_packet<mode>(wide4_, rays.data(), int(rays.size()), hits);
-    else trace_packet<mode>(wide8_, rays.data(), int(rays.size()), hits);
+    const bool packet = width_ != 2 && !rays.empty() && rays.size() <= std::size_t(K) &&
+                        std::all_of(rays.begin(), rays.end(), [&](const Ray& r) { return RayPacket::joins(rays[0], r); });
+    if (!packet) {  // not one packet's rays: each alone
+        NoStats none;
+        for (std::size_t i = 0; i < rays.size(); ++i) hits[i] = intersect<mode>(rays[i], none);
+    } else if (width_ == 4) {
+        trace_packet<mode>(wide4_, rays.data(), int(rays.size()), hits);
+    } else {
+        trace_packet<mode>(wide8_, rays.data(), int(rays.size()), hits);
+    }
 }
 
 template <Mode mode>
@@ -219,7 +231,9 @@ void TriangleBvh::intersect_run(std::span<const Ray> rays, Hit* hits) const {
             for (; i < j; ++i) hits[i] = intersect<mode>(rays[i], none);
             continue;
         }
-        intersect_packet<mode>(rays.subspan(i, j - i), hits + i);
+        // packet_end made a packet of these: no need to check them again.
+        if (width_ == 4) trace_packet<mode>(wide4_, rays.data() + i, int(j - i), hits + i);
+        else trace_packet<mode>(wide8_, rays.data() + i, int(j - i), hits + i);
         i = j;
     }
 }

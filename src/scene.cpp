@@ -444,8 +444,8 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
                 }
                 SceneRayStats unused;
                 const Part& part = sorted_parts[j];
-                answers[j] = after_local<mode, NoStats>(sorted[j], run_area, {double(sorted[j].tmin), part.a, part.b, false},
-                                                        unused);
+                const Plan plan{double(sorted[j].tmin), part.a, part.b, false};
+                answers[j] = after_local<mode, NoStats>(sorted[j], run_area, plan, unused);
             }
             m = 0;
         };

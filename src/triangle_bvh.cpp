@@ -225,7 +225,8 @@ void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, const H
     std::vector<Hit> answers(n);
     // Neighbours in the order that share a direction go as packets (intersect_run).
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const auto& r) {
-        accel.intersect_run<mode>(std::span<const Ray>(sorted).subspan(r.begin(), r.size()), answers.data() + r.begin());
+        const std::span<const Ray> run = std::span<const Ray>(sorted).subspan(r.begin(), r.size());
+        accel.intersect_run<mode>(run, answers.data() + r.begin());
     });
     scatter(std::span<const Hit>(answers), std::span<const std::uint32_t>(order), hits);
 }

@@ -97,7 +97,8 @@ public:
     void intersect_run(std::span<const Ray> rays, Hit* hits) const;
     // Up to RayPacket::kLanes rays of one direction (ray_packet.h: RayPacket::joins) through the
     // wide tree as one packet, one SIMD lane a ray, continuing as single rays where fewer than
-    // kPacketMinLanes of them are left in a subtree. Width 4 or 8 only.
+    // kPacketMinLanes of them are left in a subtree; any other rays (and a binary tree's) one
+    // by one.
     template <Mode mode>
     void intersect_packet(std::span<const Ray> rays, Hit* hits) const;
     // Where the packet that starts at rays[i] ends: the rays after it that join it (one

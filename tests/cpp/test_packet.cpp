@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <random>
+#include <span>
 #include <string>
 #include <utility>
 #include <vector>
@@ -86,13 +87,42 @@ TEST(Packets, AnswerAsSingleRaysAndBruteForce) {
             const TriangleBvh bvh(soup.mesh(), params, 1);
             const std::string what = "size " + std::to_string(size) + ", width " + std::to_string(width);
             // Runs of every length from 1 to past a packet, dense and spread origins.
-            for (const int run : {1, 2, 3, 7, 8, 9, 16, 24})
-                expect_packets_match(bvh, soup.mesh(), plane_waves(std::uint32_t(run), 400 / run + 20, run, 0.01f, false),
-                                     what + ", run " + std::to_string(run), run == 16);
+            for (const int run : {1, 2, 3, 7, 8, 9, 16, 24}) {
+                const auto rays = plane_waves(std::uint32_t(run), 400 / run + 20, run, 0.01f, false);
+                expect_packets_match(bvh, soup.mesh(), rays, what + ", run " + std::to_string(run), run == 16);
+            }
+            // Origins too far apart for a packet (packet_spread), and some just close enough.
             expect_packets_match(bvh, soup.mesh(), plane_waves(31, 40, 16, 0.5f, false), what + ", spread");
+            expect_packets_match(bvh, soup.mesh(), plane_waves(33, 40, 16, 0.1f, false), what + ", near the spread");
             expect_packets_match(bvh, soup.mesh(), test::random_rays(32, 600), what + ", random");
         }
     }
+}
+
+// intersect_packet takes any rays: those that cannot be one packet go one by one.
+TEST(Packets, RaysThatAreNoPacketGoAlone) {
+    const auto soup = test::random_soup(8, 3000, 1.0f);
+    BuildParams params;
+    params.width = 8;
+    const TriangleBvh bvh(soup.mesh(), params, 1);
+    const auto random = test::random_rays(9, 400);
+    const auto waves = plane_waves(10, 40, 8, 0.01f, false);
+    int hits = 0;
+    for (std::size_t first = 0; first + 8 <= 400; first += 8) {
+        for (const auto* rays : {&random, &waves}) {
+            const std::span<const Ray> some(rays->data() + first, 8);
+            Hit got[8];
+            bvh.intersect_packet<Mode::closest>(some, got);
+            for (std::size_t i = 0; i < some.size(); ++i) {
+                NoStats none;
+                const Hit want = bvh.intersect<Mode::closest>(some[i], none);
+                hits += want.found();
+                ASSERT_EQ(got[i].prim, want.prim) << "ray " << first + i;
+                ASSERT_EQ(got[i].t, want.t) << "ray " << first + i;
+            }
+        }
+    }
+    EXPECT_GT(hits, 40);
 }
 
 // Every triangle twice: each hit goes to the smaller index, whichever lane finds it first.
