@@ -179,11 +179,8 @@ struct RayPacket {
     // Lane `j` of triangle packet `p` against every lane's ray, on [tmin, tmax]: the test of
     // PacketRay (watertight_lanes) with the roles of lanes exchanged.
     [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, int j, F tmax) const {
-        const int axes[3] = {kx, ky, kz};
-        F v[3][3];
-        for (int i = 0; i < 3; ++i)
-            for (int k = 0; k < 3; ++k) v[i][k] = splat<kLanes>(p.v[i][axes[k]][j]);
-        const WatertightLanes<kLanes> w = watertight_lanes<kLanes>(v, ox, oy, oz, sx, sy, sz, tmin, tmax);
+        const auto vertex = [&](int i, int axis) { return splat<kLanes>(p.v[i][axis][j]); };
+        const WatertightLanes<kLanes> w = watertight_lanes<kLanes>(vertex, kx, ky, kz, ox, oy, oz, sx, sy, sz, tmin, tmax);
         Result r{mask_bits<kLanes>(w.inside), mask_bits<kLanes>(w.unsure), w.t, w.u, w.v};
         if (r.hits != 0) {
             const unsigned far_off = r.hits & ~reaches(p, j, r.t);

@@ -30,8 +30,8 @@ struct alignas(16) TrianglePacket {
 static_assert(sizeof(TrianglePacket) == 160);
 
 // TriangleRay's float path, lane by lane, for N lanes of triangles (one ray: PacketRay) or of
-// rays (one triangle: RayPacket, ray_packet.h): the three vertices' coordinates kx, ky, kz
-// (v[vertex][0..2]) and the ray's origin (the same coordinates) and shear as lanes.
+// rays (one triangle: RayPacket, ray_packet.h): vertex(i, axis) gives coordinate `axis` of
+// vertex i as lanes, and the ray's origin (its coordinates kx, ky, kz) and shear are lanes.
 template <int N>
 struct WatertightLanes {
     using F = typename Lanes<N>::F;
@@ -41,11 +41,11 @@ struct WatertightLanes {
     F t, u, v;
 };
 
-template <int N>
+template <int N, class Vertex>
 [[nodiscard, gnu::always_inline]] inline WatertightLanes<N> watertight_lanes(
-    const typename Lanes<N>::F (&v)[3][3], typename Lanes<N>::F ox, typename Lanes<N>::F oy, typename Lanes<N>::F oz,
-    typename Lanes<N>::F sx, typename Lanes<N>::F sy, typename Lanes<N>::F sz, typename Lanes<N>::F tmin,
-    typename Lanes<N>::F tmax) {
+    const Vertex& vertex, int kx, int ky, int kz, typename Lanes<N>::F ox, typename Lanes<N>::F oy,
+    typename Lanes<N>::F oz, typename Lanes<N>::F sx, typename Lanes<N>::F sy, typename Lanes<N>::F sz,
+    typename Lanes<N>::F tmin, typename Lanes<N>::F tmax) {
     using F = typename Lanes<N>::F;
     using I = typename Lanes<N>::I;
     // TriangleRay::shear, lane by lane: a - s z rounded once.
@@ -61,10 +61,10 @@ template <int N>
         return __builtin_convertvector(d, F);
 #endif
     };
-    const F az = v[0][2] - oz, bz = v[1][2] - oz, cz = v[2][2] - oz;
-    const F ax = shear(v[0][0] - ox, sx, az), ay = shear(v[0][1] - oy, sy, az);
-    const F bx = shear(v[1][0] - ox, sx, bz), by = shear(v[1][1] - oy, sy, bz);
-    const F cx = shear(v[2][0] - ox, sx, cz), cy = shear(v[2][1] - oy, sy, cz);
+    const F az = vertex(0, kz) - oz, bz = vertex(1, kz) - oz, cz = vertex(2, kz) - oz;
+    const F ax = shear(vertex(0, kx) - ox, sx, az), ay = shear(vertex(0, ky) - oy, sy, az);
+    const F bx = shear(vertex(1, kx) - ox, sx, bz), by = shear(vertex(1, ky) - oy, sy, bz);
+    const F cx = shear(vertex(2, kx) - ox, sx, cz), cy = shear(vertex(2, ky) - oy, sy, cz);
     const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
     const F inf = splat<N>(kInf), zero = splat<N>(0.0f);
     // Two edge functions of opposite signs put the ray outside, whatever the third: the sign
@@ -107,11 +107,9 @@ struct PacketRay {
     };
 
     [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
-        const int axes[3] = {kx, ky, kz};
-        F v[3][3];
-        for (int i = 0; i < 3; ++i)
-            for (int k = 0; k < 3; ++k) v[i][k] = load_lanes<4>(p.v[i][axes[k]]);
-        const WatertightLanes<4> w = watertight_lanes<4>(v, ox, oy, oz, sx, sy, sz, splat<4>(tmin), splat<4>(tmax));
+        const auto vertex = [&](int i, int axis) { return load_lanes<4>(p.v[i][axis]); };
+        const WatertightLanes<4> w =
+            watertight_lanes<4>(vertex, kx, ky, kz, ox, oy, oz, sx, sy, sz, splat<4>(tmin), splat<4>(tmax));
         Result r{0, 0, w.t, w.u, w.v};
         I prims;
         std::memcpy(&prims, p.prim, sizeof(prims));
