@@ -196,7 +196,7 @@ float TriangleBvh::packet_spread() const {
 
 std::size_t TriangleBvh::packet_end(std::span<const Ray> rays, std::size_t i, float spread) const {
     std::size_t j = i + 1;
-    if (!(spread > 0)) return j;
+    if (!(spread > 0) || j == rays.size() || !RayPacket::next_to(rays[i], rays[j], spread)) return j;
     Vec3 lo = rays[i].org, hi = lo;
     for (; j < rays.size() && j - i < std::size_t(K) && RayPacket::joins(rays[i], rays[j]); ++j) {
         const Vec3 o = rays[j].org;

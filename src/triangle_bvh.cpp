@@ -6,7 +6,6 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
-#include <cmath>
 #include <stdexcept>
 
 #include "bvhlab/clip.h"
@@ -183,10 +182,7 @@ bool trace_batch(const TriangleBvh& accel, std::span<const Ray> rays, const HitS
                 // Neighbours of one direction close together (an orthographic camera's rows, a
                 // plane wave) go as a packet.
                 // (The next ray is looked at here first: most batches have no such neighbours.)
-                const bool pair = i + 1 < r.end() && RayPacket::joins(rays[i], rays[i + 1]) &&
-                                  std::fabs(rays[i + 1].org.x - rays[i].org.x) <= spread &&
-                                  std::fabs(rays[i + 1].org.y - rays[i].org.y) <= spread &&
-                                  std::fabs(rays[i + 1].org.z - rays[i].org.z) <= spread;
+                const bool pair = i + 1 < r.end() && RayPacket::next_to(rays[i], rays[i + 1], spread);
                 if (pair && stats.empty() && counts.empty()) {
                     std::size_t j = accel.packet_end(rays.first(r.end()), i, spread);
                     for (std::size_t k = i + 1; k < j; ++k)

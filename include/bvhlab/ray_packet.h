@@ -44,6 +44,12 @@ struct RayPacket {
     [[nodiscard]] static bool joins(const Ray& a, const Ray& b) {
         return a.tmin >= 0 && b.tmin >= 0 && std::memcmp(&a.dir, &b.dir, sizeof(Vec3)) == 0;
     }
+    // Whether b joins a's packet with its origin within `spread` of a's on every axis: the first
+    // step of TriangleBvh::packet_end, which batches take inline.
+    [[nodiscard]] static bool next_to(const Ray& a, const Ray& b, float spread) {
+        return joins(a, b) && std::fabs(b.org.x - a.org.x) <= spread && std::fabs(b.org.y - a.org.y) <= spread &&
+               std::fabs(b.org.z - a.org.z) <= spread;
+    }
 
     // The packet of rays[0, count) (count <= kLanes, each joining the first's). Lanes past count
     // are copies of the first ray, unused.
