@@ -22,12 +22,7 @@ set(BVHLAB_SANITIZE "" CACHE STRING "Sanitizers to build with, e.g. address,unde
 
 find_package(TBB REQUIRED)
 
-if(BVHLAB_SHARED)
-  set(BVHLAB_LIBRARY_TYPE SHARED)
-else()
-  set(BVHLAB_LIBRARY_TYPE STATIC)
-endif()
-add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
+set(BVHLAB_SOURCES
   src/archive.cpp
   src/area.cpp
   src/build.cpp
@@ -49,30 +44,54 @@ add_library(bvhlab ${BVHLAB_LIBRARY_TYPE}
   src/triangle_bvh.cpp
   src/visibility.cpp
   src/wide_bvh.cpp)
-add_library(bvhlab::bvhlab ALIAS bvhlab)
 configure_file(cmake/version.h.in ${CMAKE_CURRENT_BINARY_DIR}/include/bvhlab/version.h @ONLY)
-target_include_directories(bvhlab PUBLIC
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
-  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
-  $<INSTALL_INTERFACE:include>)
-set_target_properties(bvhlab PROPERTIES VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
-target_link_libraries(bvhlab PUBLIC TBB::tbb)
-target_compile_features(bvhlab PUBLIC cxx_std_20)
-set_target_properties(bvhlab PROPERTIES POSITION_INDEPENDENT_CODE ON)
-target_compile_options(bvhlab PRIVATE -Wall -Wextra $<$<BOOL:${BVHLAB_WERROR}>:-Werror>)
-# The watertight triangle test relies on float products rounded on their own (intersect.h):
-# no contraction into fused multiply-adds, in the library and wherever its headers are used.
-# Wide lanes are passed in registers only within inlined code, so the vector ABI note is noise.
-target_compile_options(bvhlab PUBLIC -ffp-contract=off -Wno-psabi)
-if(BVHLAB_NODE_TIMINGS)
-  target_compile_definitions(bvhlab PRIVATE BVHLAB_NODE_TIMINGS)
+
+# The library as `target`, compiled for the instruction set `march` (-march=<march>; empty: the
+# compiler's default, the baseline of the target architecture).
+function(bvhlab_add_library target type march)
+  add_library(${target} ${type} ${BVHLAB_SOURCES})
+  target_include_directories(${target} PUBLIC
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+    $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/include>
+    $<INSTALL_INTERFACE:include>)
+  target_link_libraries(${target} PUBLIC TBB::tbb)
+  target_compile_features(${target} PUBLIC cxx_std_20)
+  set_target_properties(${target} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+  target_compile_options(${target} PRIVATE -Wall -Wextra $<$<BOOL:${BVHLAB_WERROR}>:-Werror>)
+  # The watertight triangle test relies on float products rounded on their own (intersect.h):
+  # no contraction into fused multiply-adds, in the library and wherever its headers are used.
+  # Wide lanes are passed in registers only within inlined code, so the vector ABI note is noise.
+  target_compile_options(${target} PUBLIC -ffp-contract=off -Wno-psabi)
+  if(BVHLAB_NODE_TIMINGS)
+    target_compile_definitions(${target} PRIVATE BVHLAB_NODE_TIMINGS)
+  endif()
+  if(march)
+    target_compile_options(${target} PUBLIC $<BUILD_INTERFACE:-march=${march}>)
+  endif()
+  if(BVHLAB_SANITIZE)
+    target_compile_options(${target} PUBLIC -fsanitize=${BVHLAB_SANITIZE} -fno-omit-frame-pointer
+                           -fno-sanitize-recover=all)
+    target_link_options(${target} PUBLIC -fsanitize=${BVHLAB_SANITIZE})
+  endif()
+endfunction()
+
+if(BVHLAB_SHARED)
+  set(BVHLAB_LIBRARY_TYPE SHARED)
+else()
+  set(BVHLAB_LIBRARY_TYPE STATIC)
 endif()
 if(BVHLAB_NATIVE)
-  target_compile_options(bvhlab PUBLIC $<BUILD_INTERFACE:-march=native>)
+  set(BVHLAB_MARCH native)
+else()
+  set(BVHLAB_MARCH "")
 endif()
-if(BVHLAB_SANITIZE)
-  target_compile_options(bvhlab PUBLIC -fsanitize=${BVHLAB_SANITIZE} -fno-omit-frame-pointer -fno-sanitize-recover=all)
-  target_link_options(bvhlab PUBLIC -fsanitize=${BVHLAB_SANITIZE})
+# The C++ library, for one instruction set: this machine's, or the baseline. The Python package
+# builds its own copies instead, one an instruction set (below).
+if(NOT SKBUILD)
+  bvhlab_add_library(bvhlab ${BVHLAB_LIBRARY_TYPE} "${BVHLAB_MARCH}")
+  set_target_properties(bvhlab PROPERTIES VERSION ${PROJECT_VERSION}
+                        SOVERSION ${PROJECT_VERSION_MAJOR}.${PROJECT_VERSION_MINOR})
+  add_library(bvhlab::bvhlab ALIAS bvhlab)
 endif()
 
 if(BVHLAB_BUILD_TESTS)
@@ -96,9 +115,36 @@ endif()
 if(SKBUILD)
   find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(nanobind CONFIG REQUIRED)
-  nanobind_add_module(_core NB_STATIC python/bvhlab/_core.cpp)
-  target_link_libraries(_core PRIVATE bvhlab)
-  install(TARGETS _core LIBRARY DESTINATION bvhlab)
+  # One compiled core an instruction set, each with its own copy of the library; at import the
+  # package loads the best one this CPU runs (python/bvhlab/_core.py, docs/isa.md). `native`
+  # alone builds one core for this machine (quicker to build, for this machine only).
+  if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
+    set(BVHLAB_DEFAULT_ISAS "x86-64;x86-64-v3;x86-64-v4")
+  else()
+    set(BVHLAB_DEFAULT_ISAS "generic")
+  endif()
+  set(BVHLAB_PYTHON_ISAS "${BVHLAB_DEFAULT_ISAS}" CACHE STRING
+      "Instruction sets the Python package carries a core for (x86-64, x86-64-v2, -v3, -v4; generic; native)")
+  set(BVHLAB_KNOWN_ISAS x86-64 x86-64-v2 x86-64-v3 x86-64-v4 generic native)
+  foreach(isa IN LISTS BVHLAB_PYTHON_ISAS)
+    if(NOT isa IN_LIST BVHLAB_KNOWN_ISAS)
+      message(FATAL_ERROR "BVHLAB_PYTHON_ISAS: unknown instruction set '${isa}' (one of ${BVHLAB_KNOWN_ISAS})")
+    endif()
+    string(REPLACE "-" "_" id "${isa}")
+    if(isa STREQUAL "generic")
+      set(march "")
+    else()
+      set(march "${isa}")
+    endif()
+    bvhlab_add_library(bvhlab_${id} STATIC "${march}")
+    nanobind_add_module(_core_${id} NB_STATIC python/bvhlab/_core.cpp)
+    target_compile_definitions(_core_${id} PRIVATE BVHLAB_CORE_MODULE=_core_${id} BVHLAB_ISA="${isa}")
+    target_link_libraries(_core_${id} PRIVATE bvhlab_${id})
+    install(TARGETS _core_${id} LIBRARY DESTINATION bvhlab)
+  endforeach()
+  # What this CPU runs, asked of the CPU by code any x86-64 runs.
+  nanobind_add_module(_cpu NB_STATIC python/bvhlab/_cpu.cpp)
+  install(TARGETS _cpu LIBRARY DESTINATION bvhlab)
   # The web viewer's page, when it has been built (`make viewer`: npm ci and vite build).
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/viewer/dist/index.html)
     install(DIRECTORY viewer/dist/ DESTINATION bvhlab/viewer)

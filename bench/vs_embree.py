@@ -24,6 +24,11 @@ against Embree's high-quality build (spatial splits; RTC_BUILD_QUALITY_HIGH), on
 perspective camera's rays and the random rays, beside both medium builds: build times, Mrays/s
 and the traced trees' SAH costs.
 
+The core table (`isa`) times each compiled core of the installed Python package (one an
+instruction set: bvhlab.isa, docs/isa.md), each in its own process with BVHLAB_ISA, one thread, at
+its default width: Python's Bvh.intersect on the trace table's rays against Embree's
+rtcIntersect1, and the build.
+
 The scene table (`scene`) traces each area's own rays through a specialised Scene (one local
 PAH BVH for the area, the global SAH BVH for what is left) with segments cut to the volume and
 extended to infinity: Scene.trace gets the rays in the order they were sampled (its coherent
@@ -314,6 +319,59 @@ def trace_table(paths: list[Path], args, console: Console) -> int:
     return worst
 
 
+# Run by each compiled core in its own process: build and batch-call times on the ray sets.
+CORE_TIMES = r"""
+import json, sys, time
+import numpy as np
+import bvhlab
+sys.path.insert(0, sys.argv[1])
+from vs_embree import ray_sets
+mesh, count, repeats = bvhlab.load_mesh(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+def median(fn):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+bvh = bvhlab.build_bvh(mesh, threads=1)
+out = {"isa": bvhlab.ISA, "width": bvh.width, "build_s": median(lambda: bvhlab.build_bvh(mesh, threads=1))}
+for name, rays in ray_sets(mesh, count).items():
+    out[name] = median(lambda: bvh.intersect(rays, threads=1))
+print(json.dumps(out))
+"""
+
+
+def isa_table(paths: list[Path], args, console: Console) -> Table:
+    """Each compiled core of the installed package (bvhlab.isa), one thread, its default width:
+    the Python batch call against Embree's rtcIntersect1 on the same rays."""
+    cores = bvhlab.isa.available()
+    table = Table(title=f"The package's compiled cores, one thread ({args.rays} rays per set, median of "
+                        f"{args.repeats}); Python's Bvh.intersect against Embree")
+    for col in ("mesh", "rays", "Mrays/s Embree", *[f"{c} (w)" for c in cores], *[f"{c}/Embree" for c in cores]):
+        table.add_column(col, justify="left" if col in ("mesh", "rays") else "right")
+    with console.status("compiled cores") as status:
+        for path in paths:
+            mesh = bvhlab.load_mesh(path)
+            times = {}
+            for core in cores:
+                status.update(f"{path.name}: the {core} core")
+                done = subprocess.run([sys.executable, "-c", CORE_TIMES, str(Path(__file__).parent), str(path),
+                                       str(args.rays), str(args.repeats)], env=dict(os.environ, BVHLAB_ISA=core),
+                                      check=True, capture_output=True, text=True)
+                times[core] = json.loads(done.stdout)
+            for name, rays in ray_sets(mesh, args.rays).items():
+                status.update(f"{path.name}: {name}, Embree")
+                embree = len(rays) / run_case(mesh, rays, 1, args.repeats)["trace_embree_s"] / 1e6
+                ours = {c: len(rays) / t[name] / 1e6 for c, t in times.items()}
+                table.add_row(path.name, name, f"{embree:.2f}",
+                              *[f"{ours[c]:.2f} ({times[c]['width']})" for c in cores],
+                              *[f"{ours[c] / embree:.2f}x" for c in cores])
+            table.add_row(path.name, "build ms", "", *[f"{times[c]['build_s'] * 1e3:.1f}" for c in cores],
+                          *["" for _ in cores])
+    return table
+
+
 def quality_table(paths: list[Path], args, console: Console) -> int:
     """bvhlab's quality="high" build (spatial splits, reinsertion) against Embree's high-quality
     build (spatial splits), and both against their medium builds, one thread, on a camera's
@@ -353,7 +411,7 @@ def quality_table(paths: list[Path], args, console: Console) -> int:
     return worst
 
 
-TABLES = ("trace", "quality", "pah", "scene", "workloads")
+TABLES = ("trace", "quality", "isa", "pah", "scene", "workloads")
 
 
 def main() -> int:
@@ -375,6 +433,8 @@ def main() -> int:
     worst = trace_table(paths, args, console) if "trace" not in args.skip else 0
     if "quality" not in args.skip:
         worst = max(worst, quality_table(paths, args, console))
+    if "isa" not in args.skip:
+        console.print(isa_table(paths, args, console))
     differ = 0
     if "pah" not in args.skip:
         console.print(pah_table(paths, args.repeats, console))

@@ -189,6 +189,12 @@ void TriangleBvh::trace_packet(const WideBvh<N>& tree, const Ray* rays, int coun
 }
 
 float TriangleBvh::packet_spread() const {
+#if !defined(__AVX__)
+    // Packets only pay where eight floats are one register: compiled for SSE alone, each of a
+    // packet's lane operations takes two instructions and the leaf's shear four (in double), and
+    // the bunny's orthographic grids ran at 0.38x the single rays' speed (docs/isa.md).
+    return 0;
+#endif
     if (width_ == 2 || bvh_.nodes.empty()) return 0;
     const Aabb box = bvh_.nodes[0].bounds();
     return kPacketSpread * std::max({box.hi.x - box.lo.x, box.hi.y - box.lo.y, box.hi.z - box.lo.z});

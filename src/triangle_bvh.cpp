@@ -182,7 +182,7 @@ bool trace_batch(const TriangleBvh& accel, std::span<const Ray> rays, const HitS
                 // Neighbours of one direction close together (an orthographic camera's rows, a
                 // plane wave) go as a packet.
                 // (The next ray is looked at here first: most batches have no such neighbours.)
-                const bool pair = i + 1 < r.end() && RayPacket::next_to(rays[i], rays[i + 1], spread);
+                const bool pair = spread > 0 && i + 1 < r.end() && RayPacket::next_to(rays[i], rays[i + 1], spread);
                 if (pair && stats.empty() && counts.empty()) {
                     std::size_t j = accel.packet_end(rays.first(r.end()), i, spread);
                     for (std::size_t k = i + 1; k < j; ++k)

@@ -6,7 +6,8 @@
 >>> hits = bvh.intersect(bvhlab.rays.camera_for(mesh.bounds, (64, 48)))
 """
 
-from . import _core, rays
+from . import _core, isa, rays
+from ._core import ISA
 from .area import InfluenceArea, PlaneArea, PointArea
 from .bvh import (
     DEFAULT_WIDTH,
@@ -25,6 +26,8 @@ from .mesh import Mesh, load_mesh, scene_path
 from .scene import Scene, SceneHits, load_scene
 
 __all__ = [
+    "ISA",
+    "isa",
     "DEFAULT_WIDTH",
     "WIDTHS",
     "Bvh",

@@ -312,8 +312,15 @@ void bind_visibility(nb::module_& m) {
 
 }  // namespace
 
-NB_MODULE(_core, m) {
-    m.doc() = "bvhlab C++ core";
+// CMake builds this module once an instruction set, named for it (_core_x86_64_v3, ...).
+#if !defined(BVHLAB_CORE_MODULE) || !defined(BVHLAB_ISA)
+#error "BVHLAB_CORE_MODULE and BVHLAB_ISA name the module and its instruction set (CMakeLists.txt)"
+#endif
+#define BVHLAB_NB_MODULE(name, module) NB_MODULE(name, module)
+
+BVHLAB_NB_MODULE(BVHLAB_CORE_MODULE, m) {
+    m.doc() = "bvhlab C++ core, compiled for " BVHLAB_ISA;
+    m.attr("ISA") = BVHLAB_ISA;
     // One Python class per kind of bad input (errors.h), each a ValueError.
     nb::exception<MeshError>(m, "MeshError", PyExc_ValueError);
     nb::exception<RayError>(m, "RayError", PyExc_ValueError);

@@ -15,6 +15,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from . import _core, isa
 from . import rays as R
 from .bvh import Bvh, Hits, build_bvh
 from .errors import RayError
@@ -82,6 +83,7 @@ def _summary(mesh, bvh: Bvh) -> Table:
         ("traced tree", f"width {bvh.width}: {bvh.traced_node_count:,} nodes, {bvh.traced_leaf_count:,} leaves, "
                         f"SAH cost {bvh.cost():.2f} (C_box {bvh.c_box:g}, C_tri {bvh.c_tri:g})"),
         ("memory", f"{bvh.memory_bytes / 2**20:.2f} MiB"),
+        ("compiled for", f"{_core.ISA} (cores this CPU runs: {', '.join(isa.available())})"),
     ]:
         table.add_row(f"[bold]{key}[/]", value)
     return table
