@@ -3,7 +3,7 @@
 The package carries one compiled core an instruction set (CMakeLists.txt, BVHLAB_PYTHON_ISAS):
 `_core_x86_64` for any x86-64 CPU, `_core_x86_64_v3` (AVX2) and `_core_x86_64_v4` (AVX-512) on
 x86-64; `_core_generic` elsewhere; `_core_native` for the machine it was built on. Importing the
-package imports the best one the CPU runs (python/bvhlab/_cpu.cpp asks the CPU) as `bvhlab._core`
+package imports the best one the CPU runs (python/bindings/cpu.cpp asks the CPU) as `bvhlab._core`
 (python/bvhlab/_core.py); the environment variable BVHLAB_ISA names another one (`x86-64`,
 `x86-64-v3`, ...). Every core builds the same trees and gives the same answers, to the bit (an
 any-hit query: the same hit or miss; tests/python/test_isa.py); docs/isa.md has the measurements.

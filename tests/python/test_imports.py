@@ -17,7 +17,7 @@ def module_name(path: Path) -> str:
 
 
 MODULES = sorted(module_name(p) for p in PACKAGE.rglob("*.py"))
-COMPILED = {"bvhlab._core"}  # the extension: imports nothing of the package
+COMPILED = {"bvhlab._cpu"}  # an extension (the compiled cores are imported by name, isa.py): imports nothing
 
 
 def imports(path: Path) -> set[str]:

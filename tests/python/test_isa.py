@@ -2,8 +2,8 @@
 
 Each core this CPU runs is loaded in its own process (BVHLAB_ISA), builds and traces the same
 meshes, rays and scenes, and reports a digest of every tree and answer; the digests must agree
-(for any-hit queries, whether each ray hits), and each core's closest hits must equal brute force. The core loaded by default passes the rest
-of the suite, so every core does.
+(for any-hit queries, whether each ray hits), and each core's closest hits must equal brute
+force. The core loaded by default passes the rest of the suite, so every core does.
 """
 
 import json

@@ -1,6 +1,6 @@
 // The instruction sets this CPU runs, asked of the CPU (cpuid, and whether the operating system
 // saves the wider registers) by code compiled for the architecture's baseline, so that it runs
-// anywhere. python/bvhlab/_core.py loads the core compiled for the best of them (docs/isa.md).
+// anywhere. python/bvhlab/isa.py loads the core compiled for the best of them (docs/isa.md).
 #include <nanobind/nanobind.h>
 
 namespace nb = nanobind;
