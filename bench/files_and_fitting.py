@@ -12,24 +12,14 @@ from __future__ import annotations
 import argparse
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 from rich.table import Table
-from vs_embree import build_executable, framing_areas, run_case
+from vs_embree import build_executable, framing_areas, median_seconds, run_case
 
 import bvhlab
-
-
-def median_seconds(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def files_table(repeats: int) -> Table:

@@ -57,6 +57,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -203,16 +204,19 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
     return table, worst
 
 
-def rate(fn, rays: int, repeats: int) -> float:
-    """Mrays/s of `rays` rays from the median of `repeats` runs of fn()."""
-    import time
-
+def median_seconds(fn, repeats: int) -> float:
+    """The median wall-clock time of `repeats` runs of fn()."""
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
-    return rays / float(np.median(times)) / 1e6
+    return float(np.median(times))
+
+
+def rate(fn, rays: int, repeats: int) -> float:
+    """Mrays/s of `rays` rays from the median of `repeats` runs of fn()."""
+    return rays / median_seconds(fn, repeats) / 1e6
 
 
 def workload_sets(count: int) -> list[tuple[str, bvhlab.Mesh, np.ndarray, str]]:
@@ -321,19 +325,12 @@ def trace_table(paths: list[Path], args, console: Console) -> int:
 
 # Run by each compiled core in its own process: build and batch-call times on the ray sets.
 CORE_TIMES = r"""
-import json, sys, time
-import numpy as np
+import json, sys
 import bvhlab
 sys.path.insert(0, sys.argv[1])
-from vs_embree import ray_sets
+from vs_embree import median_seconds, ray_sets
 mesh, count, repeats = bvhlab.load_mesh(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
-def median(fn):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
+median = lambda fn: median_seconds(fn, repeats)
 bvh = bvhlab.build_bvh(mesh, threads=1)
 out = {"isa": bvhlab.ISA, "width": bvh.width, "build_s": median(lambda: bvhlab.build_bvh(mesh, threads=1))}
 for name, rays in ray_sets(mesh, count).items():
