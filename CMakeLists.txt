@@ -10,7 +10,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-option(BVHLAB_NATIVE "Compile for the instruction set of this machine (-march=native)" ON)
+option(BVHLAB_NATIVE "Compile the C++ library for the instruction set of this machine (-march=native; the Python package: BVHLAB_PYTHON_ISAS)" ON)
 option(BVHLAB_WERROR "Treat warnings as errors" OFF)
 option(BVHLAB_SHARED "Build libbvhlab as a shared library (default: static)" OFF)
 option(BVHLAB_BUILD_TESTS "Build the GoogleTest suite (off when bvhlab is another project's dependency)"
@@ -116,7 +116,7 @@ if(SKBUILD)
   find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(nanobind CONFIG REQUIRED)
   # One compiled core an instruction set, each with its own copy of the library; at import the
-  # package loads the best one this CPU runs (python/bvhlab/_core.py, docs/isa.md). `native`
+  # package loads the best one this CPU runs (python/bvhlab/isa.py, docs/isa.md). `native`
   # alone builds one core for this machine (quicker to build, for this machine only).
   if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
     set(BVHLAB_DEFAULT_ISAS "x86-64;x86-64-v3;x86-64-v4")
