@@ -37,6 +37,7 @@ set(BVHLAB_SOURCES
   src/polygon.cpp
   src/ray_order.cpp
   src/reference.cpp
+  src/query_build.cpp
   src/reinsert.cpp
   src/save.cpp
   src/scene.cpp

@@ -15,6 +15,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "bvhlab/query_build.h"
 #include "bvhlab/ray_order.h"
 #include "bvhlab/visibility.h"
 #include "parallel.h"
@@ -41,9 +42,9 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
     if (!(params.affinity_deg >= 0 && params.affinity_deg <= 180))
         throw ParameterError("scene parameter 'affinity_deg' must be in [0, 180], got " +
                                     std::to_string(params.affinity_deg));
-    if (params.local_closest && params.local.heuristic != Heuristic::pah)
-        throw ParameterError("scene: local trees built for closest hits (query 'closest') take the area's P_reach, "
-                             "which needs heuristic 'pah'");
+    if (params.local_query != Mode::all && params.local.heuristic != Heuristic::pah)
+        throw ParameterError(std::string("scene: local trees built for ") + kModeNames[std::size_t(params.local_query)] +
+                             " hits take the area's P and P_reach, which needs heuristic 'pah'");
     cos_tolerance_ = std::cos(params.affinity_deg * std::numbers::pi / 180);
     global_ = std::make_unique<TriangleBvh>(mesh, params.global, threads);
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
@@ -96,21 +97,17 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
             locals_.push_back(nullptr);
             continue;
         }
-        // For closest hits, P_reach from the area's visibility through the global BVH (what its
-        // rays meet first) in place of the area's P.
-        BuildParams local = params.local;
-        std::optional<Visibility> visibility;
-        BoxProbabilityFunction reach;
-        if (params.local_closest) {
-            visibility.emplace(a, *global_, params.visibility_resolution, threads);
-            reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
-                for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = visibility->reach(boxes[b]);
-            };
-            local.heuristic = Heuristic::custom;
+        // For closest or any hits, the candidate the area's visibility through the global BVH
+        // (what its rays meet first) predicts cheapest.
+        if (params.local_query != Mode::all) {
+            const Visibility visibility(a, *global_, params.visibility_resolution, threads);
+            QueryTree built = build_for_query(mesh, params.local, params.local_query, a, visibility, threads,
+                                              observer, std::span<const std::uint32_t>(faces));
+            locals_.push_back(std::move(built.tree));
+            continue;
         }
-        locals_.push_back(std::make_unique<TriangleBvh>(mesh, local, threads, &a, observer,
-                                                        std::span<const std::uint32_t>(faces),
-                                                        params.local_closest ? &reach : nullptr));
+        locals_.push_back(std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
+                                                        std::span<const std::uint32_t>(faces)));
     }
     survey_trees();
     IndexParams index_params = params.index_params;

@@ -105,6 +105,16 @@ std::vector<Ray> Visibility::rays() const {
 Visibility::Visibility(const InfluenceArea& area, const Mesh& mesh, int resolution, int threads)
     : Visibility(area, TriangleBvh(mesh, BuildParams{}, threads), resolution, threads) {}
 
+double Visibility::traced_cost(const TriangleBvh& bvh, Mode mode, const CostConstants& costs, int threads) const {
+    const std::vector<Ray> cells = rays();
+    std::vector<Hit> hits(cells.size());
+    std::vector<TraversalStats> stats(cells.size());
+    bvh.intersect(cells, mode, hits, stats, {}, threads);
+    double cost = 0;
+    for (std::size_t c = 0; c < cells.size(); ++c) cost += weight_[c] * stats[c].cost(costs);
+    return cost;
+}
+
 double Visibility::reach(const Aabb& box) const {
     // Only the cells of the box's projection onto the window can have rays that meet it (a
     // cell's ray crosses the window at the cell's centre), one cell more each way for rounding.

@@ -36,11 +36,12 @@ struct SceneParams {
     // area's rays can go as packets: below that they stay in cache in any order, and the sort,
     // gather and scatter cost more than they save (0: always sorted). Not saved with the scene.
     std::size_t sort_above_bytes = std::size_t(1) << 20;
-    // The local trees' query: false builds them on the area's P (PAH: all-hits cost), true on
-    // P_reach, the share of its rays that meet a box before their first hit, from the area's
-    // visibility through the global BVH on a raster of visibility_resolution squared cells
-    // (closest-hit cost; docs/visibility.md). Needs local.heuristic pah.
-    bool local_closest = false;
+    // The local trees' query: all builds them on local.heuristic's P (PAH: the all-hits cost);
+    // closest and any build each for that query from its area's visibility through the global
+    // BVH on a raster of visibility_resolution squared cells, the candidate on P_reach, on the
+    // area's P or on SA that the visibility predicts cheapest kept (build_for_query,
+    // query_build.h; docs/visibility.md). Needs local.heuristic pah.
+    Mode local_query = Mode::all;
     int visibility_resolution = 256;
 
     SceneParams() { local.heuristic = Heuristic::pah; }

@@ -37,6 +37,19 @@ public:
     // cell's ray meets has none.
     [[nodiscard]] double reach(const Aabb& box) const;
 
+    // The cost `bvh` is predicted to have on the area's rays under `mode`: every cell's ray
+    // traced through the tree as TriangleBvh::intersect traces a ray (its child order, its
+    // culling, where it stops), its measured cost (TraversalStats::cost) weighted by the cell's
+    // share. The expected cost is an integral of a ray's cost over the window; this is that
+    // integral at the cells' centres. So it holds for closest and any hits, where the order the
+    // tree is traversed in decides the cost, as no sum of P_reach over nodes can: P_reach counts
+    // the nodes every closest-hit traversal must visit, not those a nearer child's subtree
+    // visits past the first hit before it finds it, nor an any-hit traversal's stop before the
+    // first hit's node. The tree's own triangles make the hits (a scene's local tree: those the
+    // area's volume meets); the depths the visibility holds play no part.
+    [[nodiscard]] double traced_cost(const TriangleBvh& bvh, Mode mode, const CostConstants& costs,
+                                     int threads = 0) const;
+
 private:
     // Cell c's lower left corner in window coordinates, and the ray through its centre.
     [[nodiscard]] Point2 cell_corner(std::size_t c) const;

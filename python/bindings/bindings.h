@@ -27,6 +27,7 @@
 #include "bvhlab/mesh.h"
 #include "bvhlab/names.h"
 #include "bvhlab/paper.h"
+#include "bvhlab/query_build.h"
 #include "bvhlab/reference.h"
 #include "bvhlab/scene.h"
 #include "bvhlab/toplevel.h"

@@ -26,6 +26,28 @@ void bind_bvh(nb::module_& m) {
             },
             "vertices"_a, "faces"_a, "params"_a, "threads"_a, "area"_a.none(), "record"_a.none(), "subset"_a.none(),
             "probability"_a.none() = nb::none(), "visibility"_a.none() = nb::none())
+        .def_static(
+            "build_for_query",
+            [](const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces, const BuildParams& params,
+               const std::string& query, const InfluenceArea& area, const Visibility& visibility, int threads,
+               Construction* record, std::optional<In<std::uint32_t, -1>> subset) {
+                // (tree, the candidate kept, each candidate's predicted cost by name)
+                const Mesh mesh = as_mesh(vertices, faces);
+                const Mode mode = as_mode(query);
+                std::optional<std::span<const std::uint32_t>> faces_subset;
+                if (subset) faces_subset = std::span<const std::uint32_t>{subset->data(), subset->shape(0)};
+                QueryTree built;
+                {
+                    nb::gil_scoped_release release;
+                    built = build_for_query(mesh, params, mode, area, visibility, threads, record, faces_subset);
+                }
+                nb::dict predicted;
+                for (std::size_t c = 0; c < kQueryCandidateNames.size(); ++c)
+                    predicted[kQueryCandidateNames[c]] = built.predicted[c];
+                return nb::make_tuple(std::move(*built.tree), kQueryCandidateNames[std::size_t(built.kept)], predicted);
+            },
+            "vertices"_a, "faces"_a, "params"_a, "query"_a, "area"_a, "visibility"_a, "threads"_a, "record"_a.none(),
+            "subset"_a.none())
         .def("save", [](const TriangleBvh& b) { return as_bytes(b.save()); })
         .def_static(
             "load",

@@ -10,10 +10,10 @@ void bind_scene(nb::module_& m) {
             [](Scene* self, const In<float, -1, 3>& vertices, const In<std::uint32_t, -1, 3>& faces,
                const std::vector<const InfluenceArea*>& areas, const BuildParams& local, const BuildParams& global,
                const std::string& index, int max_depth, int resolution, double affinity_deg, bool compat_paper,
-               bool paper_octree, bool local_closest, int visibility_resolution, int threads,
+               bool paper_octree, const std::string& local_query, int visibility_resolution, int threads,
                const std::vector<Construction*>& records) {
                 SceneParams p;
-                p.local_closest = local_closest;
+                p.local_query = as_mode(local_query);
                 p.visibility_resolution = visibility_resolution;
                 p.local = local;
                 p.global = global;
@@ -29,7 +29,7 @@ void bind_scene(nb::module_& m) {
                 new (self) Scene(mesh, areas, p, threads, observers);
             },
             "vertices"_a, "faces"_a, "areas"_a, "local"_a, "global_"_a, "index"_a, "max_depth"_a, "resolution"_a,
-            "affinity_deg"_a, "compat_paper"_a, "paper_octree"_a, "local_closest"_a, "visibility_resolution"_a,
+            "affinity_deg"_a, "compat_paper"_a, "paper_octree"_a, "local_query"_a, "visibility_resolution"_a,
             "threads"_a, "records"_a)
         .def("save", [](const Scene& s) { return as_bytes(s.save()); })
         .def_static(

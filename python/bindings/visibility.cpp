@@ -35,7 +35,16 @@ void bind_visibility(nb::module_& m) {
             [](const Visibility& v, const In<float, -1, 3>& lo, const In<float, -1, 3>& hi, Out<double, -1> out) {
                 per_box(lo, hi, out, [&](const Aabb& box) { return v.reach(box); });
             },
-            "lo"_a, "hi"_a, "out"_a);
+            "lo"_a, "hi"_a, "out"_a)
+        .def(
+            "traced_cost",
+            [](const Visibility& v, const TriangleBvh& bvh, const std::string& mode, float c_box, float c_tri,
+               int threads) {
+                const Mode m = as_mode(mode);
+                nb::gil_scoped_release release;
+                return v.traced_cost(bvh, m, {c_box, c_tri}, threads);
+            },
+            "bvh"_a, "mode"_a, "c_box"_a, "c_tri"_a, "threads"_a);
 }
 
 }  // namespace bvhlab::bindings

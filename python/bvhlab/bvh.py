@@ -107,13 +107,17 @@ class Bvh:
     """A BVH over a mesh's triangles; made by `build_bvh`."""
 
     def __init__(self, core: _core.TriangleBvh, params: _core.BuildParams, mesh: Mesh, build_seconds: float,
-                 heuristic: str = "sah", orientation: str = "all", area=None, record=None):
+                 heuristic: str = "sah", orientation: str = "all", area=None, record=None,
+                 query_build: dict | None = None):
         self._core = core
         self._params = params
         self._record = record
         self.mesh = mesh
         self.build_seconds = build_seconds
         self.heuristic, self.orientation, self.area = heuristic, orientation, area
+        # Of a tree built for closest or any hits (build_bvh's query): {"query", "kept",
+        # "predicted"}, the candidate kept and each candidate's predicted cost; else None.
+        self.query_build = query_build
 
     def save(self, path) -> Path:
         """Writes the tree, its mesh, parameters and per-node records to one file (a versioned,
@@ -124,7 +128,7 @@ class Bvh:
         """What `save` writes (and what pickling a Bvh stores)."""
         area = self.area.spec() if self.area is not None else None
         header = dict(heuristic=self.heuristic, orientation=self.orientation, area=area,
-                      params=self.params, build_seconds=self.build_seconds)
+                      params=self.params, build_seconds=self.build_seconds, query_build=self.query_build)
         return saved.encode("bvh", header, self.mesh, [saved.record_array(self._record)], self._core.save())
 
     def __reduce__(self):
@@ -190,7 +194,8 @@ class Bvh:
         return self._params.c_tri
 
     def cost(self, area=None, tree: str = "traced", probability=None, query: str = "all", visibility=None,
-             resolution: int = 256, compat: str | None = None) -> float:
+             resolution: int = 256, compat: str | None = None, model: str | None = None,
+             threads: int | None = None) -> float:
         """Predicted cost of a ray that never stops early, the root's box test counted:
         C_box P(root) + sum of k C_box P(n) over interior nodes of k children + sum of
         C_tri |leaf| P(leaf). With P = SA(n) / SA(root) (no area) it is the SAH estimate; with an
@@ -200,11 +205,16 @@ class Bvh:
         made; the same for width 2). `probability`: a function fn(lo, hi) as build_bvh's
         heuristic="custom" takes, in place of SA or the area's P.
 
-        query="closest" predicts the area's closest-hit cost instead: the same sum with
-        P_reach, the share of the area's rays that meet a node's box before their first hit,
-        from the area's `visibility` (area.visibility(self, resolution) when not given). It
-        leaves out the nodes a traversal meets past the first hit before it finds it, so it
-        is a little low (docs/visibility.md).
+        query="closest" or "any" predicts the area's closest-hit or any-hit cost instead, from
+        the area's `visibility` (area.visibility(self, resolution) when not given;
+        docs/visibility.md). model="traced" (the default): each of the visibility's cell rays
+        traced through this tree as `intersect` traces it, in its order and stopping where it
+        stops, its cost weighted by the cell's share of the area's rays (`threads` trace them).
+        model="reach" (closest hits only): the sum above with P_reach, the share of the area's
+        rays that meet a node's box before their first hit, in place of P: the nodes every
+        closest-hit traversal visits, whatever its order, and what query="closest" builds
+        minimise; it leaves out the nodes a nearer child's subtree visits past the first hit
+        before finding it, so it is a few percent low.
 
         compat="paper" is the original program's estimate of the binary tree (bvhlab.paper):
         its P (paper_probability with an area, else SA(n) / SA(root)), each at most 1, and no
@@ -212,28 +222,22 @@ class Bvh:
         if compat not in (None, "paper"):
             raise ParameterError(f"unknown compat '{compat}' (expected None or 'paper')")
         if compat == "paper":
-            if query != "all" or probability is not None or visibility is not None:
-                raise ParameterError("compat='paper' is the original's all-hits estimate: no query, probability "
-                                     "or visibility")
+            if query != "all" or probability is not None or visibility is not None or model is not None:
+                raise ParameterError("compat='paper' is the original's all-hits estimate: no query, probability, "
+                                     "visibility or model")
             return self.paper_cost(area)
         if tree not in ("traced", "binary"):
             raise ParameterError(f"unknown tree '{tree}' (expected 'traced' or 'binary')")
         binary = tree == "binary"
-        if query not in ("all", "closest"):
-            raise ParameterError(f"unknown query '{query}' (expected 'all' or 'closest'; any-hit costs are not "
-                                 "predicted)")
-        if query == "closest":
-            if probability is not None:
-                raise ParameterError("query='closest' takes its probability from the visibility, not a function")
-            if visibility is None:
-                if area is None:
-                    raise ParameterError("query='closest' needs an area or its visibility")
-                visibility = area.visibility(self, resolution)
-            elif area is not None and visibility.area is not area:
-                raise ParameterError("the visibility is another area's")
-            return self._core.reach_cost(visibility._core, self._params.c_box, self._params.c_tri, binary)
+        if query not in COST_QUERIES:
+            raise ParameterError(f"unknown query '{query}' (expected {_choices(COST_QUERIES)})")
+        if query != "all":
+            return self._visibility_cost(area, query, visibility, resolution, probability, binary, model, threads)
+        if model is not None:
+            raise ParameterError(f"a model is for query='closest' or 'any' (the all-hits cost is exact), got "
+                                 f"{model!r}")
         if visibility is not None:
-            raise ParameterError("a visibility is for query='closest'")
+            raise ParameterError("a visibility is for query='closest' or 'any'")
         if probability is not None:
             if area is not None:
                 raise ParameterError("give an area or a probability function, not both")
@@ -242,6 +246,31 @@ class Bvh:
         if area is None:
             return self._core.sah_cost(self._params.c_box, self._params.c_tri, binary)
         return self._core.pah_cost(area._core, self._params.c_box, self._params.c_tri, binary)
+
+    def _visibility_cost(self, area, query: str, visibility, resolution, probability, binary: bool, model,
+                         threads) -> float:
+        """cost(query="closest" | "any"): the traced or the reach model, on the area's visibility."""
+        model = "traced" if model is None else model
+        if model not in COST_MODELS:
+            raise ParameterError(f"unknown model {model!r} (expected {_choices(COST_MODELS)})")
+        if model == "reach" and query != "closest":
+            raise ParameterError(f"model 'reach' predicts closest hits only (P_reach is the share of rays that "
+                                 f"meet a box before their first hit), got query {query!r}")
+        if model == "traced" and binary and self.width != 2:
+            raise ParameterError(f"model 'traced' traces the tree that is traced, not the binary one of a width "
+                                 f"{self.width} tree (tree='binary' takes model='reach')")
+        if probability is not None:
+            raise ParameterError(f"query={query!r} takes its probability from the visibility, not a function")
+        if visibility is None:
+            if area is None:
+                raise ParameterError(f"query={query!r} needs an area or its visibility")
+            visibility = area.visibility(self, resolution, threads=threads)
+        elif area is not None and visibility.area is not area:
+            raise ParameterError("the visibility is another area's")
+        if model == "reach":
+            return self._core.reach_cost(visibility._core, self._params.c_box, self._params.c_tri, binary)
+        return visibility._core.traced_cost(self._core, query, self._params.c_box, self._params.c_tri,
+                                            _threads(threads))
 
     def paper_cost(self, area=None, probability: bool = True, root_test: bool = False) -> float:
         """The binary tree's all-hits estimate the original's way (bvhlab.paper): with
@@ -350,7 +379,7 @@ def bvh_from_bytes(data: bytes, source: str = "bytes") -> Bvh:
     if tree.triangle_count > mesh.triangle_count:
         raise SavedFileError(f"{source}: corrupt file: the tree holds more triangles than its mesh")
     return Bvh(tree, params, mesh, float(head["build_seconds"]), heuristic, orientation, area,
-               saved.restore_record(rows))
+               saved.restore_record(rows), head.get("query_build"))
 
 
 def load_bvh(path) -> Bvh:
@@ -391,20 +420,19 @@ def make_build_params(heuristic: str = "sah", orientation: str | None = None, ar
     return core_params, heuristic, orientation
 
 
-BUILD_QUERIES = ("all", "closest")
+BUILD_QUERIES = ("all", "closest", "any")
+COST_QUERIES = ("all", "closest", "any")
+COST_MODELS = ("traced", "reach")
 
 
 def check_build_query(query, heuristic: str, visibility_resolution) -> None:
-    """The query a tree is built for, checked: "all" (the heuristic's P: the all-hits cost) or
-    "closest" (PAH on the area's P_reach, from its visibility at `visibility_resolution`:
-    docs/visibility.md)."""
-    if query == "any":
-        raise ParameterError("query 'any' cannot be built for: which hit ends an any-hit traversal depends on the "
-                             "order leaves are met (expected 'all' or 'closest')")
+    """The query a tree is built for, checked: "all" (the heuristic's P: the all-hits cost),
+    "closest" or "any" (the candidate on P_reach, on the area's P or on SA that the area's
+    visibility at `visibility_resolution` predicts cheapest for that query: docs/visibility.md)."""
     if query not in BUILD_QUERIES:
         raise ParameterError(f"unknown query {query!r} (expected {_choices(BUILD_QUERIES)})")
-    if query == "closest" and heuristic != "pah":
-        raise ParameterError(f"query 'closest' builds PAH on the area's P_reach: it needs heuristic 'pah', "
+    if query != "all" and heuristic != "pah":
+        raise ParameterError(f"query {query!r} builds on the area's P and P_reach: it needs heuristic 'pah', "
                              f"got {heuristic!r}")
     if isinstance(visibility_resolution, bool) or not isinstance(visibility_resolution, (int, np.integer)) or \
             not 1 <= visibility_resolution <= 2048:
@@ -443,11 +471,13 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     (bvhlab.paper, docs/reproduction.md). `threads=None` uses all cores; the tree is the same
     for every thread count.
 
-    `query` ("all" or "closest"; with heuristic "pah"): "closest" builds on the area's P_reach
-    instead of its P, the share of its rays that meet a box before their first hit, from the
-    area's visibility through the whole mesh on a raster of `visibility_resolution` squared cells
-    (docs/visibility.md): a tree for closest-hit cost, as heuristic="custom" with
-    probability=area.visibility(mesh) builds it.
+    `query` ("all", "closest" or "any"; with heuristic "pah"): "closest" and "any" build a tree
+    for that query's cost from the area's visibility through the whole mesh on a raster of
+    `visibility_resolution` squared cells (docs/visibility.md): three candidates, on P_reach (the
+    share of the area's rays that meet a box before their first hit, as heuristic="custom" with
+    probability=area.visibility(mesh) builds it), on the area's P and on SA, every other
+    parameter the same, and keeps the one whose cost for the query the visibility predicts
+    lowest (Bvh.cost(area, query=...)); `Bvh.query_build` says which, with each one's cost.
 
     `quality` ("fast", "medium" or "high"; default "medium") starts from a preset, as Embree's
     build qualities: "fast" builds with 8 bins and leaves of up to 8 triangles (a third less
@@ -475,9 +505,9 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
         raise ParameterError(f"heuristic '{heuristic}' with orientation '{orientation}' needs an influence area "
                              "(area=...)")
     check_build_query(query, heuristic, visibility_resolution)
-    if query == "closest":  # P_reach in the core, from the area's visibility
-        probability = area.visibility(mesh, resolution=int(visibility_resolution), threads=threads)
-        core_params.heuristic = _core.Heuristic.custom
+    visibility = None
+    if query != "all":  # the candidates in the core, from the area's visibility
+        visibility = area.visibility(mesh, resolution=int(visibility_resolution), threads=threads)
     subset = None
     if triangles is not None:
         subset = np.asarray(triangles)
@@ -490,6 +520,11 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     record = _core.Construction()
     start = time.perf_counter()
     try:
+        if visibility is not None:
+            core, kept, predicted = _core.TriangleBvh.build_for_query(
+                mesh.vertices, mesh.faces, core_params, query, area._core, visibility._core, nthreads, record, subset)
+            return Bvh(core, core_params, mesh, time.perf_counter() - start, heuristic, orientation, area, record,
+                       dict(query=query, kept=kept, predicted=predicted))
         reach = probability._core if isinstance(getattr(probability, "_core", None), _core.Visibility) else None
         function = checked_probability(probability) if probability is not None and reach is None else None
         core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads,

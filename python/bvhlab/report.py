@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-ALL_HITS, CLOSEST = "real_cost_with_fallback", "closest_cost_with_fallback"
-QUERIES = {ALL_HITS: "all-hits", CLOSEST: "closest-hit"}
+ALL_HITS, CLOSEST, ANY = "real_cost_with_fallback", "closest_cost_with_fallback", "any_cost_with_fallback"
+QUERIES = {ALL_HITS: "all-hits", CLOSEST: "closest-hit", ANY: "any-hit"}
 GROUP = ["kind", "case"]  # a configuration group: the area's kind and the case's label
 
 
@@ -70,7 +70,8 @@ def default_pairs(results) -> list[tuple[str, str]]:
 
 
 def ratios(results, build: str, baseline: str):
-    """Per case (and sweep point): the build's all-hits and closest-hit cost over the baseline's."""
+    """Per case (and sweep point): the build's all-hits, closest-hit and any-hit cost over the
+    baseline's."""
     keys = ["scene", *GROUP, "name", *sweep_columns(results)]
     a = results[results.build == build].set_index(keys)
     b = results[results.build == baseline].set_index(keys)
@@ -117,7 +118,7 @@ def extremes(table, query: str = "closest-hit", n: int = 3) -> object:
     gains = ranked[ranked[column] < 1].head(n).assign(outcome="gain")
     losses = ranked[ranked[column] > 1].tail(n).iloc[::-1].assign(outcome="loss")
     return pd.concat([gains, losses])[["outcome", "scene", *GROUP, "name", *sweep_columns(table),
-                                       "all-hits ratio", "closest-hit ratio"]]
+                                       *(f"{q} ratio" for q in QUERIES.values())]]
 
 
 def comparison_text(build: str, baseline: str, table) -> list[str]:
@@ -179,11 +180,11 @@ def _safe(name: str) -> str:
 
 def plot_comparison(results, pairs=None, path=None):
     """Per configuration group, each case's cost ratio of a build over its baseline (a dot;
-    below 1 the build wins) and their geometric mean (a bar), for all-hits and
-    closest-hit cost."""
+    below 1 the build wins) and their geometric mean (a bar), for all-hits, closest-hit and
+    any-hit cost."""
     pairs = pairs or default_pairs(results)
-    fig = _figure(figsize=(11, 2.2 + 2.6 * max(len(pairs), 1)))
-    axes = fig.subplots(max(len(pairs), 1), 2, squeeze=False)
+    fig = _figure(figsize=(16, 2.2 + 2.6 * max(len(pairs), 1)))
+    axes = fig.subplots(max(len(pairs), 1), len(QUERIES), squeeze=False)
     for row, (build, baseline) in zip(axes, pairs or [(None, None)], strict=True):
         if build is None:
             for ax in row:
@@ -209,13 +210,15 @@ def plot_comparison(results, pairs=None, path=None):
 
 
 def plot_predicted_vs_measured(results, path=None):
-    """The all-hits estimates (PAH, SAH) and, where the run has them, the closest-hit estimate
-    (P_reach) against the measured costs of the local BVH."""
+    """The all-hits estimates (PAH, SAH) and, where the run has them, the closest- and any-hit
+    estimates (the visibility's cell rays traced) against the measured costs of the local BVH."""
     panels = [("estimated_pah_cost", "real_cost_without_fallback", "PAH estimate", "all-hits"),
               ("estimated_sah_cost", "real_cost_without_fallback", "SAH estimate", "all-hits")]
     if "estimated_closest_cost" in results and results.estimated_closest_cost.notna().any():
         panels.append(("estimated_closest_cost", "closest_cost_without_fallback", "closest-hit estimate",
                        "closest-hit"))
+    if "estimated_any_cost" in results and results.estimated_any_cost.notna().any():
+        panels.append(("estimated_any_cost", "any_cost_without_fallback", "any-hit estimate", "any-hit"))
     fig = _figure(figsize=(5.5 * len(panels), 4.5))
     axes = fig.subplots(1, len(panels))
     for ax, (col, measured, title, query) in zip(axes, panels, strict=True):
@@ -373,8 +376,9 @@ def write_report(result, out: Path, plots: bool = True) -> list[Path]:
                          + (f" ({result.computed} measured; sweep points share what they leave unchanged)."
                             if getattr(result, "computed", 0) and result.computed < len(result.results) else "."),
                          "Costs are C_box box tests + C_tri triangle tests per ray; all-hits is the cost model's (and "
-                         "the paper's \"real cost\"), closest-hit what a renderer pays. A ratio is a build's cost over "
-                         "its baseline's on the same case: below 1 the build wins.", ""]
+                         "the paper's \"real cost\"), closest-hit what a renderer pays, any-hit what a shadow ray "
+                         "does. A ratio is a build's cost over its baseline's on the same case: below 1 the build "
+                         "wins.", ""]
     points = sweep_points(result.results)
     for k, (point, rows) in enumerate(points):
         suffix = f"-p{k}" if len(points) > 1 else ""

@@ -68,8 +68,8 @@ class Scene:
 
     `local` and `global_` take build_bvh's heuristic, orientation and parameters (local:
     PAH over every axis by default; global: SAH over every axis); `local` also its `query`:
-    "closest" builds each local tree on its area's P_reach, from the area's visibility through
-    the global BVH at `visibility_resolution` (docs/visibility.md). `top_level` is "list", "octree",
+    "closest" or "any" builds each local tree for that query, as build_bvh does, from the area's
+    visibility through the global BVH at `visibility_resolution` (docs/visibility.md). `top_level` is "list", "octree",
     "grid" or "kdtree" (a BSP over the volumes' face planes); `top_level_params`: `max_depth`
     (octree, kdtree; 5) and `resolution` (grid cells per axis; 16). A ray is affine to an
     area when its origin is in the volume and its direction is within `affinity_deg` of the
@@ -100,7 +100,7 @@ class Scene:
             self._core = _core.Scene(mesh.vertices, mesh.faces, [a._core for a in self.areas], self._local_params,
                                      self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
                                      self.affinity_deg, compat == "paper", self.paper_octree,
-                                     self._local_query[0] == "closest", self._local_query[1], _threads(threads),
+                                     self._local_query[0], self._local_query[1], _threads(threads),
                                      self._records)
         except MeshError as e:
             raise MeshError(f"{mesh.name}: {e}") from e

@@ -1,6 +1,7 @@
 """What the web viewer reads: per case and build the BVH levels with their hit probabilities and
-costs, the top-level index cells, a sample of the rays as segments, and heat maps of per-ray
-cost over the area's window; per scene the mesh as GLB. `bvhlab run` writes it into
+costs, the top-level index cells, a sample of the rays as segments, heat maps of per-ray cost
+over the area's window and the area's visibility (first-hit depth) over it; per scene the mesh
+as GLB. `bvhlab run` writes it into
 `<out>/viewer/` (manifest.json and little-endian float32 tables); `bvhlab view` serves it.
 
 Every table is a flat float32 array of `columns` per row; the columns are listed in the
@@ -20,6 +21,7 @@ FORMAT = 1
 VIEW_DEPTH = 12  # BVH levels written per tree (root = level 0)
 RAY_SAMPLE = 1500  # rays drawn as segments per case and build
 HEAT_BINS = 32  # heat-map cells per side of the window
+VISIBILITY_BINS = 64  # visibility cells per side of the window
 MAX_CELLS = 200_000  # top-level cells written (those listing areas first)
 
 NODE_COLUMNS = ["lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "triangles", "depth", "left", "right",
@@ -144,6 +146,14 @@ def heat_grid(area, window: np.ndarray, cost: np.ndarray, bins: int = HEAT_BINS)
     return [None if s == 0 else round(float(m), 4) for m, s in zip(mean, seen, strict=True)]
 
 
+def visibility_grid(area, bvh, bins: int = VISIBILITY_BINS) -> list:
+    """The area's visibility through `bvh` on a bins x bins raster of the window (row 0 at -h,
+    as heat_grid's): each cell ray's first-hit t, None where it hits nothing."""
+    vis = area.visibility(bvh, resolution=bins)
+    depth, end = vis.depth.ravel(), vis.rays[:, 7]
+    return [None if d >= e else round(float(d), 5) for d, e in zip(depth, end, strict=True)]
+
+
 def cell_table(scene) -> tuple[np.ndarray, int]:
     """The top-level index's leaf cells (rows of CELL_COLUMNS), those listing areas first, at
     most MAX_CELLS of them; and how many there are in all."""
@@ -176,6 +186,7 @@ def case_view(case, area, area_spec: dict, scene, own, closest, allhits, rays, w
         "rays": ray_table(rays, closest, allhits, scene.mesh.bounds),
         "heat": {"bins": HEAT_BINS, "closest": heat_grid(area, window, closest_cost),
                  "all_hits": heat_grid(area, window, allhits_cost)},
+        "visibility": {"bins": VISIBILITY_BINS, "depth": visibility_grid(area, scene.global_bvh)},
         "summary": {"rays": len(rays), "closest_cost": float(closest_cost.mean()),
                     "all_hits_cost": float(allhits_cost.mean()),
                     "resolved_locally": float(closest.resolved_locally.mean())},

@@ -1,9 +1,12 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstring>
 #include <random>
 #include <vector>
 
+#include "bvhlab/errors.h"
+#include "bvhlab/query_build.h"
 #include "bvhlab/visibility.h"
 #include "random_scene.h"
 
@@ -72,5 +75,67 @@ TEST(Visibility, ReachIsTheWeightOfTheCellsWhoseRayEntersTheBoxBeforeItsFirstHit
             total += expected;
         }
         EXPECT_GT(total, 1.0);  // the boxes do meet cell rays
+    }
+}
+
+// The traced cost is the cells' measured costs weighted by their shares; a tree built for a
+// query is the cheapest of its candidates by that cost, each the tree its P builds on its own,
+// and the observer sees the kept tree's build.
+TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
+    test::Soup soup = test::random_soup(9, 600);
+    const Mesh mesh = soup.mesh();
+    const PlaneArea plane({5, 5, -3}, {0.1f, 0.05f, 1}, 12, 11, 20);
+    const PointArea eye({5, 5, -10}, {0, 0.1f, 1}, 70, 60, 1, 30);
+    const CostConstants costs;
+    for (const InfluenceArea* area : {static_cast<const InfluenceArea*>(&plane), static_cast<const InfluenceArea*>(&eye)}) {
+        const Visibility vis(*area, mesh, 40);
+        for (const Mode mode : {Mode::closest, Mode::any}) {
+            BuildParams params;
+            params.heuristic = Heuristic::pah;
+            params.width = 4;
+            struct Count final : BuildObserver {
+                std::size_t nodes = 0, finished = 0;
+                void on_node(const NodeInfo&) override { ++nodes; }
+                void on_finish(const Bvh&) override { ++finished; }
+            } seen;
+            const QueryTree built = build_for_query(mesh, params, mode, *area, vis, 2, &seen);
+            EXPECT_EQ(seen.finished, 1u);
+            EXPECT_EQ(seen.nodes, built.tree->bvh().nodes.size() - 1);  // the padding slot is no node
+            const double kept = built.predicted[std::size_t(built.kept)];
+            for (const double c : built.predicted) EXPECT_LE(kept, c);
+            // Each candidate on its own: the same predicted cost, and the kept one the same tree.
+            const BoxProbabilityFunction reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
+                for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = vis.reach(boxes[b]);
+            };
+            for (const QueryCandidate c : {QueryCandidate::reach, QueryCandidate::pah, QueryCandidate::sah}) {
+                BuildParams p = params;
+                p.heuristic = c == QueryCandidate::reach ? Heuristic::custom
+                              : c == QueryCandidate::pah ? Heuristic::pah
+                                                         : Heuristic::sah;
+                const TriangleBvh tree(mesh, p, 1, area, nullptr, std::nullopt,
+                                       c == QueryCandidate::reach ? &reach : nullptr);
+                const std::vector<Ray> rays = vis.rays();
+                double by_hand = 0;
+                for (std::size_t r = 0; r < rays.size(); ++r) {
+                    TraversalStats s;
+                    (void)(mode == Mode::closest ? tree.intersect<Mode::closest>(rays[r], s)
+                                                 : tree.intersect<Mode::any>(rays[r], s));
+                    by_hand += vis.weight()[r] * s.cost(costs);
+                }
+                EXPECT_NEAR(vis.traced_cost(tree, mode, costs, 1), by_hand, 1e-9 * by_hand);
+                EXPECT_NEAR(built.predicted[std::size_t(c)], by_hand, 1e-9 * by_hand);
+                if (c == built.kept) {
+                    const auto& mine = tree.bvh().nodes;
+                    const auto& kept_nodes = built.tree->bvh().nodes;
+                    ASSERT_EQ(mine.size(), kept_nodes.size());
+                    EXPECT_EQ(std::memcmp(mine.data(), kept_nodes.data(), mine.size() * sizeof(mine[0])), 0);
+                }
+            }
+        }
+        BuildParams sah;
+        EXPECT_THROW((void)build_for_query(mesh, sah, Mode::closest, *area, vis), ParameterError);
+        BuildParams pah;
+        pah.heuristic = Heuristic::pah;
+        EXPECT_THROW((void)build_for_query(mesh, pah, Mode::all, *area, vis), ParameterError);
     }
 }

@@ -75,11 +75,19 @@ def test_small_experiment_measures_what_it_predicts(tmp_path):
                 "intersections_without_fallback", "only_fallback_cost", "fallback_bvh_cost", "hit_percentage",
                 "overlapping_pct_1", "overlapping_pct_culled_1", "max_level", "closest_cost_with_fallback",
                 "lookup_cost", "h", "h_star", "verdict", "node_count", "leaf_count", "memory_local_bytes",
-                "estimated_closest_cost", "closest_estimate_error"):
+                "estimated_closest_cost", "closest_estimate_error", "estimated_closest_reach_cost",
+                "closest_reach_estimate_error", "any_cost_without_fallback", "estimated_any_cost",
+                "any_estimate_error"):
         assert col in r.columns, col
-    # The closest-hit prediction is a little below the measured cost (docs/visibility.md).
-    ratio = r.estimated_closest_cost / r.closest_cost_without_fallback
+    # The closest- and any-hit predictions trace the visibility's cell rays: close to the measured
+    # costs; P_reach's sum is a little below the closest-hit cost (docs/visibility.md).
+    for estimate, measured in (("estimated_closest_cost", "closest_cost_without_fallback"),
+                               ("estimated_any_cost", "any_cost_without_fallback")):
+        ratio = r[estimate] / r[measured]
+        assert ((ratio > 0.93) & (ratio < 1.07)).all(), (estimate, ratio.tolist())
+    ratio = r.estimated_closest_reach_cost / r.closest_cost_without_fallback
     assert ((ratio > 0.8) & (ratio < 1.05)).all(), ratio.tolist()
+    assert (r.estimated_closest_reach_cost <= r.estimated_closest_cost * 1.02).all()
     # The PAH estimate is the expected all-hits cost of the area's rays (4 sigma).
     rays = result.rays
     for (_, row), (_, g) in zip(r.iterrows(), rays.groupby(["name", "build"], sort=False), strict=True):
@@ -149,10 +157,10 @@ def test_overrides_and_sweeps(tmp_path):
      r"builds\.pah\.local\.quality: unknown value 'best'"),
     (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", reference_budget = 20.0 }'),
      r"builds\.pah\.local: build parameter 'reference_budget' must be in \[0, 16\]"),
-    (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", query = "any" }'),
-     r"builds\.pah\.local\.query: unknown value 'any'"),
+    (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "pah", query = "first" }'),
+     r"builds\.pah\.local\.query: unknown value 'first'"),
     (('local = { heuristic = "pah", orientation = "all" }', 'local = { heuristic = "sah", query = "closest" }'),
-     r"builds\.pah\.local: query 'closest' builds PAH on the area's P_reach: it needs heuristic 'pah'"),
+     r"builds\.pah\.local: query 'closest' builds on the area's P and P_reach: it needs heuristic 'pah'"),
     (('local = { heuristic = "pah", orientation = "all" }',
       'local = { heuristic = "pah", query = "closest", visibility_resolution = 0 }'),
      r"builds\.pah\.local\.visibility_resolution: must be in \[1, 2048\], got 0"),

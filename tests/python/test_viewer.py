@@ -14,7 +14,16 @@ import trimesh
 
 import bvhlab
 from bvhlab.experiment import Experiment
-from bvhlab.viewdata import CELL_COLUMNS, NODE_COLUMNS, RAY_COLUMNS, heat_grid, node_table, ray_table, window_corners
+from bvhlab.viewdata import (
+    CELL_COLUMNS,
+    NODE_COLUMNS,
+    RAY_COLUMNS,
+    heat_grid,
+    node_table,
+    ray_table,
+    visibility_grid,
+    window_corners,
+)
 from bvhlab.viewer import ViewerError, case_query, load_manifest, make_server
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -60,6 +69,16 @@ def test_node_table_is_the_tree_with_exact_probabilities_and_costs(bunny, which,
     np.testing.assert_array_equal(cut[:, :COL["left"]], full[:len(cut), :COL["left"]])
     below = (full[:len(cut), COL["left"]] >= len(cut))
     np.testing.assert_array_equal(cut[below, COL["left"]], -2)
+
+
+def test_the_visibility_grid_is_the_first_hit_depth_of_the_cell_rays(bunny):
+    bvh = bvhlab.build_bvh(bunny)
+    for area in areas_around(bunny):
+        grid = visibility_grid(area, bvh, bins=16)
+        vis = area.visibility(bvh, resolution=16)
+        hits = bvh.intersect(vis.rays)
+        assert [d is not None for d in grid] == hits.hit.tolist()
+        np.testing.assert_allclose([d for d in grid if d is not None], hits.t[hits.hit], rtol=1e-5)
 
 
 def test_window_corners_are_the_near_face_and_heat_grid_averages(bunny):
@@ -148,6 +167,9 @@ def test_run_writes_viewer_data(run_dir):
         assert np.fromfile(root / c["top_level"]["file"], dtype="<f4").size == \
             c["top_level"]["rows"] * len(CELL_COLUMNS)
         assert len(c["heat"]["closest"]) == c["heat"]["bins"] ** 2
+        depth = c["visibility"]["depth"]
+        assert len(depth) == c["visibility"]["bins"] ** 2
+        assert any(d is not None for d in depth), "the area's rays meet the mesh"
     # The global BVH is the same tree in every build of a case: written once.
     suzanne = [c for c in manifest["cases"] if c["name"] == "suzanne-plane-parallel"]
     assert len({c["bvhs"][1]["file"] for c in suzanne}) == 1

@@ -58,16 +58,26 @@ def test_reach_is_zero_behind_a_wall_and_p_in_front_of_everything():
 
 @pytest.mark.parametrize("width", [2, 8])
 @pytest.mark.parametrize("kind", ["plane", "image"])
-def test_predicted_closest_hit_cost_is_a_little_below_the_measured(bunny, kind, width):
-    """The closest-hit cost of the area's own rays against the prediction from P_reach: the
-    prediction leaves out the nodes met past the first hit before it is found, so it is low,
-    by a few percent."""
+def test_predicted_closest_and_any_hit_costs_are_the_measured(bunny, kind, width):
+    """The closest- and any-hit cost of the area's own rays against the prediction that traces
+    the visibility's cell rays (within 3%), and P_reach's sum for closest hits: it leaves out
+    the nodes met past the first hit before it is found, so it is low, by a few percent."""
     area = areas_for(bunny)[kind]
     bvh = bvhlab.build_bvh(bunny, width=width)
-    predicted = bvh.cost(area=area, query="closest", resolution=256)
-    measured = bvh.intersect(area.sample_rays(100_000, seed=4), mode="closest", stats=True).cost.mean()
-    assert 0.9 * measured <= predicted <= 1.01 * measured, (predicted, measured)
-    assert predicted < 0.7 * bvh.cost(area=area)  # closest hits stop early: far below all-hits
+    vis = area.visibility(bunny, resolution=256)
+    rays = area.sample_rays(100_000, seed=4)
+    for query in ("closest", "any"):
+        predicted = bvh.cost(area=area, query=query, visibility=vis)
+        measured = bvh.intersect(rays, mode=query, stats=True).cost.mean()
+        assert 0.97 * measured <= predicted <= 1.03 * measured, (query, predicted, measured)
+        # By definition: the cells' measured costs weighted by their shares.
+        cells = bvh.intersect(vis.rays, mode=query, stats=True).cost
+        assert predicted == pytest.approx(float(cells @ vis.weight.ravel()), rel=1e-12)
+    reach = bvh.cost(area=area, query="closest", visibility=vis, model="reach")
+    measured = bvh.intersect(rays, mode="closest", stats=True).cost.mean()
+    assert 0.9 * measured <= reach <= 1.01 * measured, (reach, measured)
+    assert reach < 0.7 * bvh.cost(area=area)  # closest hits stop early: far below all-hits
+    assert bvh.cost(area=area, query="closest", resolution=256) == bvh.cost(area=area, query="closest", visibility=vis)
 
 
 def test_bad_settings_are_named(bunny):
@@ -83,14 +93,22 @@ def test_bad_settings_are_named(bunny):
         area.visibility(bvh, resolution=8, threads=0)
     with pytest.raises(bvhlab.ParameterError, match="Bvh or a Mesh"):
         area.visibility("bunny")
-    with pytest.raises(bvhlab.ParameterError, match="unknown query"):
-        bvh.cost(area=area, query="any")
+    with pytest.raises(bvhlab.ParameterError, match="unknown query 'first'"):
+        bvh.cost(area=area, query="first")
+    with pytest.raises(bvhlab.ParameterError, match="unknown model 'exact'"):
+        bvh.cost(area=area, query="closest", model="exact")
+    with pytest.raises(bvhlab.ParameterError, match="model 'reach' predicts closest hits only"):
+        bvh.cost(area=area, query="any", model="reach")
+    with pytest.raises(bvhlab.ParameterError, match="a model is for query='closest' or 'any'"):
+        bvh.cost(area=area, model="traced")
+    with pytest.raises(bvhlab.ParameterError, match="not the binary one of a width 8 tree"):
+        bvhlab.build_bvh(bunny, width=8).cost(area=area, query="any", tree="binary")
     with pytest.raises(bvhlab.ParameterError, match="needs an area"):
         bvh.cost(query="closest")
     other = areas_for(bunny)["image"]
     with pytest.raises(bvhlab.ParameterError, match="another area"):
         bvh.cost(area=other, query="closest", visibility=area.visibility(bvh, resolution=8))
-    with pytest.raises(bvhlab.ParameterError, match="for query='closest'"):
+    with pytest.raises(bvhlab.ParameterError, match="for query='closest' or 'any'"):
         bvh.cost(area=area, visibility=area.visibility(bvh, resolution=8))
 
 
@@ -105,16 +123,34 @@ def test_a_build_on_p_reach_in_the_core_is_the_one_a_python_function_makes():
             area=vis.area, query="closest", visibility=vis)
 
 
-def test_a_tree_built_for_closest_hits_is_the_build_on_the_visibility(bunny):
+@pytest.mark.parametrize("query", ["closest", "any"])
+def test_a_tree_built_for_a_query_is_its_cheapest_candidate(bunny, query):
+    """build_bvh(query=...) builds on P_reach, the area's P and SA and keeps the tree the
+    visibility predicts cheapest for the query: the same tree, costs and records as that
+    candidate built on its own."""
     area = areas_for(bunny)["plane"]
     tris = area.select_triangles(bunny)
-    closest = bvhlab.build_bvh(bunny, heuristic="pah", area=area, triangles=tris, query="closest",
-                               visibility_resolution=64, width=8)
-    custom = bvhlab.build_bvh(bunny, heuristic="custom", probability=area.visibility(bunny, resolution=64),
-                              triangles=tris, width=8)
-    np.testing.assert_array_equal(closest.nodes(), custom.nodes())
-    with pytest.raises(bvhlab.ParameterError, match="query 'any' cannot be built for"):
-        bvhlab.build_bvh(bunny, heuristic="pah", area=area, query="any")
+    built = bvhlab.build_bvh(bunny, heuristic="pah", area=area, triangles=tris, query=query,
+                             visibility_resolution=64, width=8)
+    vis = area.visibility(bunny, resolution=64)
+    candidates = {"reach": bvhlab.build_bvh(bunny, heuristic="custom", probability=vis, triangles=tris, width=8),
+                  "pah": bvhlab.build_bvh(bunny, heuristic="pah", area=area, triangles=tris, width=8),
+                  "sah": bvhlab.build_bvh(bunny, triangles=tris, width=8)}
+    info = built.query_build
+    assert info["query"] == query and set(info["predicted"]) == set(candidates)
+    for name, tree in candidates.items():
+        assert info["predicted"][name] == pytest.approx(tree.cost(area=area, query=query, visibility=vis), rel=1e-12)
+    assert info["predicted"][info["kept"]] == min(info["predicted"].values())
+    kept = candidates[info["kept"]]
+    np.testing.assert_array_equal(built.nodes(), kept.nodes())
+    np.testing.assert_array_equal(built.construction().drop(columns="seconds"),
+                                  kept.construction().drop(columns="seconds"))
+    again = bvhlab.bvh.bvh_from_bytes(built.to_bytes())
+    assert again.query_build == info
+
+
+def test_bad_build_queries_are_named(bunny):
+    area = areas_for(bunny)["plane"]
     with pytest.raises(bvhlab.ParameterError, match="unknown query 'first'"):
         bvhlab.build_bvh(bunny, heuristic="pah", area=area, query="first")
     with pytest.raises(bvhlab.ParameterError, match="needs heuristic 'pah', got 'sah'"):
@@ -123,10 +159,11 @@ def test_a_tree_built_for_closest_hits_is_the_build_on_the_visibility(bunny):
         bvhlab.build_bvh(bunny, heuristic="pah", area=area, query="closest", visibility_resolution=4096)
 
 
-def test_a_scene_with_local_trees_for_closest_hits_answers_as_the_global_bvh(bunny, tmp_path):
+@pytest.mark.parametrize("query", ["closest", "any"])
+def test_a_scene_with_local_trees_for_a_query_answers_as_the_global_bvh(bunny, tmp_path, query):
     areas = areas_for(bunny)
     chosen = [areas["plane"], areas["image"]]
-    scene = bvhlab.Scene(bunny, chosen, local=dict(query="closest", visibility_resolution=64), width=8)
+    scene = bvhlab.Scene(bunny, chosen, local=dict(query=query, visibility_resolution=64), width=8)
     plain = bvhlab.Scene(bunny, chosen, width=8)
     rays = np.concatenate([a.sample_rays(3000, seed=i) for i, a in enumerate(chosen)]
                           + [bvhlab.rays.random_in_bounds(bunny.bounds, 2000, seed=5)])
@@ -137,13 +174,19 @@ def test_a_scene_with_local_trees_for_closest_hits_answers_as_the_global_bvh(bun
         if mode == "closest":
             np.testing.assert_array_equal(got.prim, want.prim)
             np.testing.assert_array_equal(got.t, want.t)
-    # Trees of their own, over the same triangles as the all-hits PAH trees.
-    for i in range(len(chosen)):
+    # Over the same triangles as the all-hits PAH trees: the candidate built on P_reach, on P
+    # or on SA that is cheapest for the query.
+    for i, area in enumerate(chosen):
         mine, pah = scene.local_bvh(i), plain.local_bvh(i)
         assert mine.triangle_count == pah.triangle_count
-        assert not np.array_equal(mine.nodes(), pah.nodes())
+        vis = area.visibility(scene.global_bvh, resolution=64)
+        tris = area.select_triangles(bunny)
+        candidates = [bvhlab.build_bvh(bunny, heuristic="custom", probability=vis, triangles=tris, width=8), pah,
+                      bvhlab.build_bvh(bunny, triangles=tris, width=8)]
+        costs = [c.cost(area=area, query=query, visibility=vis) for c in candidates]
+        np.testing.assert_array_equal(mine.nodes(), candidates[int(np.argmin(costs))].nodes())
     path = scene.save(tmp_path / "closest.scene")
     again = bvhlab.load_scene(path)
     np.testing.assert_array_equal(again.trace(rays).t, scene.trace(rays).t)
     with pytest.raises(bvhlab.ParameterError, match="needs heuristic 'pah', got 'sah'"):
-        bvhlab.Scene(bunny, chosen, local=dict(heuristic="sah", query="closest"))
+        bvhlab.Scene(bunny, chosen, local=dict(heuristic="sah", query=query))

@@ -11,6 +11,7 @@ import { PICKED_COLOURS, boxesLayer, cellsLayer, heatLayer, meshLayer, pickedLay
 const BACKGROUND = 0x16181d;
 const LAYERS = [
   ["mesh", "mesh", true], ["volume", "influence volume and window", true], ["others", "other areas on this scene", false], ["heat", "heat map on the window", true],
+  ["visibility", "visibility: first-hit depth on the window", false],
   ["cells", "top-level cells", false], ["boxes", "BVH boxes at the depth", true], ["picked", "picked node and children", true],
   ["raysLocal", "rays resolved locally", true], ["raysFallback", "rays that fell back (dashed)", true],
 ];
@@ -143,6 +144,19 @@ function drawRays() {
   legend();
 }
 
+// The area's visibility: each cell ray's first-hit depth (clear where it hits nothing), on the
+// face the heat map uses.
+function visibilityScale() {
+  return scaleOf(state.case.visibility.depth.filter((v) => v !== null));
+}
+
+function drawVisibility() {
+  const v = state.case.visibility;
+  const layer = heatLayer(state.case.area, v.depth, v.bins, visibilityScale());
+  layer.userData.count = v.depth.filter((d) => d !== null).length;
+  setObject("visibility", layer);
+}
+
 function legend() {
   if (!state.rays || !state.table) return;
   const { scale: rs } = rayScale();
@@ -158,6 +172,7 @@ function legend() {
   const [node, left, right] = PICKED_COLOURS;
   $("legend").innerHTML = `<h2>legend</h2>${boxes}
     ${bar(`rays and heat map: ${$("ray-cost").value === "all_hits" ? "all-hits" : "closest-hit"} cost`, rs)}
+    ${state.layers.visibility ? bar("visibility: first-hit depth (t), clear where rays hit nothing", visibilityScale()) : ""}
     <div class="scale"><span>cells: areas listed</span><div>${cells}</div></div>
     <div class="scale"><span>picked: <b style="color:${node}">node</b> <b style="color:${left}">left</b> <b style="color:${right}">right</b>;
     volume <b style="color:#ff8c00">edges</b>, <b style="color:#ffe066">window</b></span></div>`;
@@ -242,6 +257,7 @@ async function showCase(id) {
   setObject("cells", cellsLayer(cells));
   $("bvh").innerHTML = c.bvhs.map((b, i) => `<option value="${i}">${b.name}: ${b.heuristic} ${b.orientation}, ${b.nodes} nodes</option>`).join("");
   $("bvh").value = String(Math.min(state.bvh, c.bvhs.length - 1));
+  drawVisibility();
   drawRays();
   await showBvh(Number($("bvh").value));
   const s = c.summary;
@@ -319,6 +335,7 @@ function controlsSetup() {
     $(id).addEventListener("change", (e) => {
       state.layers[key] = e.target.checked;
       if (state.objects[key]) state.objects[key].visible = e.target.checked;
+      if (key === "visibility") legend();
       render();
     });
   }
@@ -375,6 +392,7 @@ window.bvhlab = {
     case: state.case?.id, shown: state.shown, bvh: state.case?.bvhs[state.bvh].name, depth: state.depth, picked: state.picked,
     boxes: state.objects.boxes?.visible ? state.objects.boxes.userData.count : 0,
     cells: state.objects.cells?.visible ? state.objects.cells.userData.count : 0,
+    visibility: state.objects.visibility?.visible ? state.objects.visibility.userData.count : 0,
     rays: ["raysLocal", "raysFallback"].reduce((n, k) => n + (state.objects[k]?.visible ? state.objects[k].userData.count : 0), 0),
     layers: { ...state.layers },
   }),

@@ -93,8 +93,22 @@ test("the depth slider changes the number of boxes drawn", async () => {
   assert.ok(counts[2] > counts[1] && counts[3] > counts[2], `box counts ${counts}`);
 });
 
+test("the visibility layer draws the cells whose ray hits the mesh, with its legend", async () => {
+  assert.equal((await state()).visibility, 0, "off by default");
+  await setLayer("heat", false);
+  const without = await pixels();
+  await setLayer("visibility", true);
+  const s = await state();
+  assert.ok(s.visibility > 100, `${s.visibility} cells of the window see the mesh`);
+  assert.ok(await pixels() > without, "the layer draws on the window");
+  assert.match(await page.locator("#legend").innerText(), /visibility: first-hit depth/);
+  await setLayer("visibility", false);
+  await setLayer("heat", true);
+  assert.doesNotMatch(await page.locator("#legend").innerText(), /visibility: first-hit depth/);
+});
+
 test("toggling a layer hides it", async () => {
-  for (const name of ["volume", "others", "heat", "cells", "boxes", "picked", "raysLocal", "raysFallback"]) await setLayer(name, false);
+  for (const name of ["volume", "others", "heat", "visibility", "cells", "boxes", "picked", "raysLocal", "raysFallback"]) await setLayer(name, false);
   await setLayer("mesh", true);
   const meshOnly = await pixels();
   assert.ok(meshOnly > 1000, `the mesh alone draws ${meshOnly} pixels`);

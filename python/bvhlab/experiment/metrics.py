@@ -37,6 +37,11 @@ def _paper_costs(hits, local: tuple[float, float], global_: tuple[float, float])
             "fallback_bvh_cost": float(alone.mean())}
 
 
+def _error(estimate: float, measured: float) -> float:
+    """The estimate's error relative to the measured cost (0 where nothing was measured)."""
+    return (estimate - measured) / measured if measured else 0.0
+
+
 def window_coordinates(area, rays: np.ndarray) -> np.ndarray:
     """(n, 2): where each ray crosses the area's window (the rectangle, or the image plane)."""
     f = area.frame
@@ -75,14 +80,18 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
         estimated_sah = own.paper_cost(None, root_test=root_test)
     else:
         estimated_pah, estimated_sah = own.cost(area=area), own.cost()
-    # The closest-hit prediction (docs/visibility.md): P_reach from the area's visibility through
-    # the global BVH, at the build's visibility resolution; none for the original's cost counting.
-    closest_real = float(closest.local_cost.mean())
-    estimated_closest = float("nan")
+    # The closest- and any-hit predictions (docs/visibility.md): the area's visibility through
+    # the global BVH, at the build's visibility resolution, its cell rays traced through the local
+    # tree (and P_reach's sum beside it); none for the original's cost counting.
+    anyhit = scene.trace(rays, mode="any", stats=True, threads=threads)
+    closest_real, any_real = float(closest.local_cost.mean()), float(anyhit.local_cost.mean())
+    estimated_closest = estimated_reach = estimated_any = float("nan")
     if not (paper["paper_probability"] or paper["paper_cost_counting"]):
         vis = area.visibility(scene.global_bvh, resolution=int(build["local"].get("visibility_resolution", 256)),
                               threads=threads)
-        estimated_closest = own.cost(area=area, query="closest", visibility=vis)
+        estimated_closest = own.cost(area=area, query="closest", visibility=vis, threads=threads)
+        estimated_reach = own.cost(area=area, query="closest", visibility=vis, model="reach")
+        estimated_any = own.cost(area=area, query="any", visibility=vis, threads=threads)
     if paper["paper_cost_counting"]:
         glob = scene.global_bvh
         real = _paper_costs(allhits, (own.c_box, own.c_tri), (glob.c_box, glob.c_tri))
@@ -106,13 +115,19 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
         "only_fallback_cost": real["only_fallback_cost"],
         "fallback_bvh_cost": real["fallback_bvh_cost"],
         "hit_percentage": 100 * float(allhits.hit.mean()),
-        "pah_estimate_error": (estimated_pah - real_without) / real_without if real_without else 0.0,
-        "sah_estimate_error": (estimated_sah - real_without) / real_without if real_without else 0.0,
+        "pah_estimate_error": _error(estimated_pah, real_without),
+        "sah_estimate_error": _error(estimated_sah, real_without),
         "closest_cost_with_fallback": float((closest.local_cost + closest.fallback_cost).mean()),
         "closest_cost_without_fallback": closest_real,
         "closest_global_cost": float(closest.global_cost.mean()),
         "estimated_closest_cost": estimated_closest,
-        "closest_estimate_error": (estimated_closest - closest_real) / closest_real if closest_real else 0.0,
+        "closest_estimate_error": _error(estimated_closest, closest_real),
+        "estimated_closest_reach_cost": estimated_reach,
+        "closest_reach_estimate_error": _error(estimated_reach, closest_real),
+        "any_cost_with_fallback": float((anyhit.local_cost + anyhit.fallback_cost).mean()),
+        "any_cost_without_fallback": any_real,
+        "estimated_any_cost": estimated_any,
+        "any_estimate_error": _error(estimated_any, any_real),
         "lookup_cost": float(closest.lookup_cost.mean()),
         "h": be["h"], "h_star": be["h_star"], "verdict": be["verdict"],
         **{k: v for k, v in summary.items() if k.startswith("overlapping_pct")},

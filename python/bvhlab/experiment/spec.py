@@ -392,7 +392,7 @@ def heuristics_label(build: dict) -> str:
         return build["label"]
     local = build["local"]
     label = f"{local['heuristic']}+{ORIENTATION_NAMES.get(local['orientation'], local['orientation'])}"
-    return label + ("/closest" if local.get("query") == "closest" else "")
+    return label + (f"/{local['query']}" if local.get("query", "all") != "all" else "")
 
 
 def read_document(path: Path) -> dict:
