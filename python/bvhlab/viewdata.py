@@ -151,7 +151,7 @@ def visibility_grid(area, bvh, bins: int = VISIBILITY_BINS) -> list:
     as heat_grid's): each cell ray's first-hit t, None where it hits nothing."""
     vis = area.visibility(bvh, resolution=bins)
     depth, end = vis.depth.ravel(), vis.rays[:, 7]
-    return [None if d >= e else round(float(d), 5) for d, e in zip(depth, end, strict=True)]
+    return [None if d >= e else float(f"{d:.6g}") for d, e in zip(depth, end, strict=True)]
 
 
 def cell_table(scene) -> tuple[np.ndarray, int]:
