@@ -6,7 +6,12 @@ predicts cheapest; docs/visibility.md). Per configuration group, for each query 
 the build for it and of the all-hits PAH over SAH's (geometric mean of the per-case ratios, and
 the cases each wins), the prediction's mean error, and the scene build times.
 
-    python bench/closest_builds.py [--rays N] [--resolution 256]
+Then the wall clock (--timing-repeats, 0 to skip): per case, the local tree built for closest
+hits against SAH's over the same triangles (the area's volume's), both binary as in the suite
+and 8-wide, tracing the case's own rays for closest hits on one thread, in turns; the cases
+where the tree built for closest hits is faster, per group.
+
+    python bench/closest_builds.py [--rays N] [--resolution 256] [--timing-repeats 7]
 """
 
 from __future__ import annotations
@@ -17,8 +22,13 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 from rich.table import Table
+from vs_embree import median_seconds
 
+import bvhlab
+from bvhlab.area import area_from_spec
 from bvhlab.experiment import Experiment
+from bvhlab.experiment.factories import make_rays
+from bvhlab.experiment.runner import _scene_mesh
 from bvhlab.experiment.spec import check_document, read_document
 from bvhlab.report import GROUP, geometric_mean, ratios
 
@@ -51,7 +61,7 @@ def query_table(r, query: str) -> Table:
     column = f"{label} ratio"
     table = Table(title=f"{label} cost over SAH's (every axis), per configuration group of the paper's suite")
     for col in ("kind", "case", "cases", f"PAH for {query}", "wins", "all-hits PAH", "wins ",
-                "prediction error", "scene build s SAH / PAH / for query"):
+                "kept reach / pah / sah", "prediction error", "scene build s SAH / PAH / for query"):
         table.add_column(col, justify="right")
     groups = [(key, g) for key, g in built.groupby(GROUP, sort=False)] + [(("all", ""), built)]
     for key, g in groups:
@@ -59,13 +69,55 @@ def query_table(r, query: str) -> Table:
         a = allhits[allhits.name.isin(names)]
         rows = r[r.name.isin(names)]
         error = rows[rows.build == build][error_column]
+        kept = rows[rows.build == build].local_query_kept.value_counts()
         # The scene's build (the same global tree and index in each): a tree built for a query
         # builds its three candidates and traces the visibility's rays through each.
         seconds = [rows[rows.build == b].scene_build_seconds.mean() for b in ("sah_all", "pah_all", build)]
         table.add_row(str(key[0]), str(key[1]), str(len(g)),
                       f"{geometric_mean(g[column]):.3f}", f"{int((g[column] < 1).sum())}",
                       f"{geometric_mean(a[column]):.3f}", f"{int((a[column] < 1).sum())}",
+                      " / ".join(str(int(kept.get(c, 0))) for c in ("reach", "pah", "sah")),
                       f"{np.mean(np.abs(error)) * 100:.1f}%", " / ".join(f"{s:.2f}" for s in seconds))
+    return table
+
+
+def wall_clock(experiment: Experiment, resolution: int, repeats: int, console: Console) -> Table:
+    """Mrays/s of the closest-hit build over SAH's on each case's rays (one thread), per group."""
+    import pandas as pd
+
+    rows, meshes = [], {}
+    cases = [(spec, case) for spec, case in experiment.cases if case.build == "sah_all"]
+    params = dict(orientation="all", bins=40)
+    with console.status("wall clock") as status:
+        for k, (spec, case) in enumerate(cases):
+            status.update(f"wall clock: case {k + 1} of {len(cases)}, {case.name}")
+            if case.scene not in meshes:
+                meshes[case.scene] = _scene_mesh(spec, case.scene)
+            mesh = meshes[case.scene]
+            area = area_from_spec(spec.areas[case.area])
+            rays = make_rays(case.rays, area, mesh)
+            tris = area.select_triangles(mesh)
+            row = {"kind": area.kind, "case": case.label}
+            for width in (2, 8):
+                sah = bvhlab.build_bvh(mesh, triangles=tris, width=width, **params)
+                built = bvhlab.build_bvh(mesh, heuristic="pah", area=area, triangles=tris, width=width, query="closest",
+                                         visibility_resolution=resolution, **params)
+                times = {"sah": [], "built": []}
+                for _ in range(repeats):  # in turns, so that both see the same machine
+                    for label, tree in (("sah", sah), ("built", built)):
+                        times[label].append(median_seconds(lambda t=tree: t.intersect(rays, threads=1), 3))
+                row[f"speed-up w{width}"] = float(np.median(times["sah"]) / np.median(times["built"]))
+            rows.append(row)
+    d = pd.DataFrame(rows)
+    table = Table(title=f"Wall clock: the closest-hit build's Mrays/s over SAH's on each case's rays (one thread, "
+                        f"medians of {repeats})")
+    for col in ("kind", "case", "cases", "faster, binary", "geometric mean", "faster, 8-wide", "geometric mean "):
+        table.add_column(col, justify="right")
+    groups = [(key, g) for key, g in d.groupby(GROUP, sort=False)] + [(("all", ""), d)]
+    for key, g in groups:
+        table.add_row(str(key[0]), str(key[1]), str(len(g)),
+                      *(x for w in (2, 8) for x in (str(int((g[f"speed-up w{w}"] > 1).sum())),
+                                                    f"{geometric_mean(g[f'speed-up w{w}']):.3f}")))
     return table
 
 
@@ -73,11 +125,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rays", type=int, default=None, help="rays per case (default: the suite's)")
     parser.add_argument("--resolution", type=int, default=256, help="the visibility's raster")
+    parser.add_argument("--timing-repeats", type=int, default=7, help="wall-clock runs per tree (0: none)")
     args = parser.parse_args()
     console = Console(width=160)
-    r = study(args.rays, args.resolution).run(progress=True).results
+    experiment = study(args.rays, args.resolution)
+    r = experiment.run(progress=True).results
     for query in QUERIES:
         console.print(query_table(r, query))
+    if args.timing_repeats > 0:
+        console.print(wall_clock(experiment, args.resolution, args.timing_repeats, console))
     return 0
 
 

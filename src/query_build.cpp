@@ -39,10 +39,10 @@ QueryTree build_for_query(const Mesh& mesh, const BuildParams& params, Mode quer
         auto tree = std::make_unique<TriangleBvh>(mesh, p, threads, &area, observer ? &record : nullptr, subset,
                                                   candidate == QueryCandidate::reach ? &reach : nullptr);
         const double cost = visibility.traced_cost(*tree, query, params.costs, threads);
-        best.predicted[std::size_t(candidate)] = cost;
-        if (!best.tree || cost < best.predicted[std::size_t(best.kept)]) {
+        best.choice.predicted[std::size_t(candidate)] = cost;
+        if (!best.tree || cost < best.choice.predicted[std::size_t(best.choice.kept)]) {
             best.tree = std::move(tree);
-            best.kept = candidate;
+            best.choice.kept = candidate;
             best_record = std::move(record);
         }
     }

@@ -104,6 +104,8 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
             QueryTree built = build_for_query(mesh, params.local, params.local_query, a, visibility, threads,
                                               observer, std::span<const std::uint32_t>(faces));
             locals_.push_back(std::move(built.tree));
+            local_choices_.resize(locals_.size());
+            local_choices_.back() = built.choice;
             continue;
         }
         locals_.push_back(std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,

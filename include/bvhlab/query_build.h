@@ -23,10 +23,15 @@ namespace bvhlab {
 enum class QueryCandidate { reach, pah, sah };
 inline constexpr std::array<const char*, 3> kQueryCandidateNames = {"reach", "pah", "sah"};
 
-struct QueryTree {
-    std::unique_ptr<TriangleBvh> tree;
+// Which candidate a tree built for a query is, and what each was predicted to cost.
+struct QueryChoice {
     QueryCandidate kept = QueryCandidate::reach;
     std::array<double, 3> predicted{};  // each candidate's Visibility::traced_cost, by QueryCandidate
+};
+
+struct QueryTree {
+    std::unique_ptr<TriangleBvh> tree;
+    QueryChoice choice;
 };
 
 // Builds `params` (heuristic pah) over the mesh's triangles, or those of `subset`, three ways,

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -13,6 +14,7 @@
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
 #include "bvhlab/paper.h"
+#include "bvhlab/query_build.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/toplevel.h"
 #include "bvhlab/triangle_bvh.h"
@@ -93,6 +95,11 @@ public:
     [[nodiscard]] const TriangleBvh& global() const { return *global_; }
     // The local BVH of an area, or nullptr when its volume meets no triangle.
     [[nodiscard]] const TriangleBvh* local(std::size_t area) const { return locals_[area].get(); }
+    // Of a local tree built for a query (SceneParams::local_query): the candidate kept and what
+    // each was predicted to cost; nullptr for any other, and for every tree of a loaded scene.
+    [[nodiscard]] const QueryChoice* local_query_build(std::size_t area) const {
+        return area < local_choices_.size() && local_choices_[area] ? &*local_choices_[area] : nullptr;
+    }
     [[nodiscard]] const TopLevelIndex& index() const { return *index_; }
     [[nodiscard]] std::size_t area_count() const { return areas_.size(); }
 
@@ -189,6 +196,7 @@ private:
                          : areas_[area]->window_point(ray);
     }
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
+    std::vector<std::optional<QueryChoice>> local_choices_;  // as locals_, while built
     std::unique_ptr<TriangleBvh> global_;
     std::unique_ptr<TopLevelIndex> index_;
     std::unique_ptr<PaperOctree> paper_octree_;  // with params.paper_octree

@@ -152,6 +152,15 @@ inline BoxProbabilityFunction python_probability(nb::callable fn) {
     };
 }
 
+// A tree built for a query's choice (query_build.h) as {"kept": name, "predicted": {name: cost}}.
+inline nb::dict choice_dict(const QueryChoice& choice) {
+    nb::dict predicted, out;
+    for (std::size_t c = 0; c < kQueryCandidateNames.size(); ++c) predicted[kQueryCandidateNames[c]] = choice.predicted[c];
+    out["kept"] = kQueryCandidateNames[std::size_t(choice.kept)];
+    out["predicted"] = predicted;
+    return out;
+}
+
 // Keeps what the builder reports of each node, for Python's DataFrame.
 struct Construction final : BuildObserver {
     std::vector<NodeInfo> nodes;

@@ -41,10 +41,7 @@ void bind_bvh(nb::module_& m) {
                     nb::gil_scoped_release release;
                     built = build_for_query(mesh, params, mode, area, visibility, threads, record, faces_subset);
                 }
-                nb::dict predicted;
-                for (std::size_t c = 0; c < kQueryCandidateNames.size(); ++c)
-                    predicted[kQueryCandidateNames[c]] = built.predicted[c];
-                return nb::make_tuple(std::move(*built.tree), kQueryCandidateNames[std::size_t(built.kept)], predicted);
+                return nb::make_tuple(std::move(*built.tree), choice_dict(built.choice));
             },
             "vertices"_a, "faces"_a, "params"_a, "query"_a, "area"_a, "visibility"_a, "threads"_a, "record"_a.none(),
             "subset"_a.none())

@@ -53,6 +53,14 @@ void bind_scene(nb::module_& m) {
             "area"_a,
             nb::rv_policy::reference_internal)
         .def(
+            "local_query_build",
+            [](const Scene& s, std::size_t i) -> std::optional<nb::dict> {
+                const QueryChoice* choice = s.local_query_build(i);
+                if (!choice) return std::nullopt;
+                return choice_dict(*choice);
+            },
+            "area"_a)
+        .def(
             "global_bvh", [](const Scene& s) { return &s.global(); }, nb::rv_policy::reference_internal)
         .def("index_cells",
              [](const Scene& s) {

@@ -521,10 +521,10 @@ def build_bvh(mesh: Mesh, heuristic: str = "sah", threads: int | None = None, *,
     start = time.perf_counter()
     try:
         if visibility is not None:
-            core, kept, predicted = _core.TriangleBvh.build_for_query(
+            core, choice = _core.TriangleBvh.build_for_query(
                 mesh.vertices, mesh.faces, core_params, query, area._core, visibility._core, nthreads, record, subset)
             return Bvh(core, core_params, mesh, time.perf_counter() - start, heuristic, orientation, area, record,
-                       dict(query=query, kept=kept, predicted=predicted))
+                       dict(query=query, **choice))
         reach = probability._core if isinstance(getattr(probability, "_core", None), _core.Visibility) else None
         function = checked_probability(probability) if probability is not None and reach is None else None
         core = _core.TriangleBvh(mesh.vertices, mesh.faces, core_params, nthreads,

@@ -295,8 +295,9 @@ class Scene:
         return break_even_table(self, rays, query, threads, timing, repeats)
 
     def local_bvh(self, area: int) -> Bvh | None:
-        """The local BVH of an area (with its per-node records, see Bvh.construction), or None
-        when the area's volume meets no triangle. `area` indexes `areas` (IndexError outside it)."""
+        """The local BVH of an area (with its per-node records, see Bvh.construction, and for a
+        tree built for a query, while the scene is not one read from a file, its query_build),
+        or None when the area's volume meets no triangle. `area` indexes `areas` (IndexError outside it)."""
         if isinstance(area, bool) or not isinstance(area, (int, np.integer)):
             raise TypeError(f"area must be an integer index, got {area!r}")
         if not 0 <= area < len(self.areas):
@@ -305,8 +306,9 @@ class Scene:
         if core is None:
             return None
         heuristic, orientation = self._local_names
+        choice = self._core.local_query_build(int(area))
         return Bvh(core, self._local_params, self.mesh, sum(core.timings), heuristic, orientation, self.areas[area],
-                   self._records[area])
+                   self._records[area], None if choice is None else dict(query=self._local_query[0], **choice))
 
     @property
     def global_bvh(self) -> Bvh:

@@ -101,8 +101,8 @@ TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
             const QueryTree built = build_for_query(mesh, params, mode, *area, vis, 2, &seen);
             EXPECT_EQ(seen.finished, 1u);
             EXPECT_EQ(seen.nodes, built.tree->bvh().nodes.size() - 1);  // the padding slot is no node
-            const double kept = built.predicted[std::size_t(built.kept)];
-            for (const double c : built.predicted) EXPECT_LE(kept, c);
+            const double kept = built.choice.predicted[std::size_t(built.choice.kept)];
+            for (const double c : built.choice.predicted) EXPECT_LE(kept, c);
             // Each candidate on its own: the same predicted cost, and the kept one the same tree.
             const BoxProbabilityFunction reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
                 for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = vis.reach(boxes[b]);
@@ -123,8 +123,8 @@ TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
                     by_hand += vis.weight()[r] * s.cost(costs);
                 }
                 EXPECT_NEAR(vis.traced_cost(tree, mode, costs, 1), by_hand, 1e-9 * by_hand);
-                EXPECT_NEAR(built.predicted[std::size_t(c)], by_hand, 1e-9 * by_hand);
-                if (c == built.kept) {
+                EXPECT_NEAR(built.choice.predicted[std::size_t(c)], by_hand, 1e-9 * by_hand);
+                if (c == built.choice.kept) {
                     const auto& mine = tree.bvh().nodes;
                     const auto& kept_nodes = built.tree->bvh().nodes;
                     ASSERT_EQ(mine.size(), kept_nodes.size());

@@ -76,8 +76,8 @@ def test_small_experiment_measures_what_it_predicts(tmp_path):
                 "overlapping_pct_1", "overlapping_pct_culled_1", "max_level", "closest_cost_with_fallback",
                 "lookup_cost", "h", "h_star", "verdict", "node_count", "leaf_count", "memory_local_bytes",
                 "estimated_closest_cost", "closest_estimate_error", "estimated_closest_reach_cost",
-                "closest_reach_estimate_error", "any_cost_without_fallback", "estimated_any_cost",
-                "any_estimate_error"):
+                "closest_reach_estimate_error", "any_cost_without_fallback", "any_cost_with_fallback",
+                "estimated_any_cost", "any_estimate_error", "local_query_kept"):
         assert col in r.columns, col
     # The closest- and any-hit predictions trace the visibility's cell rays: close to the measured
     # costs; P_reach's sum is a little below the closest-hit cost (docs/visibility.md).

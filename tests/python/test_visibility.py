@@ -185,6 +185,9 @@ def test_a_scene_with_local_trees_for_a_query_answers_as_the_global_bvh(bunny, t
                       bvhlab.build_bvh(bunny, triangles=tris, width=8)]
         costs = [c.cost(area=area, query=query, visibility=vis) for c in candidates]
         np.testing.assert_array_equal(mine.nodes(), candidates[int(np.argmin(costs))].nodes())
+        assert mine.query_build["query"] == query
+        assert mine.query_build["kept"] == ("reach", "pah", "sah")[int(np.argmin(costs))]
+        assert plain.local_bvh(i).query_build is None
     path = scene.save(tmp_path / "closest.scene")
     again = bvhlab.load_scene(path)
     np.testing.assert_array_equal(again.trace(rays).t, scene.trace(rays).t)
