@@ -9,7 +9,8 @@ the cases each wins), the prediction's mean error, and the scene build times.
 Then the wall clock (--timing-repeats, 0 to skip): per case, the local tree built for closest
 hits against SAH's over the same triangles (the area's volume's), both binary as in the suite
 and 8-wide, tracing the case's own rays for closest hits on one thread, in turns; the cases
-where the tree built for closest hits is faster, per group.
+where the tree built for closest hits is faster, where it is SAH's own tree (the candidate
+kept), and where it is slower, per group.
 
     python bench/closest_builds.py [--rays N] [--resolution 256] [--timing-repeats 7]
 """
@@ -107,17 +108,23 @@ def wall_clock(experiment: Experiment, resolution: int, repeats: int, console: C
                     for label, tree in (("sah", sah), ("built", built)):
                         times[label].append(median_seconds(lambda t=tree: t.intersect(rays, threads=1), 3))
                 row[f"speed-up w{width}"] = float(np.median(times["sah"]) / np.median(times["built"]))
+                row[f"same w{width}"] = built.query_build["kept"] == "sah"  # SAH's own tree: a tie
             rows.append(row)
     d = pd.DataFrame(rows)
     table = Table(title=f"Wall clock: the closest-hit build's Mrays/s over SAH's on each case's rays (one thread, "
                         f"medians of {repeats})")
-    for col in ("kind", "case", "cases", "faster, binary", "geometric mean", "faster, 8-wide", "geometric mean "):
+    for col in ("kind", "case", "cases", "binary: faster / SAH's tree / slower", "geometric mean",
+                "8-wide: faster / SAH's tree / slower", "geometric mean "):
         table.add_column(col, justify="right")
+
+    def counts(g, w) -> str:
+        same, faster = g[f"same w{w}"], g[f"speed-up w{w}"] > 1
+        return f"{int((faster & ~same).sum())} / {int(same.sum())} / {int((~faster & ~same).sum())}"
+
     groups = [(key, g) for key, g in d.groupby(GROUP, sort=False)] + [(("all", ""), d)]
     for key, g in groups:
         table.add_row(str(key[0]), str(key[1]), str(len(g)),
-                      *(x for w in (2, 8) for x in (str(int((g[f"speed-up w{w}"] > 1).sum())),
-                                                    f"{geometric_mean(g[f'speed-up w{w}']):.3f}")))
+                      *(x for w in (2, 8) for x in (counts(g, w), f"{geometric_mean(g[f'speed-up w{w}']):.3f}")))
     return table
 
 
