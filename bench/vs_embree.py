@@ -165,7 +165,6 @@ def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
 
 
 def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
-
     table = Table(title=f"Specialised Scene on each area's own rays ({count} rays, median of {repeats})")
     for col in ("mesh", "area", "segment", "threads", "Mrays/s scene", "Mrays/s global", "Mrays/s Embree",
                 "Mrays/s stream", "scene/Embree", "scene/stream", "local %", "verdict", "differ"):
@@ -183,8 +182,6 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                 coherent = np.ascontiguousarray(rays[R.morton_order(rays)])
                 for threads in (1, os.cpu_count() or 1):
                     status.update(f"{label}: {case}, {segment} segments, {threads} thread(s)")
-
-
                     # bvhlab gets the rays in the order they were sampled; Embree the better of that
                     # order and a Morton order for rtcIntersect1, and the Morton order for its stream.
                     ours = rate(lambda: scene.trace(rays, threads=threads), len(rays), repeats)
