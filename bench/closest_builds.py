@@ -7,10 +7,10 @@ the build for it and of the all-hits PAH over SAH's (geometric mean of the per-c
 the cases each wins), the prediction's mean error, and the scene build times.
 
 Then the wall clock (--timing-repeats, 0 to skip): per case, the local tree built for closest
-hits against SAH's over the same triangles (the area's volume's), both binary as in the suite
-and 8-wide, tracing the case's own rays for closest hits on one thread, in turns; the cases
-where the tree built for closest hits is faster, where it is SAH's own tree (the candidate
-kept), and where it is slower, per group.
+hits (binary, as in the suite, and 8-wide) and for any hits (binary) against SAH's over the same
+triangles (the area's volume's), tracing the case's own rays under that query on one thread,
+in turns; the cases where the tree built for the query is faster, where it is SAH's own tree,
+and where it is slower, per group.
 
     python bench/closest_builds.py [--rays N] [--resolution 256] [--timing-repeats 7]
 """
@@ -82,8 +82,12 @@ def query_table(r, query: str) -> Table:
     return table
 
 
+WALL_CLOCK = (("closest", 2), ("closest", 8), ("any", 2))  # the query and width of each table column
+
+
 def wall_clock(experiment: Experiment, resolution: int, repeats: int, console: Console) -> Table:
-    """Mrays/s of the closest-hit build over SAH's on each case's rays (one thread), per group."""
+    """Mrays/s of the builds for closest and any hits over SAH's on each case's rays under that
+    query (one thread), per group."""
     import pandas as pd
 
     rows, meshes = [], {}
@@ -99,32 +103,32 @@ def wall_clock(experiment: Experiment, resolution: int, repeats: int, console: C
             rays = make_rays(case.rays, area, mesh)
             tris = area.select_triangles(mesh)
             row = {"kind": area.kind, "case": case.label}
-            for width in (2, 8):
+            for query, width in WALL_CLOCK:
                 sah = bvhlab.build_bvh(mesh, triangles=tris, width=width, **params)
-                built = bvhlab.build_bvh(mesh, heuristic="pah", area=area, triangles=tris, width=width, query="closest",
+                built = bvhlab.build_bvh(mesh, heuristic="pah", area=area, triangles=tris, width=width, query=query,
                                          visibility_resolution=resolution, **params)
                 times = {"sah": [], "built": []}
                 for _ in range(repeats):  # in turns, so that both see the same machine
                     for label, tree in (("sah", sah), ("built", built)):
-                        times[label].append(median_seconds(lambda t=tree: t.intersect(rays, threads=1), 3))
-                row[f"speed-up w{width}"] = float(np.median(times["sah"]) / np.median(times["built"]))
-                row[f"same w{width}"] = built.query_build["kept"] == "sah"  # SAH's own tree: a tie
+                        times[label].append(median_seconds(lambda t=tree: t.intersect(rays, query, threads=1), 3))
+                row[f"speed-up {query} w{width}"] = float(np.median(times["sah"]) / np.median(times["built"]))
+                row[f"same {query} w{width}"] = bool(np.array_equal(built.nodes(), sah.nodes()))  # a tie
             rows.append(row)
     d = pd.DataFrame(rows)
-    table = Table(title=f"Wall clock: the closest-hit build's Mrays/s over SAH's on each case's rays (one thread, "
-                        f"medians of {repeats})")
-    for col in ("kind", "case", "cases", "binary: faster / SAH's tree / slower", "geometric mean",
-                "8-wide: faster / SAH's tree / slower", "geometric mean "):
+    table = Table(title=f"Wall clock: the builds for a query, Mrays/s over SAH's on each case's rays under it (one "
+                        f"thread, medians of {repeats}); faster / SAH's own tree / slower, and the geometric mean")
+    for col in ("kind", "case", "cases", *(c for q, w in WALL_CLOCK for c in (f"{q}, width {w}", f"{q} w{w} mean"))):
         table.add_column(col, justify="right")
 
-    def counts(g, w) -> str:
-        same, faster = g[f"same w{w}"], g[f"speed-up w{w}"] > 1
+    def counts(g, key) -> str:
+        same, faster = g[f"same {key}"], g[f"speed-up {key}"] > 1
         return f"{int((faster & ~same).sum())} / {int(same.sum())} / {int((~faster & ~same).sum())}"
 
     groups = [(key, g) for key, g in d.groupby(GROUP, sort=False)] + [(("all", ""), d)]
     for key, g in groups:
         table.add_row(str(key[0]), str(key[1]), str(len(g)),
-                      *(x for w in (2, 8) for x in (counts(g, w), f"{geometric_mean(g[f'speed-up w{w}']):.3f}")))
+                      *(x for q, w in WALL_CLOCK for x in (counts(g, f"{q} w{w}"),
+                                                           f"{geometric_mean(g[f'speed-up {q} w{w}']):.3f}")))
     return table
 
 

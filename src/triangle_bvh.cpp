@@ -17,7 +17,7 @@ namespace bvhlab {
 
 TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
                          BuildObserver* observer, std::optional<std::span<const std::uint32_t>> selection,
-                         const BoxProbabilityFunction* custom) {
+                         const BoxProbabilityFunction* custom, const TreeRefiner* refine) {
     using Clock = std::chrono::steady_clock;
     const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
     auto start = Clock::now();
@@ -84,6 +84,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     timings_.reorder = seconds_since(start);
     triangle_count_ = boxes.size();
     mark_shared();
+    if (refine && !bvh_.empty()) (*refine)(bvh_, tris_);
     start = Clock::now();
     width_ = params.width;
     if (width_ > 2 && !bvh_.empty()) {

@@ -8,8 +8,10 @@
 #include <memory>
 #include <optional>
 #include <span>
+#include <vector>
 
 #include "bvhlab/area.h"
+#include "bvhlab/bvh.h"
 #include "bvhlab/build.h"
 #include "bvhlab/mesh.h"
 #include "bvhlab/traverse.h"
@@ -34,13 +36,30 @@ struct QueryTree {
     QueryChoice choice;
 };
 
+// Swaps the children of a binary tree's interior nodes where that makes `rays`' any-hit
+// traversal cheaper, and returns the nodes whose children it swapped (by their first child's
+// index). An any-hit traversal of a binary tree visits a node's children in the order they are
+// stored and stops at the first hit it finds, so the child that ends more of the rays that
+// reach the node for what it costs should go first: the order Ize and Hansen's ray-termination
+// SAH asks for, with each ray's termination known instead of estimated. One all-hits pass of
+// each ray (weighted by `weights`) finds the nodes it meets, which subtrees hold a hit on its
+// segment and what its any-hit test of each leaf costs; bottom up, each node's children are
+// put in the order of the lower expected any-hit cost, the cost of a child visited second taken
+// as its mean over the rays that meet it. The order is kept only where the rays' traced any-hit
+// cost falls; answers never change (any hit is a hit; closest and all hits do not depend on
+// the stored order). `triangles` by primitive slot.
+std::vector<std::uint32_t> order_for_any_hits(Bvh& bvh, std::span<const Triangle> triangles, std::span<const Ray> rays,
+                                              std::span<const double> weights, const CostConstants& costs);
+
 // Builds `params` (heuristic pah) over the mesh's triangles, or those of `subset`, three ways,
 // every other parameter the same: on `visibility`'s P_reach, on the area's P and on SA; traces
 // the visibility's cell rays through each (Visibility::traced_cost under `query`, closest or
 // any) and keeps the cheapest. No one P wins everywhere: P_reach leaves out what a traversal
 // pays past the first hit before it finds it, and an any-hit traversal of rays that hit nothing
 // (a shadow ray that reaches its light) pays the all-hits cost. `observer` sees the kept tree's
-// build. Throws ParameterError for another heuristic or query.
+// build. For any hits, each candidate of a binary tree (width 2) has its children ordered for
+// the visibility's rays first (order_for_any_hits). Throws ParameterError for another
+// heuristic or query.
 [[nodiscard]] QueryTree build_for_query(const Mesh& mesh, const BuildParams& params, Mode query,
                                         const InfluenceArea& area, const Visibility& visibility, int threads = 0,
                                         BuildObserver* observer = nullptr,

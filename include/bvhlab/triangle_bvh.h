@@ -31,6 +31,11 @@ struct BuildTimings {
     double collapse = 0; // the wide tree made from the binary one (width 4 and 8)
 };
 
+// A pass over the binary tree once its triangles are in leaf order (by primitive slot), before
+// a wide tree is collapsed from it: it may swap the two children of a node (their Node records
+// at first and first + 1), nothing else (order_for_any_hits, query_build.h).
+using TreeRefiner = std::function<void(Bvh& tree, std::span<const Triangle> triangles)>;
+
 class TriangleBvh {
 public:
     // Validates the mesh (see Mesh::validate) and builds over its non-degenerate triangles, or
@@ -38,11 +43,12 @@ public:
     // tree, which every ray misses. PAH and SPFH need `area`.
     // With params.width 4 or 8 the binary tree is collapsed into a wide one under the
     // probability that built it, and the queries trace the wide tree.
-    // Heuristic::custom takes its probability from `custom` (build.h).
+    // Heuristic::custom takes its probability from `custom` (build.h); `refine` is run on the
+    // binary tree before the wide one is made.
     explicit TriangleBvh(const Mesh& mesh, const BuildParams& params = {}, int threads = 0,
                          const InfluenceArea* area = nullptr, BuildObserver* observer = nullptr,
                          std::optional<std::span<const std::uint32_t>> subset = std::nullopt,
-                         const BoxProbabilityFunction* custom = nullptr);
+                         const BoxProbabilityFunction* custom = nullptr, const TreeRefiner* refine = nullptr);
 
     // The binary tree, as built (whatever the width).
     [[nodiscard]] const Bvh& bvh() const { return bvh_; }

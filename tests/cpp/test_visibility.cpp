@@ -139,3 +139,69 @@ TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
         EXPECT_THROW((void)build_for_query(mesh, pah, Mode::all, *area, vis), ParameterError);
     }
 }
+
+// Ordering a binary tree's children for any hits swaps only sibling pairs, answers as before
+// (closest hits to the bit, any hits found where they were), and never raises the rays' traced
+// any-hit cost; a tree built for any hits (width 2) has its candidates ordered so.
+TEST(Visibility, ChildrenOrderedForAnyHitsCostNoMoreAndAnswerAlike) {
+    test::Soup soup = test::random_soup(13, 800);
+    const auto base = std::uint32_t(soup.vertices.size());  // a wall: rays it stops end early
+    soup.vertices.insert(soup.vertices.end(), {{0, 0, 6}, {10, 0, 6}, {10, 10, 6}, {0, 10, 6}});
+    soup.faces.push_back({base, base + 1, base + 2});
+    soup.faces.push_back({base, base + 2, base + 3});
+    const Mesh mesh = soup.mesh();
+    const PointArea eye({5, 5, -10}, {0, 0.1f, 1}, 70, 60, 1, 30);
+    const PlaneArea plane({5, 5, -3}, {0.1f, 0.05f, 1}, 12, 11, 20);
+    std::size_t swapped_somewhere = 0;
+    for (const InfluenceArea* area : {static_cast<const InfluenceArea*>(&eye), static_cast<const InfluenceArea*>(&plane)}) {
+        const Visibility vis(*area, mesh, 48);
+        const std::vector<Ray> cells = vis.rays();
+        for (const Heuristic h : {Heuristic::sah, Heuristic::pah}) {
+            BuildParams params;
+            params.heuristic = h;
+            params.width = 2;
+            const TriangleBvh plain(mesh, params, 1, area);
+            std::vector<std::uint32_t> swapped;
+            const TreeRefiner refine = [&](Bvh& tree, std::span<const Triangle> tris) {
+                const Bvh before = tree;
+                swapped = order_for_any_hits(tree, tris, cells, vis.weight(), params.costs);
+                ASSERT_EQ(tree.nodes.size(), before.nodes.size());
+                std::vector<char> moved(tree.nodes.size(), 0);
+                for (const std::uint32_t a : swapped) {
+                    moved[a] = moved[a + 1] = 1;
+                    EXPECT_EQ(std::memcmp(&tree.nodes[a], &before.nodes[a + 1], sizeof(Node)), 0);
+                    EXPECT_EQ(std::memcmp(&tree.nodes[a + 1], &before.nodes[a], sizeof(Node)), 0);
+                }
+                for (std::size_t i = 0; i < moved.size(); ++i)
+                    if (!moved[i]) {
+                        EXPECT_EQ(std::memcmp(&tree.nodes[i], &before.nodes[i], sizeof(Node)), 0) << i;
+                    }
+                EXPECT_EQ(tree.prim_ids, before.prim_ids);
+            };
+            const TriangleBvh ordered(mesh, params, 1, area, nullptr, std::nullopt, nullptr, &refine);
+            swapped_somewhere += swapped.size();
+            const CostConstants costs;
+            EXPECT_LE(vis.traced_cost(ordered, Mode::any, costs, 1), vis.traced_cost(plain, Mode::any, costs, 1));
+            std::vector<Ray> rays = Visibility(*area, mesh, 21).rays();  // the area's, between the cells
+            for (const Ray& r : test::random_rays(3, 300)) rays.push_back(r);
+            for (const Ray& ray : rays) {
+                NoStats none;
+                const Hit a = plain.intersect<Mode::closest>(ray, none), b = ordered.intersect<Mode::closest>(ray, none);
+                EXPECT_TRUE(a.prim == b.prim && a.t == b.t && a.u == b.u && a.v == b.v);
+                EXPECT_EQ(plain.intersect<Mode::any>(ray, none).found(), ordered.intersect<Mode::any>(ray, none).found());
+            }
+        }
+        // The build for any hits: its kept candidate costs what it was predicted to, no more
+        // than the same candidate unordered.
+        BuildParams pah;
+        pah.heuristic = Heuristic::pah;
+        pah.width = 2;
+        const QueryTree built = build_for_query(mesh, pah, Mode::any, *area, vis, 1);
+        const double kept = built.choice.predicted[std::size_t(built.choice.kept)];
+        EXPECT_NEAR(vis.traced_cost(*built.tree, Mode::any, pah.costs, 1), kept, 1e-9 * kept);
+        const TriangleBvh unordered_pah(mesh, pah, 1, area);
+        EXPECT_LE(built.choice.predicted[std::size_t(QueryCandidate::pah)],
+                  vis.traced_cost(unordered_pah, Mode::any, pah.costs, 1));
+    }
+    EXPECT_GT(swapped_somewhere, 0u);
+}

@@ -149,6 +149,32 @@ def test_a_tree_built_for_a_query_is_its_cheapest_candidate(bunny, query):
     assert again.query_build == info
 
 
+def test_a_binary_tree_built_for_any_hits_has_its_candidates_children_ordered(bunny):
+    """Width 2: the kept candidate with some children swapped (order_for_any_hits), the same
+    nodes otherwise, its records moved with its nodes, its any-hit cost no higher, its answers
+    the same."""
+    area = areas_for(bunny)["image"]
+    tris = area.select_triangles(bunny)
+    built = bvhlab.build_bvh(bunny, heuristic="pah", area=area, triangles=tris, query="any",
+                             visibility_resolution=64, width=2)
+    vis = area.visibility(bunny, resolution=64)
+    kept = {"reach": dict(heuristic="custom", probability=vis), "pah": dict(heuristic="pah", area=area),
+            "sah": {}}[built.query_build["kept"]]
+    plain = bvhlab.build_bvh(bunny, triangles=tris, width=2, **kept)
+    mine, theirs = built.nodes(), plain.nodes()
+    assert not np.array_equal(mine, theirs)
+    np.testing.assert_array_equal(np.sort(mine, order=["lo", "hi"]), np.sort(theirs, order=["lo", "hi"]))
+    records = built.construction()
+    at = mine[records["index"].to_numpy()]
+    np.testing.assert_array_equal(records[["lo_x", "lo_y", "lo_z"]].to_numpy(), at["lo"])
+    assert built.cost(area=area, query="any", visibility=vis) <= plain.cost(area=area, query="any", visibility=vis)
+    rays = area.sample_rays(3000, seed=8)
+    np.testing.assert_array_equal(built.intersect(rays, "any").hit, plain.intersect(rays, "any").hit)
+    got, want = built.intersect(rays), plain.intersect(rays)
+    np.testing.assert_array_equal(got.prim, want.prim)
+    np.testing.assert_array_equal(got.t, want.t)
+
+
 def test_bad_build_queries_are_named(bunny):
     area = areas_for(bunny)["plane"]
     with pytest.raises(bvhlab.ParameterError, match="unknown query 'first'"):
