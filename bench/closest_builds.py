@@ -12,7 +12,7 @@ triangles (the area's volume's), tracing the case's own rays under that query on
 in turns; the cases where the tree built for the query is faster, where it is SAH's own tree,
 and where it is slower, per group.
 
-    python bench/closest_builds.py [--rays N] [--resolution 256] [--timing-repeats 7]
+    python bench/closest_builds.py [--rays N] [--resolution 256] [--timing-repeats 7] [--width 2]
 """
 
 from __future__ import annotations
@@ -38,10 +38,10 @@ GLOBAL = {"heuristic": "sah", "orientation": "longest", "bins": 40}
 QUERIES = {"closest": ("closest-hit", "closest_estimate_error"), "any": ("any-hit", "any_estimate_error")}
 
 
-def study(rays: int | None, resolution: int) -> Experiment:
-    """The suite with its builds replaced by the four over every axis."""
+def study(rays: int | None, resolution: int, width: int = 2) -> Experiment:
+    """The suite with its builds replaced by the four over every axis, local trees `width` wide."""
     doc = read_document(PAPER)
-    local = {"orientation": "all", "bins": 40}
+    local = {"orientation": "all", "bins": 40, "width": width}
     doc["builds"] = {
         "sah_all": {"local": {"heuristic": "sah", **local}, "global": GLOBAL},
         "pah_all": {"local": {"heuristic": "pah", **local}, "global": GLOBAL},
@@ -137,9 +137,11 @@ def main() -> int:
     parser.add_argument("--rays", type=int, default=None, help="rays per case (default: the suite's)")
     parser.add_argument("--resolution", type=int, default=256, help="the visibility's raster")
     parser.add_argument("--timing-repeats", type=int, default=7, help="wall-clock runs per tree (0: none)")
+    parser.add_argument("--width", type=int, default=2, choices=(2, 4, 8),
+                        help="the local trees' width in the cost tables (the suite's: 2)")
     args = parser.parse_args()
     console = Console(width=160)
-    experiment = study(args.rays, args.resolution)
+    experiment = study(args.rays, args.resolution, args.width)
     r = experiment.run(progress=True).results
     for query in QUERIES:
         console.print(query_table(r, query))

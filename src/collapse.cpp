@@ -92,7 +92,9 @@ private:
             return;
         }
         const std::uint32_t l = node.first, r = node.first + 1;
-        begin_[n] = begin_[l];
+        // The two children's slots lie side by side, in either order (order_for_any_hits may
+        // have swapped the children).
+        begin_[n] = std::min(begin_[l], begin_[r]);
         count_[n] = count_[l] + count_[r];
         // D(n, j): the two subtrees share j children. A subtree of L leaves can take no more
         // than L children (C(n, j) is C(n, L) for j > L), so only useful shares are tried.

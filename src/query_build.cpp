@@ -198,9 +198,9 @@ QueryTree build_for_query(const Mesh& mesh, const BuildParams& params, Mode quer
     const BoxProbabilityFunction reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
         for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = visibility.reach(boxes[b]);
     };
-    // For any hits, a binary tree's children in the order that ends the visibility's rays
-    // soonest. (A wide node's any-hit traversal takes its children in another order.)
-    const bool order = query == Mode::any && params.width == 2;
+    // For any hits, the binary tree's children in the order that ends the visibility's rays
+    // soonest (a wide tree keeps it: its nodes take the binary subtrees left to right).
+    const bool order = query == Mode::any;
     const std::vector<Ray> cells = order ? visibility.rays() : std::vector<Ray>{};
     std::vector<std::uint32_t> swapped;
     const TreeRefiner refine = [&](Bvh& tree, std::span<const Triangle> triangles) {

@@ -38,8 +38,9 @@ struct QueryTree {
 
 // Swaps the children of a binary tree's interior nodes where that makes `rays`' any-hit
 // traversal cheaper, and returns the nodes whose children it swapped (by their first child's
-// index). An any-hit traversal of a binary tree visits a node's children in the order they are
-// stored and stops at the first hit it finds, so the child that ends more of the rays that
+// index). An any-hit traversal visits a node's children in the order they are stored (walk,
+// traverse.h; a wide node's children are binary subtrees left to right) and stops at the first
+// hit it finds, so the child that ends more of the rays that
 // reach the node for what it costs should go first: the order Ize and Hansen's ray-termination
 // SAH asks for, with each ray's termination known instead of estimated. One all-hits pass of
 // each ray (weighted by `weights`) finds the nodes it meets, which subtrees hold a hit on its
@@ -57,8 +58,8 @@ std::vector<std::uint32_t> order_for_any_hits(Bvh& bvh, std::span<const Triangle
 // any) and keeps the cheapest. No one P wins everywhere: P_reach leaves out what a traversal
 // pays past the first hit before it finds it, and an any-hit traversal of rays that hit nothing
 // (a shadow ray that reaches its light) pays the all-hits cost. `observer` sees the kept tree's
-// build. For any hits, each candidate of a binary tree (width 2) has its children ordered for
-// the visibility's rays first (order_for_any_hits). Throws ParameterError for another
+// build. For any hits, each candidate's binary tree has its children ordered for the
+// visibility's rays first (order_for_any_hits), before a wide tree is made from it. Throws ParameterError for another
 // heuristic or query.
 [[nodiscard]] QueryTree build_for_query(const Mesh& mesh, const BuildParams& params, Mode query,
                                         const InfluenceArea& area, const Visibility& visibility, int threads = 0,

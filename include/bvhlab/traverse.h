@@ -112,20 +112,29 @@ template <Mode mode, class Nodes, class Stats, class Leaf>
                     nodes.prefetch(current);
                     continue;
                 }
-                // More: all are pushed, sorted far to near in place (closest mode), and the
-                // nearest is taken.
-                const int base = size;
-                stack[size++] = nodes.entry(met, i);
-                nodes.prefetch(stack[size - 1]);
-                stack[size++] = nodes.entry(met, j);
-                nodes.prefetch(stack[size - 1]);
-                while (hit != 0) {
-                    i = std::countr_zero(hit);
-                    hit &= hit - 1;
+                // More: all are pushed, and the first taken: in closest mode sorted far to near in
+                // place, the nearest first; otherwise last to first, so that they are visited in
+                // the order they are stored, as two are (what order_for_any_hits arranges).
+                if constexpr (mode == Mode::closest) {
+                    const int base = size;
                     stack[size++] = nodes.entry(met, i);
                     nodes.prefetch(stack[size - 1]);
+                    stack[size++] = nodes.entry(met, j);
+                    nodes.prefetch(stack[size - 1]);
+                    while (hit != 0) {
+                        i = std::countr_zero(hit);
+                        hit &= hit - 1;
+                        stack[size++] = nodes.entry(met, i);
+                        nodes.prefetch(stack[size - 1]);
+                    }
+                    sort_far_to_near(stack, base, size);
+                } else {
+                    for (hit |= 1u << i | 1u << j; hit != 0; hit &= ~(1u << i)) {
+                        i = 31 - std::countl_zero(hit);
+                        stack[size++] = nodes.entry(met, i);
+                        nodes.prefetch(stack[size - 1]);
+                    }
                 }
-                if constexpr (mode == Mode::closest) sort_far_to_near(stack, base, size);
                 current = stack[--size];
                 continue;
             }

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cstring>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include "bvhlab/errors.h"
@@ -79,8 +80,9 @@ TEST(Visibility, ReachIsTheWeightOfTheCellsWhoseRayEntersTheBoxBeforeItsFirstHit
 }
 
 // The traced cost is the cells' measured costs weighted by their shares; a tree built for a
-// query is the cheapest of its candidates by that cost, each the tree its P builds on its own,
-// and the observer sees the kept tree's build.
+// query is the cheapest of its candidates by that cost, each the tree its P builds on its own
+// (for any hits, its children ordered: order_for_any_hits), and the observer sees the kept
+// tree's build.
 TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
     test::Soup soup = test::random_soup(9, 600);
     const Mesh mesh = soup.mesh();
@@ -112,8 +114,13 @@ TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
                 p.heuristic = c == QueryCandidate::reach ? Heuristic::custom
                               : c == QueryCandidate::pah ? Heuristic::pah
                                                          : Heuristic::sah;
+                const std::vector<Ray> cells = vis.rays();
+                const TreeRefiner order = [&](Bvh& t, std::span<const Triangle> tris) {
+                    (void)order_for_any_hits(t, tris, cells, vis.weight(), params.costs);
+                };
                 const TriangleBvh tree(mesh, p, 1, area, nullptr, std::nullopt,
-                                       c == QueryCandidate::reach ? &reach : nullptr);
+                                       c == QueryCandidate::reach ? &reach : nullptr,
+                                       mode == Mode::any ? &order : nullptr);
                 const std::vector<Ray> rays = vis.rays();
                 double by_hand = 0;
                 for (std::size_t r = 0; r < rays.size(); ++r) {
@@ -141,8 +148,9 @@ TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
 }
 
 // Ordering a binary tree's children for any hits swaps only sibling pairs, answers as before
-// (closest hits to the bit, any hits found where they were), and never raises the rays' traced
-// any-hit cost; a tree built for any hits (width 2) has its candidates ordered so.
+// (closest hits to the bit, any hits found where they were, in the binary tree and the wide one
+// made from it), and never raises the rays' traced any-hit cost through the binary tree; a tree
+// built for any hits has its candidates ordered so.
 TEST(Visibility, ChildrenOrderedForAnyHitsCostNoMoreAndAnswerAlike) {
     test::Soup soup = test::random_soup(13, 800);
     const auto base = std::uint32_t(soup.vertices.size());  // a wall: rays it stops end early
@@ -156,10 +164,11 @@ TEST(Visibility, ChildrenOrderedForAnyHitsCostNoMoreAndAnswerAlike) {
     for (const InfluenceArea* area : {static_cast<const InfluenceArea*>(&eye), static_cast<const InfluenceArea*>(&plane)}) {
         const Visibility vis(*area, mesh, 48);
         const std::vector<Ray> cells = vis.rays();
-        for (const Heuristic h : {Heuristic::sah, Heuristic::pah}) {
+        for (const auto& [h, width] : {std::pair{Heuristic::sah, 2}, std::pair{Heuristic::pah, 2},
+                                      std::pair{Heuristic::pah, 8}}) {
             BuildParams params;
             params.heuristic = h;
-            params.width = 2;
+            params.width = width;
             const TriangleBvh plain(mesh, params, 1, area);
             std::vector<std::uint32_t> swapped;
             const TreeRefiner refine = [&](Bvh& tree, std::span<const Triangle> tris) {
@@ -181,7 +190,9 @@ TEST(Visibility, ChildrenOrderedForAnyHitsCostNoMoreAndAnswerAlike) {
             const TriangleBvh ordered(mesh, params, 1, area, nullptr, std::nullopt, nullptr, &refine);
             swapped_somewhere += swapped.size();
             const CostConstants costs;
-            EXPECT_LE(vis.traced_cost(ordered, Mode::any, costs, 1), vis.traced_cost(plain, Mode::any, costs, 1));
+            if (width == 2) {
+                EXPECT_LE(vis.traced_cost(ordered, Mode::any, costs, 1), vis.traced_cost(plain, Mode::any, costs, 1));
+            }
             std::vector<Ray> rays = Visibility(*area, mesh, 21).rays();  // the area's, between the cells
             for (const Ray& r : test::random_rays(3, 300)) rays.push_back(r);
             for (const Ray& ray : rays) {

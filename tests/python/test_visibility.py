@@ -123,11 +123,19 @@ def test_a_build_on_p_reach_in_the_core_is_the_one_a_python_function_makes():
             area=vis.area, query="closest", visibility=vis)
 
 
+def same_nodes(a, b, reordered: bool) -> None:
+    """The same nodes, in the same places, or (a tree ordered for any hits) as a multiset."""
+    if reordered:
+        a, b = np.sort(a, order=["lo", "hi"]), np.sort(b, order=["lo", "hi"])
+    np.testing.assert_array_equal(a, b)
+
+
 @pytest.mark.parametrize("query", ["closest", "any"])
 def test_a_tree_built_for_a_query_is_its_cheapest_candidate(bunny, query):
     """build_bvh(query=...) builds on P_reach, the area's P and SA and keeps the tree the
     visibility predicts cheapest for the query: the same tree, costs and records as that
-    candidate built on its own."""
+    candidate built on its own (for any hits, its children ordered: the same nodes, some
+    siblings swapped, and costs no higher)."""
     area = areas_for(bunny)["plane"]
     tris = area.select_triangles(bunny)
     built = bvhlab.build_bvh(bunny, heuristic="pah", area=area, triangles=tris, query=query,
@@ -138,13 +146,25 @@ def test_a_tree_built_for_a_query_is_its_cheapest_candidate(bunny, query):
                   "sah": bvhlab.build_bvh(bunny, triangles=tris, width=8)}
     info = built.query_build
     assert info["query"] == query and set(info["predicted"]) == set(candidates)
-    for name, tree in candidates.items():
-        assert info["predicted"][name] == pytest.approx(tree.cost(area=area, query=query, visibility=vis), rel=1e-12)
+    if query == "closest":
+        for name, tree in candidates.items():
+            assert info["predicted"][name] == pytest.approx(tree.cost(area=area, query=query, visibility=vis),
+                                                            rel=1e-12)
     assert info["predicted"][info["kept"]] == min(info["predicted"].values())
+    assert built.cost(area=area, query=query, visibility=vis) == pytest.approx(info["predicted"][info["kept"]],
+                                                                                rel=1e-12)
     kept = candidates[info["kept"]]
-    np.testing.assert_array_equal(built.nodes(), kept.nodes())
-    np.testing.assert_array_equal(built.construction().drop(columns="seconds"),
-                                  kept.construction().drop(columns="seconds"))
+    same_nodes(built.nodes(), kept.nodes(), query == "any")
+    records = built.construction().drop(columns="seconds")
+    if query == "any":  # records follow their nodes
+        np.testing.assert_array_equal(records[["lo_x", "lo_y", "lo_z"]].to_numpy(),
+                                      built.nodes()[records["index"].to_numpy()]["lo"])
+        records = records.sort_values(["lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "depth"]).drop(columns="index")
+        theirs = kept.construction().drop(columns="seconds")
+        theirs = theirs.sort_values(["lo_x", "lo_y", "lo_z", "hi_x", "hi_y", "hi_z", "depth"]).drop(columns="index")
+        np.testing.assert_array_equal(records.to_numpy(), theirs.to_numpy())
+    else:
+        np.testing.assert_array_equal(records, kept.construction().drop(columns="seconds"))
     again = bvhlab.bvh.bvh_from_bytes(built.to_bytes())
     assert again.query_build == info
 
@@ -209,10 +229,15 @@ def test_a_scene_with_local_trees_for_a_query_answers_as_the_global_bvh(bunny, t
         tris = area.select_triangles(bunny)
         candidates = [bvhlab.build_bvh(bunny, heuristic="custom", probability=vis, triangles=tris, width=8), pah,
                       bvhlab.build_bvh(bunny, triangles=tris, width=8)]
-        costs = [c.cost(area=area, query=query, visibility=vis) for c in candidates]
-        np.testing.assert_array_equal(mine.nodes(), candidates[int(np.argmin(costs))].nodes())
-        assert mine.query_build["query"] == query
-        assert mine.query_build["kept"] == ("reach", "pah", "sah")[int(np.argmin(costs))]
+        info = mine.query_build
+        assert info["query"] == query
+        kept = ("reach", "pah", "sah").index(info["kept"])
+        same_nodes(mine.nodes(), candidates[kept].nodes(), query == "any")
+        assert mine.cost(area=area, query=query, visibility=vis) == pytest.approx(info["predicted"][info["kept"]],
+                                                                                   rel=1e-12)
+        if query == "closest":
+            costs = [c.cost(area=area, query=query, visibility=vis) for c in candidates]
+            assert kept == int(np.argmin(costs))
         assert plain.local_bvh(i).query_build is None
     path = scene.save(tmp_path / "closest.scene")
     again = bvhlab.load_scene(path)
