@@ -195,9 +195,7 @@ QueryTree build_for_query(const Mesh& mesh, const BuildParams& params, Mode quer
                                          "'pah', got '") + kHeuristicNames[std::size_t(params.heuristic)] + "'");
     if (query == Mode::all)
         throw ParameterError("a tree built for a query is for closest or any hits: all hits take the area's P");
-    const BoxProbabilityFunction reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
-        for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = visibility.reach(boxes[b]);
-    };
+    const BoxProbabilityFunction reach = visibility.reach_function();
     // For any hits, the binary tree's children in the order that ends the visibility's rays
     // soonest (a wide tree keeps it: its nodes take the binary subtrees left to right).
     const bool order = query == Mode::any;

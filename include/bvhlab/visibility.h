@@ -5,9 +5,11 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
 #include <vector>
 
 #include "bvhlab/area.h"
+#include "bvhlab/build.h"
 #include "bvhlab/geometry.h"
 #include "bvhlab/triangle_bvh.h"
 
@@ -36,6 +38,12 @@ public:
     // rays that meet the box before their first hit, as fine as the raster; a box that no
     // cell's ray meets has none.
     [[nodiscard]] double reach(const Aabb& box) const;
+    // P_reach as Heuristic::custom takes it, box by box (the visibility must outlive it).
+    [[nodiscard]] BoxProbabilityFunction reach_function() const {
+        return [this](std::span<const Aabb> boxes, std::span<double> out) {
+            for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = reach(boxes[b]);
+        };
+    }
 
     // The cost `bvh` is predicted to have on the area's rays under `mode`: every cell's ray
     // traced through the tree as TriangleBvh::intersect traces a ray (its child order, its

@@ -17,10 +17,7 @@ void bind_bvh(nb::module_& m) {
                 // Made and dropped with the GIL held (it holds a Python object). An area's
                 // visibility gives P_reach in the core, box by box, without Python.
                 BoxProbabilityFunction custom = probability ? python_probability(*probability) : nullptr;
-                if (visibility)
-                    custom = [visibility](std::span<const Aabb> boxes, std::span<double> out) {
-                        for (std::size_t i = 0; i < boxes.size(); ++i) out[i] = visibility->reach(boxes[i]);
-                    };
+                if (visibility) custom = visibility->reach_function();
                 nb::gil_scoped_release release;
                 new (self) TriangleBvh(mesh, params, threads, area, record, faces_subset, custom ? &custom : nullptr);
             },

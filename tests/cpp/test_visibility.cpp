@@ -106,9 +106,7 @@ TEST(Visibility, ATreeBuiltForAQueryIsItsCheapestCandidate) {
             const double kept = built.choice.predicted[std::size_t(built.choice.kept)];
             for (const double c : built.choice.predicted) EXPECT_LE(kept, c);
             // Each candidate on its own: the same predicted cost, and the kept one the same tree.
-            const BoxProbabilityFunction reach = [&](std::span<const Aabb> boxes, std::span<double> out) {
-                for (std::size_t b = 0; b < boxes.size(); ++b) out[b] = vis.reach(boxes[b]);
-            };
+            const BoxProbabilityFunction reach = vis.reach_function();
             for (const QueryCandidate c : {QueryCandidate::reach, QueryCandidate::pah, QueryCandidate::sah}) {
                 BuildParams p = params;
                 p.heuristic = c == QueryCandidate::reach ? Heuristic::custom
