@@ -153,6 +153,7 @@ int main(int argc, char** argv) {
                      "usage: %s INPUT THREADS [REPEATS [NAME=VALUE ...]]\n"
                      "  quality=fast|medium|high (first: a preset the others change)\n"
                      "  width=2|4|8 collapse_node_cost=C collapse_leaf_size=N optimize=ROUNDS spatial_splits=0|1\n"
+                     "  max_triangles_per_leaf=N\n"
                      "  spatial_alpha=A (bvhlab's build)\n"
                      "  embree_quality=fast|medium|high (Embree's build: low, medium, high)\n",
                      argv[0]);
@@ -176,6 +177,7 @@ int main(int argc, char** argv) {
         else if (name == "collapse_node_cost") params.collapse.node_cost = std::stod(value);
         else if (name == "collapse_leaf_size") params.collapse.max_leaf_size = std::stoi(value);
         else if (name == "optimize") params.optimize = std::stoi(value);
+        else if (name == "max_triangles_per_leaf") params.max_triangles_per_leaf = std::stoi(value);
         else if (name == "spatial_splits") params.spatial_splits = std::stoi(value) != 0;
         else if (name == "spatial_alpha") params.spatial_alpha = std::stof(value);
         else {

@@ -72,6 +72,34 @@ TEST(Build, InvariantsOnRandomSoups) {
     }
 }
 
+// SAH's planes are swept on all three axes at once in vector lanes; the same P given as a custom
+// probability goes through the general sweep, axis by axis: the two must choose alike.
+TEST(Build, SahSweptInLanesChoosesAsTheGeneralSweep) {
+    const auto half_area = [](const Aabb& b) {
+        const float ex = b.hi.x - b.lo.x, ey = b.hi.y - b.lo.y, ez = b.hi.z - b.lo.z;
+        return ex >= 0.0f ? ex * ey + ey * ez + ez * ex : 0.0f;
+    };
+    for (std::uint32_t seed = 1; seed <= 24; ++seed) {
+        const auto soup = test::random_soup(seed, 50 + int(seed) * 61);
+        Boxes in = boxes_of(soup);
+        if (seed % 4 == 0)  // flat: no spread on z, every centre in one z bin
+            for (Aabb& b : in.boxes) b.lo.z = b.hi.z = 0.5f;
+        Aabb root;
+        for (const Aabb& b : in.boxes) root.extend(b);
+        const double inv_root = 1.0 / std::max(double(half_area(root)), 1e-300);
+        const BoxProbabilityFunction sah = [&](std::span<const Aabb> boxes, std::span<double> out) {
+            for (std::size_t i = 0; i < boxes.size(); ++i) out[i] = half_area(boxes[i]) * inv_root;
+        };
+        BuildParams params;
+        params.bins = 2 + int(seed % 40);  // from two planes to more than the default
+        params.max_triangles_per_leaf = 1 + int(seed % 3);
+        const Bvh lanes = build(in.boxes, params, nullptr, 1);
+        params.heuristic = Heuristic::custom;
+        const Bvh general = build(in.boxes, params, nullptr, 1, nullptr, &sah);
+        EXPECT_TRUE(same_tree(lanes, general)) << "seed " << seed;
+    }
+}
+
 TEST(Build, SameTreeForAnyThreadCount) {
     const auto soup = test::random_soup(7, 60000);
     const Boxes in = boxes_of(soup);
