@@ -15,31 +15,39 @@
 
 namespace bvhlab::detail {
 
-// Bins of all three axes: the box of axis k's bin b at boxes[k * n + b], the references of bin
-// b on each axis in the lanes of counts[b]. Merging is exact (min, max, integer sums), so a
+struct Bin {
+    Box4 box;
+    std::uint32_t count = 0;
+};
+
+// Bins of all three axes: axis k's bin b at bins[k * n + b] (a reference's three bins are
+// written at one address each, box and count). Merging is exact (min, max, integer sums), so a
 // parallel reduction gives the same bins as a sequential pass whatever the split of the work.
 struct Binning {
     int n = 0;
-    std::array<Box4, 3 * kMaxBins> boxes;
-    std::array<I4, kMaxBins> counts;
+    std::array<Bin, 3 * kMaxBins> bins;
     void reset(int count) {
         n = count;
-        for (int i = 0; i < 3 * n; ++i) boxes[i] = Box4{};
-        for (int i = 0; i < n; ++i) counts[i] = I4{};
+        std::fill_n(bins.begin(), 3 * n, Bin{});
     }
     void merge(const Binning& other) {
-        for (int i = 0; i < 3 * n; ++i) boxes[i].extend(other.boxes[i]);
-        for (int i = 0; i < n; ++i) counts[i] += other.counts[i];
+        for (int i = 0; i < 3 * n; ++i) {
+            bins[i].box.extend(other.bins[i].box);
+            bins[i].count += other.bins[i].count;
+        }
     }
-    [[nodiscard]] const Box4& box(int axis, int bin) const { return boxes[std::size_t(axis) * n + bin]; }
-    [[nodiscard]] std::uint32_t count(int axis, int bin) const { return std::uint32_t(counts[bin][axis]); }
-    // The two sides of plane `bin` on `axis`: the boxes of the bins either side extended into
+    [[nodiscard]] const Bin& bin(int axis, int b) const { return bins[std::size_t(axis) * n + std::size_t(b)]; }
+    // The counts of bin b on the three axes, one a lane (lane 3: 0).
+    [[nodiscard]] I4 counts_of(int b) const {
+        return I4{int(bin(0, b).count), int(bin(1, b).count), int(bin(2, b).count), 0};
+    }
+    // The two sides of plane `b` on `axis`: the boxes of the bins either side extended into
     // `left` and `right`; returns the references on the left.
-    std::uint32_t sides(int axis, int bin, Box4& left, Box4& right) const {
+    std::uint32_t sides(int axis, int b, Box4& left, Box4& right) const {
         std::uint32_t on_left = 0;
-        for (int b = 0; b < n; ++b) {
-            (b <= bin ? left : right).extend(box(axis, b));
-            if (b <= bin) on_left += count(axis, b);
+        for (int i = 0; i < n; ++i) {
+            (i <= b ? left : right).extend(bin(axis, i).box);
+            if (i <= b) on_left += bin(axis, i).count;
         }
         return on_left;
     }
@@ -76,7 +84,11 @@ struct BinMap {
 // The half areas of three boxes, one a lane (lane 3: 0): Box4::half_area's operations, lane by lane.
 [[nodiscard]] inline V4 half_areas(const Box4 (&boxes)[3]) {
     const V4 e0 = boxes[0].hi - boxes[0].lo, e1 = boxes[1].hi - boxes[1].lo, e2 = boxes[2].hi - boxes[2].lo;
-    const V4 x{e0[0], e1[0], e2[0], 0.0f}, y{e0[1], e1[1], e2[1], 0.0f}, z{e0[2], e1[2], e2[2], 0.0f};
+    // The transpose: x, y, z each hold one axis' extents of the three boxes.
+    const V4 e01_xy = __builtin_shufflevector(e0, e1, 0, 4, 1, 5), e2_xy = __builtin_shufflevector(e2, V4{}, 0, 4, 1, 5);
+    const V4 e01_z = __builtin_shufflevector(e0, e1, 2, 6, 3, 7), e2_z = __builtin_shufflevector(e2, V4{}, 2, 6, 3, 7);
+    const V4 x = __builtin_shufflevector(e01_xy, e2_xy, 0, 1, 4, 5), y = __builtin_shufflevector(e01_xy, e2_xy, 2, 3, 6, 7);
+    const V4 z = __builtin_shufflevector(e01_z, e2_z, 0, 1, 4, 5);
     const V4 area = x * y + y * z + z * x;
     return x >= 0.0f ? area : V4{};
 }
@@ -109,10 +121,10 @@ public:
     // as its neighbour does, so it is passed over.
     template <class P>
     [[nodiscard]] static Candidate sweep(const Binning& binning, int axis, const P& probability, double c_tri) {
-        const auto count = [&](int b) { return binning.count(axis, b); };
+        const auto count = [&](int b) { return binning.bin(axis, b).count; };
         return cheapest_plane(
-            axis, binning.n, [&](int b) -> const Box4& { return binning.box(axis, b); }, count, count, probability,
-            c_tri);
+            axis, binning.n, [&](int b) -> const Box4& { return binning.bin(axis, b).box; }, count, count,
+            probability, c_tri);
     }
 
     // The cheapest plane of the axes in `axes` (bit k: axis k) under SAH, P = half area x
@@ -122,14 +134,14 @@ public:
     [[nodiscard]] static Candidate sweep_sah(const Binning& binning, unsigned axes, double inv_root, double c_tri) {
         using D4 = double __attribute__((vector_size(32)));
         const int nb = binning.n;
-        const Box4* row[3] = {&binning.boxes[0], &binning.boxes[std::size_t(nb)], &binning.boxes[2 * std::size_t(nb)]};
+        const Bin* row[3] = {&binning.bins[0], &binning.bins[std::size_t(nb)], &binning.bins[2 * std::size_t(nb)]};
         std::array<V4, kMaxBins> right_area;
         std::array<I4, kMaxBins> right_n;
         Box4 acc[3];
         I4 count{};
         for (int b = nb - 1; b > 0; --b) {
-            for (int k = 0; k < 3; ++k) acc[k].extend(row[k][b]);
-            count += binning.counts[b];
+            for (int k = 0; k < 3; ++k) acc[k].extend(row[k][b].box);
+            count += binning.counts_of(b);
             right_area[b] = half_areas(acc);
             right_n[b] = count;
         }
@@ -141,9 +153,10 @@ public:
         count = I4{};
         for (int b = 0; b < nb - 1; ++b) {
             // A lane whose bin is empty repeats its last plane (passed over, as sweep does).
-            const I4 filled = binning.counts[b] != 0;
-            for (int k = 0; k < 3; ++k) acc[k].extend(row[k][b]);
-            count += binning.counts[b];
+            const I4 here = binning.counts_of(b);
+            const I4 filled = here != 0;
+            for (int k = 0; k < 3; ++k) acc[k].extend(row[k][b].box);
+            count += here;
             const I4 rn = right_n[b + 1];
             const I4 valid = allowed & filled & (count != 0) & (rn != 0);
             if (!mask_bits<4>(valid)) continue;
@@ -220,8 +233,9 @@ private:
             const PrimRef& r = refs[i];
             const I4 b = map(r.key());
             for (int k = 0; k < 3; ++k) {
-                binning.boxes[k * nb + b[k]].extend(r.box);
-                ++binning.counts[b[k]][k];
+                Bin& bin = binning.bins[k * nb + b[k]];
+                bin.box.extend(r.box);
+                ++bin.count;
             }
         }
     }
