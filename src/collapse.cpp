@@ -8,10 +8,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
 
+#include "bvhlab/lanes.h"
 #include "bvhlab/wide_bvh.h"
 #include "parallel.h"
 
@@ -101,35 +103,40 @@ private:
         const int left_leaves = leaves_[l], right_leaves = leaves_[r];
         const int most = std::min(N, left_leaves + right_leaves);
         leaves_[n] = std::uint8_t(most);
-        float split[N + 1] = {};
-        std::uint8_t split_k[N + 1] = {};
-        for (int j = 2; j <= N; ++j) {
-            if (j > most) {
-                split[j] = split[most];
-                split_k[j] = split_k[most];
-                continue;
-            }
-            split[j] = std::numeric_limits<float>::infinity();
-            for (int k = std::max(1, j - right_leaves), last = std::min(j - 1, left_leaves); k <= last; ++k) {
-                const float c = cost(l, k) + cost(r, j - k);
-                if (c < split[j]) {
-                    split[j] = c;
-                    split_k[j] = std::uint8_t(k);
-                }
-            }
+        // All budgets at once, budget j in lane j - 1: for each k in increasing order, C(l, k) +
+        // C(r, j - k) where the share is useful (1 <= k <= L, 1 <= j - k <= R, j <= most), a
+        // lane taking it only where it is strictly cheaper: the smallest k on ties.
+        using F = typename Lanes<N>::F;
+        using I = typename Lanes<N>::I;
+        I budget;
+        for (int j = 0; j < N; ++j) budget[j] = j + 1;
+        float right_row[2 * N];  // lane j - 1 of the load at right_row + N - k: C(r, j - k)
+        std::fill_n(right_row, N, std::numeric_limits<float>::infinity());
+        std::copy_n(&cost(r, 1), N, right_row + N);
+        F split = splat<N>(std::numeric_limits<float>::infinity());
+        I split_k{};
+        for (int k = 1, last = std::min(left_leaves, N - 1); k <= last; ++k) {
+            const F c = splat<N>(cost(l, k)) + load_lanes<N>(right_row + N - k);
+            const I rest = budget - k;
+            const I take = (rest >= 1) & (rest <= right_leaves) & (budget <= most) & (c < split);
+            split = take ? c : split;
+            split_k = take ? I{} + k : split_k;
         }
+        // Budgets past `most` share as `most` does.
+        split = budget > most ? splat<N>(split[most - 1]) : split;
+        split_k = budget > most ? I{} + split_k[most - 1] : split_k;
         // A wide node's visit is priced as node_cost box tests, whatever its fill.
-        const double as_node = costs_.interior(1, params_.node_cost * p) + split[N];
+        const double as_node = costs_.interior(1, params_.node_cost * p) + split[N - 1];
         const double as_leaf = count_[n] <= std::uint32_t(params_.max_leaf_size) ? costs_.leaf(count_[n], p)
                                                                                   : std::numeric_limits<double>::infinity();
         leaf_[n] = as_leaf <= as_node;
         const auto one = float(std::min(as_leaf, as_node));
         cost(n, 1) = one;
-        choice(n, 1) = split_k[N];  // for j = 1: how the node's own children are shared
+        choice(n, 1) = std::uint8_t(split_k[N - 1]);  // for j = 1: how the node's own children are shared
         for (int j = 2; j <= N; ++j) {
-            const bool single = one <= split[j];
-            cost(n, j) = single ? one : split[j];
-            choice(n, j) = single ? 0 : split_k[j];
+            const bool single = one <= split[j - 1];
+            cost(n, j) = single ? one : split[j - 1];
+            choice(n, j) = single ? 0 : std::uint8_t(split_k[j - 1]);
         }
     }
 
