@@ -185,7 +185,9 @@ public:
                                    const BinMap& map, const Candidate& split, Box4& left_c, Box4& right_c) {
         std::uint32_t l = begin, r = end;
         const V4 inf = V4{} + kInf, neg_inf = V4{} - kInf;
-        Box4 lc = left_c, rc = right_c;  // locals: no aliasing with the stores below
+        // The centres' bounds, from empty, joined to the caller's at the end (started from the
+        // caller's, GCC kept them in memory through the loop).
+        Box4 lc, rc;
         const V4 plane = V4{} + map.last_in(split.bin, split.axis);
         const unsigned axis_bit = 1u << split.axis;
         for (std::uint32_t i = begin; i < end; ++i) {
@@ -201,8 +203,8 @@ public:
             lc.extend(Box4(side ? c : inf, side ? c : neg_inf));
             rc.extend(Box4(side ? inf : c, side ? neg_inf : c));
         }
-        left_c = lc;
-        right_c = rc;
+        left_c.extend(lc);
+        right_c.extend(rc);
         return l;
     }
 
