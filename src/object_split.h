@@ -228,14 +228,19 @@ public:
     }
 
 private:
-    static void bin_range(const PrimRef* refs, Binning& binning, const BinMap& map, std::uint32_t begin,
-                          std::uint32_t end) {
+    // Not inlined: inlined with a thread's scratch bins, GCC recomputed their thread-local
+    // address for every reference.
+    [[gnu::noinline]] static void bin_range(const PrimRef* refs, Binning& binning, const BinMap& map,
+                                            std::uint32_t begin, std::uint32_t end) {
         const int nb = binning.n;
+        char* const bins = reinterpret_cast<char*>(binning.bins.data());
+        const I4 row = I4{0, nb, 2 * nb, 0};
         for (std::uint32_t i = begin; i < end; ++i) {
             const PrimRef& r = refs[i];
-            const I4 b = map(r.key());
+            // The byte offsets of the reference's bin on each axis, all three in one vector.
+            const I4 at = (map(r.key()) + row) * int(sizeof(Bin));
             for (int k = 0; k < 3; ++k) {
-                Bin& bin = binning.bins[k * nb + b[k]];
+                Bin& bin = *reinterpret_cast<Bin*>(bins + at[k]);
                 bin.box.extend(r.box);
                 ++bin.count;
             }
