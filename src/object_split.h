@@ -93,6 +93,32 @@ struct BinMap {
     return x >= 0.0f ? area : V4{};
 }
 
+// Four lanes widened to double and to 64-bit masks (exact conversions; one instruction each with
+// AVX and AVX2, where GCC's generic conversions took a lane at a time).
+using D4 = double __attribute__((vector_size(32)));
+using L4 = long long __attribute__((vector_size(32)));
+[[nodiscard]] inline D4 doubles(V4 v) {
+#if defined(__AVX__)
+    return D4(_mm256_cvtps_pd(__m128(v)));
+#else
+    return __builtin_convertvector(v, D4);
+#endif
+}
+[[nodiscard]] inline D4 doubles(I4 v) {
+#if defined(__AVX__)
+    return D4(_mm256_cvtepi32_pd(__m128i(v)));
+#else
+    return __builtin_convertvector(v, D4);
+#endif
+}
+[[nodiscard]] inline L4 wide_mask(I4 m) {
+#if defined(__AVX2__)
+    return L4(_mm256_cvtepi32_epi64(__m128i(m)));
+#else
+    return __builtin_convertvector(m, L4);
+#endif
+}
+
 // Each call reads a node's references [begin, end) from the array it is given.
 class ObjectSplits {
 public:
@@ -132,7 +158,6 @@ public:
     // candidate as sweep() with SahProbability taken axis by axis, the cheaper axis winning and
     // the lower one on ties (the same operations in the same order, lane by lane).
     [[nodiscard]] static Candidate sweep_sah(const Binning& binning, unsigned axes, double inv_root, double c_tri) {
-        using D4 = double __attribute__((vector_size(32)));
         const int nb = binning.n;
         const Bin* row[3] = {&binning.bins[0], &binning.bins[std::size_t(nb)], &binning.bins[2 * std::size_t(nb)]};
         std::array<V4, kMaxBins> right_area;
@@ -146,8 +171,7 @@ public:
             right_n[b] = count;
         }
         const D4 inv = D4{} + inv_root, cost_tri = D4{} + c_tri;
-        D4 best = D4{} + kInf, best_left = D4{}, best_right = D4{};
-        I4 best_bin = I4{} - 1;
+        D4 best = D4{} + kInf, best_left = D4{}, best_right = D4{}, best_bin = D4{} - 1.0;
         const I4 allowed = I4{int(axes & 1u), int(axes >> 1 & 1u), int(axes >> 2 & 1u), 0} != 0;
         for (int k = 0; k < 3; ++k) acc[k] = Box4{};
         count = I4{};
@@ -160,20 +184,18 @@ public:
             const I4 rn = right_n[b + 1];
             const I4 valid = allowed & filled & (count != 0) & (rn != 0);
             if (!mask_bits<4>(valid)) continue;
-            const D4 p_left = __builtin_convertvector(half_areas(acc), D4) * inv;
-            const D4 p_right = __builtin_convertvector(right_area[b + 1], D4) * inv;
-            const D4 cost = cost_tri * (p_left * __builtin_convertvector(count, D4) +
-                                        p_right * __builtin_convertvector(rn, D4));
-            using L4 = long long __attribute__((vector_size(32)));
-            const L4 better = (cost < best) & __builtin_convertvector(valid, L4);
+            const D4 p_left = doubles(half_areas(acc)) * inv;
+            const D4 p_right = doubles(right_area[b + 1]) * inv;
+            const D4 cost = cost_tri * (p_left * doubles(count) + p_right * doubles(rn));
+            const L4 better = (cost < best) & wide_mask(valid);
             best = better ? cost : best;
             best_left = better ? p_left : best_left;
             best_right = better ? p_right : best_right;
-            best_bin = __builtin_convertvector(better, I4) ? I4{} + b : best_bin;
+            best_bin = better ? D4{} + double(b) : best_bin;
         }
         Candidate c;
         for (int k = 0; k < 3; ++k)
-            if (best_bin[k] >= 0 && best[k] < c.cost) c = {k, best_bin[k], best[k], best_left[k], best_right[k]};
+            if (best_bin[k] >= 0 && best[k] < c.cost) c = {k, int(best_bin[k]), best[k], best_left[k], best_right[k]};
         return c;
     }
 
