@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <type_traits>
 #include <vector>
 
 #include "bvhlab/lanes.h"
@@ -97,16 +98,11 @@ struct BinMap {
 // AVX and AVX2, where GCC's generic conversions took a lane at a time).
 using D4 = double __attribute__((vector_size(32)));
 using L4 = long long __attribute__((vector_size(32)));
-[[nodiscard]] inline D4 doubles(V4 v) {
+template <class V>  // V4 or I4
+[[nodiscard]] inline D4 doubles(V v) {
 #if defined(__AVX__)
-    return D4(_mm256_cvtps_pd(__m128(v)));
-#else
-    return __builtin_convertvector(v, D4);
-#endif
-}
-[[nodiscard]] inline D4 doubles(I4 v) {
-#if defined(__AVX__)
-    return D4(_mm256_cvtepi32_pd(__m128i(v)));
+    if constexpr (std::is_same_v<V, V4>) return D4(_mm256_cvtps_pd(__m128(v)));
+    else return D4(_mm256_cvtepi32_pd(__m128i(v)));
 #else
     return __builtin_convertvector(v, D4);
 #endif
