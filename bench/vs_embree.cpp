@@ -190,18 +190,21 @@ int main(int argc, char** argv) {
 
     double build_bvhlab = 0, build_embree = 0, trace_bvhlab = 0, trace_embree = 0;
     std::vector<Hit> ours(input.rays.size()), theirs(input.rays.size());
-    arena.execute([&] {
-        build_bvhlab = median_seconds(repeats, [&] { TriangleBvh bvh(mesh, params, threads); });
-    });
-    // Embree's build is rtcCommitScene alone, without device and buffer set-up.
-    std::vector<double> commits;
+    // The two builders take turns too, as the tracers below do. Embree's build is rtcCommitScene
+    // alone, without device and buffer set-up.
+    std::vector<double> builds, commits;
     for (int i = 0; i < repeats; ++i) {
+        auto start = Clock::now();
+        arena.execute([&] { TriangleBvh built(mesh, params, threads); });
+        builds.push_back(std::chrono::duration<double>(Clock::now() - start).count());
         Embree e(input, threads, quality);
-        const auto start = Clock::now();
+        start = Clock::now();
         arena.execute([&] { e.commit(); });
         commits.push_back(std::chrono::duration<double>(Clock::now() - start).count());
     }
+    std::sort(builds.begin(), builds.end());
     std::sort(commits.begin(), commits.end());
+    build_bvhlab = builds[builds.size() / 2];
     build_embree = commits[commits.size() / 2];
 
     const TriangleBvh bvh(mesh, params, threads);
