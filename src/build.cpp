@@ -11,7 +11,6 @@
 #include <memory>
 #include <optional>
 #include <stdexcept>
-#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -270,19 +269,10 @@ private:
         const bool blind = params_.heuristic != Heuristic::sah && !(p_father > 0);
         if (depth < params_.max_non_fallback_levels && !blind) {
             if (params_.orientation == Orientation::all) {
-                if constexpr (std::is_same_v<Probability, SahProbability>) {
-                    unsigned axes = 0;
-                    for (int k = 0; k < 3; ++k)
-                        if (spread[k] > 0.0f) axes |= 1u << k, ++choice.tried;
-                    choice.split = detail::ObjectSplits::sweep_sah(binning, axes, probability_.inv_root_area, c_tri);
-                } else {
-                    for (int k = 0; k < 3; ++k) {
-                        if (!(spread[k] > 0.0f)) continue;
-                        ++choice.tried;
-                        const Candidate c = sweep(k, probability_);
-                        if (c.cost < choice.split.cost) choice.split = c;
-                    }
-                }
+                unsigned axes = 0;
+                for (int k = 0; k < 3; ++k)
+                    if (spread[k] > 0.0f) axes |= 1u << k, ++choice.tried;
+                choice.split = detail::ObjectSplits::sweep_axes(binning, axes, probability_, c_tri);
                 if (choice.split.valid()) return choice;
             } else {
                 std::array<double, 3> quality;

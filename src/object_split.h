@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "bvhlab/lanes.h"
+#include "box_probability.h"
 #include "split.h"
 
 namespace bvhlab::detail {
@@ -147,6 +148,24 @@ public:
         return cheapest_plane(
             axis, binning.n, [&](int b) -> const Box4& { return binning.bin(axis, b).box; }, count, count,
             probability, c_tri);
+    }
+
+    // The cheapest plane of the axes in `axes` (bit k: axis k) under P: the cheaper axis wins,
+    // the lower one on ties. Under SAH the three are swept at once (sweep_sah).
+    template <class P>
+    [[nodiscard]] static Candidate sweep_axes(const Binning& binning, unsigned axes, const P& probability,
+                                              double c_tri) {
+        if constexpr (std::is_same_v<P, SahProbability>) {
+            return sweep_sah(binning, axes, probability.inv_root_area, c_tri);
+        } else {
+            Candidate best;
+            for (int k = 0; k < 3; ++k) {
+                if (!(axes >> k & 1u)) continue;
+                const Candidate c = sweep(binning, k, probability, c_tri);
+                if (c.cost < best.cost) best = c;
+            }
+            return best;
+        }
     }
 
     // The cheapest plane of the axes in `axes` (bit k: axis k) under SAH, P = half area x
