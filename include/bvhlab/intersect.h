@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <limits>
@@ -102,44 +103,65 @@ struct BoxRay {
 struct TriangleRay;
 
 // BoxRay for N boxes at once, stored per coordinate, lane for lane the same arithmetic: each
-// lane's answer is bit for bit the one BoxRay::enter gives for that box.
+// lane's answer is the one BoxRay::enter gives for that box, to the bit but for the sign of a
+// zero distance (which no comparison sees). A distance is computed as (org - plane) * -inv,
+// which is (plane - org) * inv exactly (rounding to nearest is symmetric under negation), so
+// that the plane is an operand in memory and needs no load of its own.
 template <int N>
 struct WideBoxRay {
     using F = typename Lanes<N>::F;
-    F org[3], inv_dir[3], inv_dir_far[3];
-    int near_row[3];  // the row of the boxes' planes holding axis k's near plane: 2k or 2k + 1
-    bool behind;      // as BoxRay::behind
+    F org[3], neg_inv[3], neg_inv_far[3];  // the origin, -inv_dir and -inv_dir_far, as lanes
+    // The byte offsets in a row-major [6][N] array of the boxes' planes (lo x, hi x, lo y, ...)
+    // of axis k's near row (2k or 2k + 1) and far row (the other one).
+    std::ptrdiff_t near_offset[3], far_offset[3];
+    bool behind;  // as BoxRay::behind
 
     explicit WideBoxRay(const BoxRay& ray) : behind(ray.behind) {
 #pragma GCC unroll 3
-        for (int k = 0; k < 3; ++k) {
-            org[k] = splat<N>(ray.org[k]);
-            inv_dir[k] = splat<N>(ray.inv_dir[k]);
-            inv_dir_far[k] = splat<N>(ray.inv_dir_far[k]);
-            near_row[k] = 2 * k + int(std::signbit(ray.inv_dir[k]));
-        }
+        for (int k = 0; k < 3; ++k)
+            set_axis(k, ray.org[k], ray.inv_dir[k], ray.inv_dir_far[k], std::signbit(ray.inv_dir[k]));
     }
     // The same from the copy of BoxRay's data a TriangleRay keeps (defined below it).
     explicit WideBoxRay(const TriangleRay& ray);
 
     // The lanes whose box the segment from t0 to t1 (per lane; t1 already a far distance, and
-    // finite: see `finite_far`) meets, as bits, with the entry distances. plane(k, r) gives the
-    // boxes' row r of lo x, hi x, lo y, hi y, lo z, hi z (r is 2k or 2k + 1).
+    // finite: see `finite_far`) meets, as bits, with the entry distances. `rows` points at the
+    // boxes' planes, [6][N] floats (lo x, hi x, lo y, hi y, lo z, hi z).
+    [[nodiscard, gnu::always_inline]] unsigned meet(const float* rows, F t0, F t1, F& t_enter) const {
+        return meet([&](int k, bool far) { return row_at(rows, far ? far_offset[k] : near_offset[k]); }, t0, t1,
+                    t_enter);
+    }
+    // The same for planes given as lanes: plane(k, far) is axis k's far (or near) plane.
     template <class Plane>
     [[nodiscard, gnu::always_inline]] unsigned meet(const Plane& plane, F t0, F t1, F& t_enter) const {
         // One branch a node, then the three axes in straight-line code (a loop with the branch
         // inside kept the ray's vectors in memory).
         return behind ? meet_axes<true>(plane, t0, t1, t_enter) : meet_axes<false>(plane, t0, t1, t_enter);
     }
+    // Whether axis k's near plane is the boxes' upper one (the ray runs towards -k).
+    [[nodiscard]] bool negative(int k) const { return near_offset[k] > far_offset[k]; }
 
 private:
+    void set_axis(int k, float o, float inv, float inv_far, bool negative) {
+        org[k] = splat<N>(o);
+        neg_inv[k] = splat<N>(-inv);
+        neg_inv_far[k] = splat<N>(-inv_far);
+        constexpr auto row = std::ptrdiff_t(N * sizeof(float));
+        near_offset[k] = (2 * k + int(negative)) * row;
+        far_offset[k] = (2 * k + 1 - int(negative)) * row;
+    }
+
+    [[nodiscard, gnu::always_inline]] static F row_at(const float* rows, std::ptrdiff_t offset) {
+        return load_lanes<N>(reinterpret_cast<const float*>(reinterpret_cast<const char*>(rows) + offset));
+    }
+
     template <bool from_behind, class Plane>
     [[nodiscard, gnu::always_inline]] unsigned meet_axes(const Plane& plane, F t0, F t1, F& t_enter) const {
 #pragma GCC unroll 3
         for (int k = 0; k < 3; ++k) {
-            const F tn = (plane(k, near_row[k]) - org[k]) * inv_dir[k];
-            const F tf = from_behind ? BoxRay::far_distances((plane(k, near_row[k] ^ 1) - org[k]) * inv_dir[k])
-                                     : (plane(k, near_row[k] ^ 1) - org[k]) * inv_dir_far[k];
+            const F tn = (org[k] - plane(k, false)) * neg_inv[k];
+            const F tf = from_behind ? BoxRay::far_distances((org[k] - plane(k, true)) * neg_inv[k])
+                                     : (org[k] - plane(k, true)) * neg_inv_far[k];
             t0 = tn > t0 ? tn : t0;  // a NaN tn keeps t0
             t1 = tf < t1 ? tf : t1;  // a NaN tf keeps t1
         }
@@ -331,12 +353,8 @@ struct TriangleRay {
 template <int N>
 WideBoxRay<N>::WideBoxRay(const TriangleRay& ray) : behind(ray.behind) {
 #pragma GCC unroll 3
-    for (int k = 0; k < 3; ++k) {
-        org[k] = splat<N>(ray.box_org[k]);
-        inv_dir[k] = splat<N>(ray.box_inv[k]);
-        inv_dir_far[k] = splat<N>(ray.box_inv_far[k]);
-        near_row[k] = 2 * k + int(ray.box_negative[k] != 0);
-    }
+    for (int k = 0; k < 3; ++k)
+        set_axis(k, ray.box_org[k], ray.box_inv[k], ray.box_inv_far[k], ray.box_negative[k] != 0);
 }
 
 }  // namespace bvhlab

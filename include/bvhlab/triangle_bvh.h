@@ -189,10 +189,12 @@ private:
         explicit LeafRay(const Ray& r) : scalar(r), packet(scalar) {}
     };
 
-    // A wide tree's leaf (packets [first, ...), count triangles) against one ray.
+    // A wide tree's leaf (packets [first, ...), count triangles) against one ray. Inlined into
+    // the traversal loop: called, it made GCC keep the loop's ray vectors in memory (a call
+    // clobbers every vector register).
     template <Mode mode, class Stats>
-    bool wide_leaf(const LeafRay& ray, float tmin, std::uint32_t first, std::uint32_t count, float& tmax,
-                   Stats& stats, Record<mode>& record) const {
+    [[gnu::always_inline]] bool wide_leaf(const LeafRay& ray, float tmin, std::uint32_t first, std::uint32_t count,
+                                          float& tmax, Stats& stats, Record<mode>& record) const {
         stats.triangles(count);
         const std::uint32_t end = first + (count + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
         for (std::uint32_t k = first; k < end; ++k) {

@@ -30,8 +30,19 @@ struct alignas(16) TrianglePacket {
 static_assert(sizeof(TrianglePacket) == 160);
 
 // TriangleRay's float path, lane by lane, for N lanes of triangles (one ray: PacketRay) or of
-// rays (one triangle: RayPacket, ray_packet.h): vertex(i, axis) gives coordinate `axis` of
+// rays (one triangle: RayPacket, ray_packet.h), in two steps: the edge functions, which decide
+// most misses (watertight_edges), and the determinant and distance of the lanes left
+// (watertight_finish); watertight_lanes is both. vertex(i, axis) gives coordinate `axis` of
 // vertex i as lanes, and the ray's origin (its coordinates kx, ky, kz) and shear are lanes.
+template <int N>
+struct WatertightEdges {
+    using F = typename Lanes<N>::F;
+    using I = typename Lanes<N>::I;
+    F az, bz, cz;  // the vertices' z in the ray's space, before the shear's scale sz
+    F fu, fv, fw;  // the edge functions
+    I outside;     // two edge functions of opposite signs: a miss
+};
+
 template <int N>
 struct WatertightLanes {
     using F = typename Lanes<N>::F;
@@ -42,10 +53,9 @@ struct WatertightLanes {
 };
 
 template <int N, class Vertex>
-[[nodiscard, gnu::always_inline]] inline WatertightLanes<N> watertight_lanes(
+[[nodiscard, gnu::always_inline]] inline WatertightEdges<N> watertight_edges(
     const Vertex& vertex, int kx, int ky, int kz, typename Lanes<N>::F ox, typename Lanes<N>::F oy,
-    typename Lanes<N>::F oz, typename Lanes<N>::F sx, typename Lanes<N>::F sy, typename Lanes<N>::F sz,
-    typename Lanes<N>::F tmin, typename Lanes<N>::F tmax) {
+    typename Lanes<N>::F oz, typename Lanes<N>::F sx, typename Lanes<N>::F sy) {
     using F = typename Lanes<N>::F;
     using I = typename Lanes<N>::I;
     // TriangleRay::shear, lane by lane: a - s z rounded once.
@@ -61,32 +71,52 @@ template <int N, class Vertex>
         return __builtin_convertvector(d, F);
 #endif
     };
-    const F az = vertex(0, kz) - oz, bz = vertex(1, kz) - oz, cz = vertex(2, kz) - oz;
-    const F ax = shear(vertex(0, kx) - ox, sx, az), ay = shear(vertex(0, ky) - oy, sy, az);
-    const F bx = shear(vertex(1, kx) - ox, sx, bz), by = shear(vertex(1, ky) - oy, sy, bz);
-    const F cx = shear(vertex(2, kx) - ox, sx, cz), cy = shear(vertex(2, ky) - oy, sy, cz);
-    const F fu = cx * by - cy * bx, fv = ax * cy - ay * cx, fw = bx * ay - by * ax;
-    const F inf = splat<N>(kInf), zero = splat<N>(0.0f);
+    WatertightEdges<N> e;
+    e.az = vertex(0, kz) - oz, e.bz = vertex(1, kz) - oz, e.cz = vertex(2, kz) - oz;
+    const F ax = shear(vertex(0, kx) - ox, sx, e.az), ay = shear(vertex(0, ky) - oy, sy, e.az);
+    const F bx = shear(vertex(1, kx) - ox, sx, e.bz), by = shear(vertex(1, ky) - oy, sy, e.bz);
+    const F cx = shear(vertex(2, kx) - ox, sx, e.cz), cy = shear(vertex(2, ky) - oy, sy, e.cz);
+    e.fu = cx * by - cy * bx, e.fv = ax * cy - ay * cx, e.fw = bx * ay - by * ax;
+    const F zero = splat<N>(0.0f);
     // Two edge functions of opposite signs put the ray outside, whatever the third: the sign
     // of a float edge function that is neither zero nor NaN is its exact sign (rounding is
     // monotone), so the scalar test, in float or in double, decides the same miss.
-    const I negative = (fu < zero) | (fv < zero) | (fw < zero);
-    const I positive = (fu > zero) | (fv > zero) | (fw > zero);
-    const I outside = negative & positive;
-    const F det = (fu + fv) + fw;
+    const I negative = (e.fu < zero) | (e.fv < zero) | (e.fw < zero);
+    const I positive = (e.fu > zero) | (e.fv > zero) | (e.fw > zero);
+    e.outside = negative & positive;
+    return e;
+}
+
+template <int N>
+[[nodiscard, gnu::always_inline]] inline WatertightLanes<N> watertight_finish(const WatertightEdges<N>& e,
+                                                                             typename Lanes<N>::F sz,
+                                                                             typename Lanes<N>::F tmin,
+                                                                             typename Lanes<N>::F tmax) {
+    using F = typename Lanes<N>::F;
+    using I = typename Lanes<N>::I;
+    const F inf = splat<N>(kInf), zero = splat<N>(0.0f);
+    const F det = (e.fu + e.fv) + e.fw;
     // Otherwise the float path is the scalar test's where no edge function is zero and the
     // determinant is finite, which it is only where all three are.
-    const I sure = (fu != zero) & (fv != zero) & (fw != zero) & (det < inf) & (det > -inf);
-    const F scaled_t = (fu * (sz * az) + fv * (sz * bz)) + fw * (sz * cz);
+    const I sure = (e.fu != zero) & (e.fv != zero) & (e.fw != zero) & (det < inf) & (det > -inf);
+    const F scaled_t = (e.fu * (sz * e.az) + e.fv * (sz * e.bz)) + e.fw * (sz * e.cz);
     const F inv_det = splat<N>(1.0f) / det;
     WatertightLanes<N> r;
     r.t = scaled_t * inv_det;
-    r.u = fv * inv_det;
-    r.v = fw * inv_det;
+    r.u = e.fv * inv_det;
+    r.v = e.fw * inv_det;
     const I in_range = (r.t >= tmin) & (r.t <= tmax) & (r.t < inf);
-    r.inside = ~outside & sure & in_range;
-    r.unsure = ~outside & ~sure;
+    r.inside = ~e.outside & sure & in_range;
+    r.unsure = ~e.outside & ~sure;
     return r;
+}
+
+template <int N, class Vertex>
+[[nodiscard, gnu::always_inline]] inline WatertightLanes<N> watertight_lanes(
+    const Vertex& vertex, int kx, int ky, int kz, typename Lanes<N>::F ox, typename Lanes<N>::F oy,
+    typename Lanes<N>::F oz, typename Lanes<N>::F sx, typename Lanes<N>::F sy, typename Lanes<N>::F sz,
+    typename Lanes<N>::F tmin, typename Lanes<N>::F tmax) {
+    return watertight_finish<N>(watertight_edges<N>(vertex, kx, ky, kz, ox, oy, oz, sx, sy), sz, tmin, tmax);
 }
 
 struct PacketRay {
@@ -108,12 +138,15 @@ struct PacketRay {
 
     [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
         const auto vertex = [&](int i, int axis) { return load_lanes<4>(p.v[i][axis]); };
-        const WatertightLanes<4> w =
-            watertight_lanes<4>(vertex, kx, ky, kz, ox, oy, oz, sx, sy, sz, splat<4>(tmin), splat<4>(tmax));
-        Result r{0, 0, w.t, w.u, w.v};
+        const WatertightEdges<4> e = watertight_edges<4>(vertex, kx, ky, kz, ox, oy, oz, sx, sy);
         I prims;
         std::memcpy(&prims, p.prim, sizeof(prims));
         const I used = prims >= 0;
+        // Where the edge functions put every triangle outside (most packets a ray meets), the
+        // determinant's division is not waited for.
+        if (mask_bits<4>(used & ~e.outside) == 0) return {0, 0, F{}, F{}, F{}};
+        const WatertightLanes<4> w = watertight_finish<4>(e, sz, splat<4>(tmin), splat<4>(tmax));
+        Result r{0, 0, w.t, w.u, w.v};
         r.hits = mask_bits<4>(used & w.inside);
         r.scalar = mask_bits<4>(used & w.unsure);
         if (r.hits != 0) {
@@ -134,7 +167,7 @@ struct PacketRay {
             hi[k] = lane_max(lane_max(a, b), c);
         }
         F t_enter;
-        return box.meet([&](int k, int row) { return row & 1 ? hi[k] : lo[k]; }, splat<4>(tmin),
+        return box.meet([&](int k, bool far) { return far != box.negative(k) ? hi[k] : lo[k]; }, splat<4>(tmin),
                         WideBoxRay<4>::finite_far(BoxRay::far_distances(t)), t_enter);
     }
 };

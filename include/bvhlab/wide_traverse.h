@@ -42,7 +42,7 @@ public:
         // ask for them now, so that their latency overlaps the box test's.
         __builtin_prefetch(met.node->first);
         const WideNode<N>& node = *met.node;
-        return ray_.meet([&](int, int row) { return load_lanes<N>(node.bounds[row]); }, s.tmin, s.far, met.t);
+        return ray_.meet(&node.bounds[0][0], s.tmin, s.far, met.t);
     }
     [[nodiscard]] static TraversalEntry entry(const Met& met, int i) {
         return {met.node->first[i], met.node->count[i], met.t[i]};
