@@ -50,16 +50,15 @@ public:
     [[nodiscard]] static float distance(const Met& met, int i) { return met.t[i]; }
     [[nodiscard]] int children(std::uint32_t index) const { return nodes_[index].children(); }
 
-    // Asks for the cache lines of a child before it is visited: when a node meets several
-    // children, the others' memory latency overlaps the nearest one's traversal. For a leaf
-    // the caller's `leaf_prefetch(first, count)` says what to ask for.
-    void prefetch(const TraversalEntry& e) const {
-        if (e.count != 0) {
-            leaf_prefetch_(e.first, e.count);
-            return;
-        }
-        const char* p = reinterpret_cast<const char*>(nodes_ + e.first);
-        for (std::size_t line = 0; line < sizeof(WideNode<N>); line += 64) __builtin_prefetch(p + line);
+    // Asks for what a leaf met will need before it is visited (the caller's
+    // `leaf_prefetch(first, count)`): when a node meets several children, the others' memory
+    // latency overlaps the nearest one's traversal. Interior children are not asked for: all
+    // of a node's lines, asked for when it is met, measured 1-2% slower on the bunny, Sponza
+    // and Suzanne (bench/vs_embree.cpp's rays). Always inlined: GCC 12 split such a
+    // function's prefetches into a part of their own, took it for a call without effects and
+    // left it out.
+    [[gnu::always_inline]] void prefetch(const TraversalEntry& e) const {
+        if (e.count != 0) leaf_prefetch_(e.first, e.count);
     }
 
 private:
