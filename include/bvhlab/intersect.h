@@ -147,8 +147,9 @@ private:
         neg_inv[k] = splat<N>(-inv);
         neg_inv_far[k] = splat<N>(-inv_far);
         constexpr auto row = std::ptrdiff_t(N * sizeof(float));
-        near_offset[k] = (2 * k + int(negative)) * row;
-        far_offset[k] = (2 * k + 1 - int(negative)) * row;
+        const std::ptrdiff_t pair = 2 * k * row, upper = -std::ptrdiff_t(negative) & row;
+        near_offset[k] = pair + upper;
+        far_offset[k] = pair + (row - upper);
     }
 
     [[nodiscard, gnu::always_inline]] static F row_at(const float* rows, std::ptrdiff_t offset) {
@@ -199,7 +200,9 @@ struct TriangleRay {
         box_org = F4{box.org.x, box.org.y, box.org.z, 0.0f};
         box_inv = F4{box.inv_dir.x, box.inv_dir.y, box.inv_dir.z, nan};
         box_inv_far = F4{box.inv_dir_far.x, box.inv_dir_far.y, box.inv_dir_far.z, nan};
-        box_negative = I4{-int(box.near_index[0] != 0), -int(box.near_index[1] != 1), -int(box.near_index[2] != 2), 0};
+        I4 bits;  // the reciprocals' sign bits, spread over their lanes (lane 3's NaN is positive)
+        std::memcpy(&bits, &box_inv, sizeof(bits));
+        box_negative = bits >> 31;
         behind = box.behind;
         const Vec3 a{std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)};
         kz = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
