@@ -41,6 +41,7 @@ set(BVHLAB_SOURCES
   src/reinsert.cpp
   src/save.cpp
   src/scene.cpp
+  src/scratch.cpp
   src/toplevel.cpp
   src/triangle_bvh.cpp
   src/visibility.cpp

@@ -20,6 +20,7 @@
 #include "box_probability.h"
 #include "object_split.h"
 #include "parallel.h"
+#include "scratch.h"
 #include "spatial_split.h"
 #include "split.h"
 
@@ -79,8 +80,8 @@ public:
             bool record, const ReferenceSplitter* splitter)
         : params_(params), area_(area), probability_(probability),
           splitter_(params.spatial_splits ? splitter : nullptr), primitives_(boxes.size()),
-          refs_(capacity(boxes.size(), params, splitter_)), other_(refs_.size()),
-          tmp_(std::make_unique_for_overwrite<TmpNode[]>(2 * refs_.size())), objects_(params.parallel_threshold) {
+          refs_(capacity(boxes.size(), params, splitter_)), other_(refs_.size()), tmp_(2 * refs_.size()),
+          objects_(params.parallel_threshold) {
         if (splitter_) spatial_.emplace(*splitter_, params.parallel_threshold);
         if (record) records_.resize(2 * refs_.size());
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, boxes.size(), kBinningGrain), [&](const auto& r) {
@@ -381,9 +382,9 @@ private:
     const ReferenceSplitter* splitter_;  // with spatial splits
     std::size_t primitives_;
     double root_p_ = 0;
-    std::vector<PrimRef> refs_;  // in leaf ranges, with free slots between them (spatial splits)
-    std::vector<PrimRef> other_;  // the array a split writes into where the node's are in refs_ (build)
-    std::unique_ptr<TmpNode[]> tmp_;
+    detail::ScratchArray<PrimRef> refs_;  // in leaf ranges, with free slots between them (spatial splits)
+    detail::ScratchArray<PrimRef> other_;  // the array a split writes into where the node's are in refs_ (build)
+    detail::ScratchArray<TmpNode> tmp_;
     detail::ObjectSplits objects_;
     std::optional<detail::SpatialSplits> spatial_;  // with spatial splits
     std::vector<NodeRecord> records_;  // by temporary index, when an observer listens

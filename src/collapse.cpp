@@ -9,13 +9,13 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <memory>
 #include <stdexcept>
 #include <string>
 
 #include "bvhlab/lanes.h"
 #include "bvhlab/wide_bvh.h"
 #include "parallel.h"
+#include "scratch.h"
 
 namespace bvhlab {
 namespace {
@@ -25,15 +25,15 @@ class Collapser {
 public:
     Collapser(const Bvh& bvh, const CostConstants& costs, const CollapseParams& params)
         : bvh_(bvh), costs_(costs), params_(params) {
-        const std::size_t n = bvh.nodes.size();
-        p_.resize(n);
-        begin_.resize(n);
-        count_.resize(n);
         // Every entry is written before it is read (children before parents): no zeroing.
-        cost_ = std::make_unique_for_overwrite<float[]>(n * N);
-        choice_ = std::make_unique_for_overwrite<std::uint8_t[]>(n * N);
-        leaf_.resize(n);
-        leaves_.resize(n);
+        const std::size_t n = bvh.nodes.size();
+        p_ = detail::ScratchArray<double>(n);
+        begin_ = detail::ScratchArray<std::uint32_t>(n);
+        count_ = detail::ScratchArray<std::uint32_t>(n);
+        cost_ = detail::ScratchArray<float>(n * N);
+        choice_ = detail::ScratchArray<std::uint8_t>(n * N);
+        leaf_ = detail::ScratchArray<std::uint8_t>(n);
+        leaves_ = detail::ScratchArray<std::uint8_t>(n);
     }
 
     WideBvh<N> run(const std::function<double(const Aabb&)>& probability) {
@@ -201,12 +201,12 @@ private:
     const Bvh& bvh_;
     const CostConstants& costs_;
     const CollapseParams& params_;
-    std::vector<double> p_;
-    std::vector<std::uint32_t> begin_, count_;  // each binary node's range of primitive slots
-    std::unique_ptr<float[]> cost_;
-    std::unique_ptr<std::uint8_t[]> choice_;
-    std::vector<std::uint8_t> leaf_;    // C(n, 1) makes n a leaf
-    std::vector<std::uint8_t> leaves_;  // binary leaves below n, at most N
+    detail::ScratchArray<double> p_;
+    detail::ScratchArray<std::uint32_t> begin_, count_;  // each binary node's range of primitive slots
+    detail::ScratchArray<float> cost_;
+    detail::ScratchArray<std::uint8_t> choice_;
+    detail::ScratchArray<std::uint8_t> leaf_;    // C(n, 1) makes n a leaf
+    detail::ScratchArray<std::uint8_t> leaves_;  // binary leaves below n, at most N
 };
 
 }  // namespace

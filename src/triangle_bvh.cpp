@@ -12,6 +12,7 @@
 #include "bvhlab/paper.h"
 #include "bvhlab/ray_packet.h"
 #include "parallel.h"
+#include "scratch.h"
 
 namespace bvhlab {
 
@@ -31,7 +32,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
                                         std::to_string(mesh.faces.size()) + " faces");
     const std::size_t m = all ? mesh.faces.size() : subset.size();
     auto face_of = [&](std::size_t i) { return all ? std::uint32_t(i) : subset[i]; };
-    std::vector<Aabb> boxes(m);
+    detail::ScratchArray<Aabb> box_store(m);
     std::vector<std::uint32_t> faces;  // the face of each box, unless it is the identity
     std::vector<char> degenerate(m);
     detail::run_with_threads(threads, [&] {
@@ -39,19 +40,21 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 const Triangle tri = mesh.triangle(face_of(i));
                 degenerate[i] = tri.degenerate() && !params.paper_splits;  // the original kept them
-                boxes[i] = tri.bounds();
+                box_store[i] = tri.bounds();
             }
         });
     });
+    std::size_t kept_boxes = m;
     if (!all || std::find(degenerate.begin(), degenerate.end(), 1) != degenerate.end()) {
         std::size_t kept = 0;
         for (std::size_t i = 0; i < m; ++i) {
             if (degenerate[i]) continue;
             faces.push_back(face_of(i));
-            boxes[kept++] = boxes[i];
+            box_store[kept++] = box_store[i];
         }
-        boxes.resize(kept);
+        kept_boxes = kept;
     }
+    const std::span<const Aabb> boxes(box_store.data(), kept_boxes);
     timings_.prepare = seconds_since(start);
     start = Clock::now();
     // Spatial splits clip references to the triangles themselves.
@@ -72,62 +75,80 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
     }
     timings_.tree = seconds_since(start);
     start = Clock::now();
-    tris_.resize(bvh_.prim_ids.size());
+    // The triangles in leaf order: kept for width 2; for 4 and 8 packed into the leaves' packets
+    // (pack_leaves) and dropped, so a scratch array.
+    const std::size_t slots = bvh_.prim_ids.size();
+    detail::ScratchArray<Triangle> to_pack(params.width > 2 ? slots : 0);
+    if (params.width == 2) tris_.resize(slots);
+    Triangle* const ordered = params.width > 2 ? to_pack.data() : tris_.data();
     detail::run_with_threads(threads, [&] {
-        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, tris_.size(), 4096), [&](const auto& r) {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, slots, 4096), [&](const auto& r) {
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 if (!faces.empty()) bvh_.prim_ids[i] = faces[bvh_.prim_ids[i]];
-                tris_[i] = mesh.triangle(bvh_.prim_ids[i]);
+                ordered[i] = mesh.triangle(bvh_.prim_ids[i]);
             }
         });
     });
+    const std::span<const Triangle> triangles(ordered, slots);
     timings_.reorder = seconds_since(start);
     triangle_count_ = boxes.size();
     mark_shared();
-    if (refine && !bvh_.empty()) (*refine)(bvh_, tris_);
+    if (refine && !bvh_.empty()) (*refine)(bvh_, triangles);
     start = Clock::now();
     width_ = params.width;
     if (width_ > 2 && !bvh_.empty()) {
         const auto probability = build_probability(params, area, bvh_.nodes[0].bounds(), custom);
         if (width_ == 4) {
             wide4_ = collapse<4>(bvh_, probability, params.costs, params.collapse, threads);
-            pack_leaves(wide4_);
+            detail::run_with_threads(threads, [&] { pack_leaves(wide4_, triangles); });
         } else {
             wide8_ = collapse<8>(bvh_, probability, params.costs, params.collapse, threads);
-            pack_leaves(wide8_);
+            detail::run_with_threads(threads, [&] { pack_leaves(wide8_, triangles); });
         }
     }
     timings_.collapse = seconds_since(start);
 }
 
-// Copies each leaf's triangles into packets of four, in leaf order, and points the leaf at its
-// first packet; the AoS triangles are then no longer needed.
+// Copies each leaf's triangles (`triangles`, by primitive slot) into packets of four, in leaf
+// order, and points the leaf at its first packet. Each node's first packet is a prefix sum
+// over the nodes before it, so the nodes are packed in parallel into the same array.
 template <int N>
-void TriangleBvh::pack_leaves(WideBvh<N>& wide) {
+void TriangleBvh::pack_leaves(WideBvh<N>& wide, std::span<const Triangle> triangles) {
     constexpr int lanes = TrianglePacket::kLanes;
-    std::size_t total = 0;
-    for (const WideNode<N>& node : wide.nodes)
-        for (int c = 0, k = node.children(); c < k; ++c) total += (node.count[c] + lanes - 1) / lanes;
-    packets_.reserve(total);
-    for (WideNode<N>& node : wide.nodes) {
-        for (int c = 0, k = node.children(); c < k; ++c) {
-            if (node.count[c] == 0) continue;
-            const std::uint32_t first = node.first[c], count = node.count[c];
-            node.first[c] = std::uint32_t(packets_.size());
-            for (std::uint32_t i = 0; i < count; i += lanes) {
-                TrianglePacket& p = packets_.emplace_back();
-                for (int lane = 0; lane < lanes; ++lane) {
-                    const bool used = i + std::uint32_t(lane) < count;
-                    const Triangle& t = tris_[used ? first + i + std::uint32_t(lane) : first];
-                    const Vec3 vertices[3] = {t.v0, t.v1, t.v2};
-                    for (int v = 0; v < 3; ++v)
-                        for (int a = 0; a < 3; ++a) p.v[v][a][lane] = used ? vertices[v][a] : 0.0f;
-                    p.prim[lane] = used ? std::int32_t(bvh_.prim_ids[first + i + std::uint32_t(lane)]) : -1;
+    const auto packets_of = [](const WideNode<N>& node) {
+        std::size_t packets = 0;
+        for (int c = 0, k = node.children(); c < k; ++c) packets += (node.count[c] + lanes - 1) / lanes;
+        return packets;
+    };
+    const std::size_t nodes = wide.nodes.size();
+    std::vector<std::uint32_t> start(nodes + 1);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nodes, 1024), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) start[i + 1] = std::uint32_t(packets_of(wide.nodes[i]));
+    });
+    for (std::size_t i = 0; i < nodes; ++i) start[i + 1] += start[i];
+    packets_.resize(start[nodes]);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, nodes, 256), [&](const auto& r) {
+        for (std::size_t n = r.begin(); n < r.end(); ++n) {
+            WideNode<N>& node = wide.nodes[n];
+            std::uint32_t next = start[n];
+            for (int c = 0, k = node.children(); c < k; ++c) {
+                if (node.count[c] == 0) continue;
+                const std::uint32_t first = node.first[c], count = node.count[c];
+                node.first[c] = next;
+                for (std::uint32_t i = 0; i < count; i += lanes) {
+                    TrianglePacket& p = packets_[next++];
+                    for (int lane = 0; lane < lanes; ++lane) {
+                        const bool used = i + std::uint32_t(lane) < count;
+                        const Triangle& t = triangles[used ? first + i + std::uint32_t(lane) : first];
+                        const Vec3 vertices[3] = {t.v0, t.v1, t.v2};
+                        for (int v = 0; v < 3; ++v)
+                            for (int a = 0; a < 3; ++a) p.v[v][a][lane] = used ? vertices[v][a] : 0.0f;
+                        p.prim[lane] = used ? std::int32_t(bvh_.prim_ids[first + i + std::uint32_t(lane)]) : -1;
+                    }
                 }
             }
         }
-    }
-    tris_ = {};
+    });
 }
 
 void TriangleBvh::mark_shared() {

@@ -252,7 +252,7 @@ private:
     void walk_from(const WideBvh<N>& tree, const Ray& ray, TraversalEntry from, Record<mode>& record) const;
 
     template <int N>
-    void pack_leaves(WideBvh<N>& wide);
+    void pack_leaves(WideBvh<N>& wide, std::span<const Triangle> triangles);
     // shared_ from the leaves' references.
     void mark_shared();
 

@@ -106,6 +106,8 @@ void bind_build(nb::module_& m) {
             },
             "rows"_a, "The records of a saved build, as copy wrote them.");
 
+    m.def("release_build_memory", &release_build_memory,
+          "Frees the temporary memory that builds keep for the next build (build.h).");
 }
 
 }  // namespace bvhlab::bindings

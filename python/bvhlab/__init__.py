@@ -18,6 +18,7 @@ from .bvh import (
     brute_force_intersect,
     build_bvh,
     load_bvh,
+    release_build_memory,
 )
 from .errors import AreaError, MeshError, ParameterError, RayError, SavedFileError
 from .experiment import Experiment, ExperimentError, ExperimentResult
@@ -55,6 +56,7 @@ __all__ = [
     "load_mesh",
     "load_scene",
     "rays",
+    "release_build_memory",
     "scene_path",
 ]
 __version__ = _core.VERSION

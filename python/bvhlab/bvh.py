@@ -389,6 +389,13 @@ def load_bvh(path) -> Bvh:
     return bvh_from_bytes(saved.read(path), str(path))
 
 
+def release_build_memory() -> None:
+    """Frees the memory that builds keep for the next build: a build's large temporary arrays
+    come from a cache of blocks that earlier builds gave back (at most 8, the largest kept), so
+    that a program that builds again and again does not fault in fresh pages each time."""
+    _core.release_build_memory()
+
+
 def make_build_params(heuristic: str = "sah", orientation: str | None = None, area=None, *,
                       quality: str | None = None, **params):
     """Checked core build parameters: (BuildParams, heuristic, orientation), from `quality`'s

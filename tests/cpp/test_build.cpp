@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <thread>
 #include <vector>
 
 #include "bvhlab/build.h"
@@ -111,6 +112,28 @@ TEST(Build, SameTreeForAnyThreadCount) {
     check_invariants(two, in, params);
     EXPECT_TRUE(same_tree(one, two));
     EXPECT_TRUE(same_tree(one, all));
+}
+
+// A build's temporaries come from blocks earlier builds gave back (src/scratch.h), holding what
+// those builds left there: a tree must not depend on it, nor on builds running at once.
+TEST(Build, ReusedBuildMemoryGivesTheSameTrees) {
+    const Boxes first = boxes_of(test::random_soup(3, 30000));
+    BuildParams params;
+    params.parallel_threshold = 1024;
+    release_build_memory();
+    const Bvh fresh = build(first.boxes, params, nullptr, 2);
+    BuildParams other = params;  // another mesh, wide and with spatial splits: other leftovers
+    other.spatial_splits = true;
+    other.width = 8;
+    (void)TriangleBvh(test::random_soup(4, 50000).mesh(), other, 2);
+    EXPECT_TRUE(same_tree(fresh, build(first.boxes, params, nullptr, 2)));
+    std::vector<Bvh> concurrent(4);
+    std::vector<std::thread> threads;
+    for (Bvh& out : concurrent) threads.emplace_back([&] { out = build(first.boxes, params, nullptr, 1); });
+    for (std::thread& t : threads) t.join();
+    for (const Bvh& b : concurrent) EXPECT_TRUE(same_tree(fresh, b));
+    release_build_memory();
+    EXPECT_TRUE(same_tree(fresh, build(first.boxes, params, nullptr, 2)));
 }
 
 TEST(Build, IdenticalCentroidsFallBackToMedianSplits) {
