@@ -190,8 +190,7 @@ private:
     };
 
     // A wide tree's leaf (packets [first, ...), count triangles) against one ray. Inlined into
-    // the traversal loop: called, it made GCC keep the loop's ray vectors in memory (a call
-    // clobbers every vector register).
+    // the traversal's leaf callback (a call of its own cost 3% more instructions a ray).
     template <Mode mode, class Stats>
     [[gnu::always_inline]] bool wide_leaf(const LeafRay& ray, float tmin, std::uint32_t first, std::uint32_t count,
                                           float& tmax, Stats& stats, Record<mode>& record) const {
