@@ -1,8 +1,34 @@
 #include "bvhlab/bvh.h"
 
 #include <algorithm>
+#include <cstdint>
+#include <new>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace bvhlab {
+
+namespace detail {
+
+void* allocate_aligned(std::size_t bytes, std::size_t align) {
+    void* block = ::operator new(bytes, std::align_val_t{align});
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    // The whole 2 MB pages inside the block (a large block is a mapping of its own, which
+    // nothing else shares). Advice only: where it is refused, the block has small pages.
+    constexpr std::uintptr_t huge = std::uintptr_t(2) << 20;
+    const auto first = (reinterpret_cast<std::uintptr_t>(block) + huge - 1) & ~(huge - 1);
+    const auto last = (reinterpret_cast<std::uintptr_t>(block) + bytes) & ~(huge - 1);
+    if (bytes >= 4 * huge && last > first)
+        (void)madvise(reinterpret_cast<void*>(first), last - first, MADV_HUGEPAGE);
+#endif
+    return block;
+}
+
+void free_aligned(void* block, std::size_t align) noexcept { ::operator delete(block, std::align_val_t{align}); }
+
+}  // namespace detail
 
 void Bvh::for_each_node(const std::function<void(std::uint32_t, int)>& fn) const {
     if (nodes.empty()) return;

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "bvhlab/build.h"
+#include "bvhlab/bvh.h"
 
 namespace bvhlab {
 namespace detail {
@@ -49,7 +50,7 @@ void* acquire_scratch(std::size_t bytes, std::size_t& capacity) {
         }
     }
     capacity = bytes;
-    return ::operator new(bytes, kAlignment);
+    return allocate_aligned(bytes, std::size_t(kAlignment));
 }
 
 void release_scratch(void* block, std::size_t capacity) noexcept {

@@ -28,6 +28,15 @@ struct alignas(32) Node {
 };
 static_assert(sizeof(Node) == 32);
 
+namespace detail {
+// `bytes` aligned to `align` (operator new); a block of several megabytes is also marked for
+// transparent huge pages where the system has them (Linux: madvise), so that the kernel maps
+// and zeroes it 2 MB at a time rather than a page a fault (src/bvh.cpp).
+[[nodiscard]] void* allocate_aligned(std::size_t bytes, std::size_t align);
+void free_aligned(void* block, std::size_t align) noexcept;
+}  // namespace detail
+
+// The allocator of the trees' large arrays: aligned, and huge pages for large ones.
 template <class T, std::size_t Align>
 struct AlignedAllocator {
     using value_type = T;
@@ -38,8 +47,8 @@ struct AlignedAllocator {
     AlignedAllocator() = default;
     template <class U>
     AlignedAllocator(const AlignedAllocator<U, Align>&) {}
-    T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t{Align})); }
-    void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t{Align}); }
+    T* allocate(std::size_t n) { return static_cast<T*>(detail::allocate_aligned(n * sizeof(T), Align)); }
+    void deallocate(T* p, std::size_t) { detail::free_aligned(p, Align); }
     bool operator==(const AlignedAllocator&) const { return true; }
 };
 
