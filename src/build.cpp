@@ -45,6 +45,7 @@ using detail::SahProbability;
 struct TmpNode {
     V4 lo, hi;
     std::uint32_t begin, end, split;  // split == 0: leaf
+    std::uint32_t interior;           // interior nodes in the subtree, itself included (the layout's ranks)
 };
 
 struct NodeRecord {
@@ -134,6 +135,7 @@ private:
         node.begin = begin;
         node.end = end;
         node.split = 0;
+        node.interior = 0;
         const std::uint32_t n = end - begin;
         if (n <= std::uint32_t(params_.max_triangles_per_leaf) || depth >= params_.max_levels) return false;
 
@@ -233,6 +235,7 @@ private:
             build_left();
             build_right();
         }
+        node.interior = 1 + tmp_[2 * right].interior + tmp_[2 * right + 1].interior;
         return true;
     }
 
@@ -321,6 +324,10 @@ private:
     // is reached, so a left subtree follows its pair directly, and the leaves' primitives in
     // leaf order. The observer hears of each node here, in that order.
     void flatten(Bvh& bvh, BuildObserver* observer) const {
+        if (!observer && refs_.size() == primitives_) {
+            flatten_in_parallel(bvh);
+            return;
+        }
         auto& out = bvh.nodes;
         out.reserve(2 * refs_.size());
         bvh.prim_ids.reserve(primitives_);
@@ -352,6 +359,42 @@ private:
             stack.push_back({2 * t.split, pair, item.depth + 1});
         }
     }
+
+    // The same layout in parallel, where the leaves tile the references in order (no slots for
+    // duplicates: each leaf's primitives are its own slots). Interior nodes are reached in
+    // preorder, so the pair of the one of rank r lies at 2 + 2r, and a subtree's ranks follow
+    // its root's (TmpNode::interior counts them).
+    void flatten_in_parallel(Bvh& bvh) const {
+        bvh.nodes.resize(2 + 2 * std::size_t(tmp_[0].interior));
+        bvh.prim_ids.resize(primitives_);
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, primitives_, kBinningGrain), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) bvh.prim_ids[i] = refs_[i].id();
+        });
+        lay_out(bvh.nodes.data(), 0, 0, 0);
+    }
+    void lay_out(Node* out, std::uint32_t tmp, std::uint32_t at, std::uint32_t rank) const {
+        const TmpNode& t = tmp_[tmp];
+        Node& node = out[at];
+        node.lo = {t.lo[0], t.lo[1], t.lo[2]};
+        node.hi = {t.hi[0], t.hi[1], t.hi[2]};
+        if (t.split == 0) {
+            node.first = t.begin;
+            node.count = t.end - t.begin;
+            return;
+        }
+        const std::uint32_t pair = 2 + 2 * rank, left = 2 * t.split, right = left + 1;
+        node.first = pair;
+        node.count = 0;
+        const auto left_subtree = [&] { lay_out(out, left, pair, rank + 1); };
+        const auto right_subtree = [&] { lay_out(out, right, pair + 1, rank + 1 + tmp_[left].interior); };
+        if (t.interior >= kParallelLayout) {
+            tbb::parallel_invoke(left_subtree, right_subtree);
+        } else {
+            left_subtree();
+            right_subtree();
+        }
+    }
+    static constexpr std::uint32_t kParallelLayout = 1024;  // interior nodes of a subtree laid out in parallel
 
     NodeInfo info(std::uint32_t tmp, std::uint32_t index, int depth) const {
         const TmpNode& t = tmp_[tmp];

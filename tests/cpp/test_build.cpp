@@ -136,6 +136,21 @@ TEST(Build, ReusedBuildMemoryGivesTheSameTrees) {
     EXPECT_TRUE(same_tree(fresh, build(first.boxes, params, nullptr, 2)));
 }
 
+// Without an observer and without slots for duplicates the tree is laid out in parallel; with
+// one, node by node in the order it hears of them: the same layout either way.
+TEST(Build, ParallelLayoutIsTheSequentialOne) {
+    for (const std::size_t n : {1, 2, 3, 50, 40000}) {
+        const Boxes in = boxes_of(test::random_soup(11, n));
+        BuildParams params;
+        params.parallel_threshold = 1024;
+        BuildObserver listening;  // hears nothing, but makes the build lay the tree out in order
+        const Bvh parallel = build(in.boxes, params, nullptr, 2);
+        const Bvh sequential = build(in.boxes, params, nullptr, 2, &listening);
+        check_invariants(parallel, in, params);
+        EXPECT_TRUE(same_tree(parallel, sequential)) << n << " primitives";
+    }
+}
+
 TEST(Build, IdenticalCentroidsFallBackToMedianSplits) {
     std::vector<Aabb> boxes(1000, Aabb{{0, 0, 0}, {1, 1, 1}});
     BuildParams params;
