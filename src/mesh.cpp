@@ -28,6 +28,15 @@ constexpr const char* kAxis[3] = {"x", "y", "z"};
 
 void Mesh::validate() const {
     if (faces.empty()) fail("mesh has no faces");
+    // One pass without branches (vectorised) decides; only a mesh it refuses is searched for
+    // the first problem, to name it. |x| <= kMaxCoordinate is false for NaN and infinities.
+    bool ok = true;
+    for (const Vec3& v : vertices)
+        ok &= (std::fabs(v.x) <= kMaxCoordinate) & (std::fabs(v.y) <= kMaxCoordinate) &
+              (std::fabs(v.z) <= kMaxCoordinate);
+    const std::size_t n = vertices.size();
+    for (const Face& f : faces) ok &= (f[0] < n) & (f[1] < n) & (f[2] < n);
+    if (ok) return;
     for (std::size_t i = 0; i < vertices.size(); ++i)
         for (int k = 0; k < 3; ++k) {
             if (!std::isfinite(vertices[i][k]))
