@@ -15,8 +15,8 @@ namespace detail {
 void* allocate_aligned(std::size_t bytes, std::size_t align) {
     void* block = ::operator new(bytes, std::align_val_t{align});
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
-    // The whole 2 MB pages inside the block (a large block is a mapping of its own, which
-    // nothing else shares). Advice only: where it is refused, the block has small pages.
+    // The whole 2 MB pages inside the block. Advice only: it changes how the block's pages are
+    // mapped, not what they hold; where it is refused, the block has small pages.
     constexpr std::uintptr_t huge = std::uintptr_t(2) << 20;
     const auto first = (reinterpret_cast<std::uintptr_t>(block) + huge - 1) & ~(huge - 1);
     const auto last = (reinterpret_cast<std::uintptr_t>(block) + bytes) & ~(huge - 1);

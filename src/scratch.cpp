@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <mutex>
-#include <new>
 #include <vector>
 
 #include "bvhlab/build.h"
@@ -17,14 +16,16 @@ struct Block {
     std::size_t capacity;
 };
 
-constexpr std::align_val_t kAlignment{64};
+constexpr std::size_t kAlignment = 64;
 
 struct Cache {
     std::mutex mutex;
-    std::vector<Block> blocks;  // at most kScratchBlocks
+    std::vector<Block> blocks;  // at most kScratchBlocks, kScratchBytes in all
+    std::size_t bytes = 0;
 
+    Cache() { blocks.reserve(kScratchBlocks + 1); }  // giving a block back allocates nothing
     ~Cache() {
-        for (const Block& b : blocks) ::operator delete(b.data, kAlignment);
+        for (const Block& b : blocks) free_aligned(b.data, kAlignment);
     }
 };
 
@@ -45,28 +46,36 @@ void* acquire_scratch(std::size_t bytes, std::size_t& capacity) {
         if (best != c.blocks.end()) {
             const Block b = *best;
             c.blocks.erase(best);
+            c.bytes -= b.capacity;
             capacity = b.capacity;
             return b.data;
         }
     }
     capacity = bytes;
-    return allocate_aligned(bytes, std::size_t(kAlignment));
+    return allocate_aligned(bytes, kAlignment);
 }
 
 void release_scratch(void* block, std::size_t capacity) noexcept {
-    Block freed{block, capacity};
-    {
+    // The blocks to give back to the system, freed once the lock is let go.
+    Block dropped[kScratchBlocks + 1];
+    int n = 0;
+    if (capacity > kScratchBytes) {
+        dropped[n++] = {block, capacity};
+    } else {
         Cache& c = cache();
         const std::lock_guard lock(c.mutex);
-        c.blocks.push_back(freed);
-        if (int(c.blocks.size()) <= kScratchBlocks) return;
-        // Over the limit: the smallest block goes.
-        const auto smallest = std::min_element(c.blocks.begin(), c.blocks.end(),
-                                               [](const Block& a, const Block& b) { return a.capacity < b.capacity; });
-        freed = *smallest;
-        c.blocks.erase(smallest);
+        c.blocks.push_back({block, capacity});
+        c.bytes += capacity;
+        // Over a limit: the smallest blocks go.
+        while (int(c.blocks.size()) > kScratchBlocks || c.bytes > kScratchBytes) {
+            const auto smallest = std::min_element(
+                c.blocks.begin(), c.blocks.end(), [](const Block& a, const Block& b) { return a.capacity < b.capacity; });
+            c.bytes -= smallest->capacity;
+            dropped[n++] = *smallest;
+            c.blocks.erase(smallest);
+        }
     }
-    ::operator delete(freed.data, kAlignment);
+    for (int i = 0; i < n; ++i) free_aligned(dropped[i].data, kAlignment);
 }
 
 }  // namespace detail
@@ -77,8 +86,10 @@ void release_build_memory() {
         detail::Cache& c = detail::cache();
         const std::lock_guard lock(c.mutex);
         blocks.swap(c.blocks);
+        c.blocks.reserve(detail::kScratchBlocks + 1);
+        c.bytes = 0;
     }
-    for (const detail::Block& b : blocks) ::operator delete(b.data, detail::kAlignment);
+    for (const detail::Block& b : blocks) detail::free_aligned(b.data, detail::kAlignment);
 }
 
 }  // namespace bvhlab

@@ -15,10 +15,11 @@ namespace bvhlab::detail {
 // A block of at least `bytes` bytes, 64-byte aligned and uninitialised: a cached one where one
 // is large enough (the smallest such), else a new one. `capacity` is set to its size.
 [[nodiscard]] void* acquire_scratch(std::size_t bytes, std::size_t& capacity);
-// Gives a block back to the cache, which keeps a few of the largest (kScratchBlocks) and
-// frees the rest.
+// Gives a block back to the cache, which keeps the largest, at most kScratchBlocks of them and
+// kScratchBytes in all, and frees the rest (a block larger than that at once).
 void release_scratch(void* block, std::size_t capacity) noexcept;
 inline constexpr int kScratchBlocks = 8;
+inline constexpr std::size_t kScratchBytes = std::size_t(256) << 20;
 
 // n uninitialised T in a scratch block, given back when the array is destroyed.
 template <class T>

@@ -170,8 +170,8 @@ public:
                         const BoxProbabilityFunction* custom = nullptr, const ReferenceSplitter* splitter = nullptr);
 
 // A build's large temporary arrays come from a cache of blocks that earlier builds gave back
-// (at most 8 blocks, the largest kept), so that repeated builds do not fault in fresh pages each
-// time; this frees the cached blocks. Safe to call at any time, from any thread.
+// (the largest kept: at most 8 blocks and 256 MB), so that repeated builds do not fault in fresh
+// pages each time; this frees the cached blocks. Safe to call at any time, from any thread.
 void release_build_memory();
 
 }  // namespace bvhlab

@@ -391,8 +391,9 @@ def load_bvh(path) -> Bvh:
 
 def release_build_memory() -> None:
     """Frees the memory that builds keep for the next build: a build's large temporary arrays
-    come from a cache of blocks that earlier builds gave back (at most 8, the largest kept), so
-    that a program that builds again and again does not fault in fresh pages each time."""
+    come from a cache of blocks that earlier builds gave back (the largest kept: at most 8
+    blocks and 256 MB), so that a program that builds again and again does not fault in fresh
+    pages each time."""
     _core.release_build_memory()
 
 

@@ -10,8 +10,11 @@ add_executable(bvhlab_tests
   test_save.cpp
   test_paper.cpp
   test_visibility.cpp
-  test_packet.cpp)
+  test_packet.cpp
+  test_scratch.cpp)
 target_link_libraries(bvhlab_tests PRIVATE bvhlab GTest::gtest_main)
+# test_scratch.cpp tests an internal header of the library's
+target_include_directories(bvhlab_tests PRIVATE ${PROJECT_SOURCE_DIR}/src)
 target_compile_options(bvhlab_tests PRIVATE -Wall -Wextra $<$<BOOL:${BVHLAB_WERROR}>:-Werror>)
 include(GoogleTest)
 gtest_discover_tests(bvhlab_tests)
