@@ -342,8 +342,7 @@ private:
             stack.pop_back();
             const TmpNode& t = tmp_[item.tmp];
             Node& node = out[item.out];
-            node.lo = {t.lo[0], t.lo[1], t.lo[2]};
-            node.hi = {t.hi[0], t.hi[1], t.hi[2]};
+            set_box(node, t);
             if (observer) observer->on_node(info(item.tmp, item.out, item.depth));
             if (t.split == 0) {
                 node.first = std::uint32_t(bvh.prim_ids.size());
@@ -375,8 +374,7 @@ private:
     void lay_out(Node* out, std::uint32_t tmp, std::uint32_t at, std::uint32_t rank) const {
         const TmpNode& t = tmp_[tmp];
         Node& node = out[at];
-        node.lo = {t.lo[0], t.lo[1], t.lo[2]};
-        node.hi = {t.hi[0], t.hi[1], t.hi[2]};
+        set_box(node, t);
         if (t.split == 0) {
             node.first = t.begin;
             node.count = t.end - t.begin;
@@ -395,6 +393,10 @@ private:
         }
     }
     static constexpr std::uint32_t kParallelLayout = 1024;  // interior nodes of a subtree laid out in parallel
+    static void set_box(Node& node, const TmpNode& t) {
+        node.lo = {t.lo[0], t.lo[1], t.lo[2]};
+        node.hi = {t.hi[0], t.hi[1], t.hi[2]};
+    }
 
     NodeInfo info(std::uint32_t tmp, std::uint32_t index, int depth) const {
         const TmpNode& t = tmp_[tmp];

@@ -23,18 +23,11 @@ namespace {
 template <int N>
 class Collapser {
 public:
+    // Every entry of the tables is written before it is read (children before parents): no zeroing.
     Collapser(const Bvh& bvh, const CostConstants& costs, const CollapseParams& params)
-        : bvh_(bvh), costs_(costs), params_(params) {
-        // Every entry is written before it is read (children before parents): no zeroing.
-        const std::size_t n = bvh.nodes.size();
-        p_ = detail::ScratchArray<double>(n);
-        begin_ = detail::ScratchArray<std::uint32_t>(n);
-        count_ = detail::ScratchArray<std::uint32_t>(n);
-        cost_ = detail::ScratchArray<float>(n * N);
-        choice_ = detail::ScratchArray<std::uint8_t>(n * N);
-        leaf_ = detail::ScratchArray<std::uint8_t>(n);
-        leaves_ = detail::ScratchArray<std::uint8_t>(n);
-    }
+        : bvh_(bvh), costs_(costs), params_(params), p_(bvh.nodes.size()), begin_(bvh.nodes.size()),
+          count_(bvh.nodes.size()), cost_(bvh.nodes.size() * N), choice_(bvh.nodes.size() * N),
+          leaf_(bvh.nodes.size()), leaves_(bvh.nodes.size()) {}
 
     WideBvh<N> run(const std::function<double(const Aabb&)>& probability) {
         const auto& nodes = bvh_.nodes;

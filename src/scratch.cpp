@@ -24,8 +24,11 @@ struct Cache {
     std::size_t bytes = 0;
 
     Cache() { blocks.reserve(kScratchBlocks + 1); }  // giving a block back allocates nothing
-    ~Cache() {
+    ~Cache() { free_all(); }
+    void free_all() {
         for (const Block& b : blocks) free_aligned(b.data, kAlignment);
+        blocks.clear();
+        bytes = 0;
     }
 };
 
@@ -81,15 +84,9 @@ void release_scratch(void* block, std::size_t capacity) noexcept {
 }  // namespace detail
 
 void release_build_memory() {
-    std::vector<detail::Block> blocks;
-    {
-        detail::Cache& c = detail::cache();
-        const std::lock_guard lock(c.mutex);
-        blocks.swap(c.blocks);
-        c.blocks.reserve(detail::kScratchBlocks + 1);
-        c.bytes = 0;
-    }
-    for (const detail::Block& b : blocks) detail::free_aligned(b.data, detail::kAlignment);
+    detail::Cache& c = detail::cache();
+    const std::lock_guard lock(c.mutex);
+    c.free_all();
 }
 
 }  // namespace bvhlab
