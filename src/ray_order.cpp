@@ -7,28 +7,31 @@
 #include <array>
 #include <utility>
 
+#include "scratch.h"
+
 namespace bvhlab {
 
-std::vector<std::uint64_t> radix_sort(std::span<const std::uint32_t> keys, int bits) {
-    const std::size_t n = keys.size();
+void radix_sort(std::span<std::uint64_t> items, int bits) {
+    const std::size_t n = items.size();
     // As few passes as digits of at most 11 bits allow (a chunk's counts, 2^11 of them, stay in
     // the first-level cache), the bits shared evenly among them.
     const int passes = (bits + 10) / 11;
-    const int digit_bits = passes > 0 ? (bits + passes - 1) / passes : 0;
+    if (passes == 0 || n == 0) return;
+    const int digit_bits = (bits + passes - 1) / passes;
     const std::size_t digits = std::size_t(1) << digit_bits;
-    // (key, index) pairs, so that each pass reads and writes side by side. Each pass counts the
-    // digits of every chunk, then each chunk writes its items from its own offsets: chunks in
-    // order and items in order within a chunk, so the sort is stable for any number of chunks.
+    // Each pass reads the pairs side by side from one buffer and writes them to the other. It
+    // counts the digits of every chunk, then each chunk writes its items from its own offsets:
+    // chunks in order and items in order within a chunk, so the sort is stable for any number
+    // of chunks.
     const auto most = std::size_t(4 * tbb::this_task_arena::max_concurrency());
     const std::size_t chunks = std::clamp<std::size_t>(n / 32768, 1, most);
     const std::size_t size = (n + chunks - 1) / chunks;
     const auto chunk_range = [&](std::size_t c) {
         return tbb::blocked_range<std::size_t>(c * size, std::min(n, (c + 1) * size));
     };
-    std::vector<std::uint64_t> items(n), next(passes > 0 ? n : 0);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
-        for (std::size_t i = r.begin(); i < r.end(); ++i) items[i] = std::uint64_t(keys[i]) << 32 | i;
-    });
+    detail::ScratchArray<std::uint64_t> other(n);
+    std::uint64_t* from = items.data();
+    std::uint64_t* to = other.data();
     std::vector<std::uint32_t> offset(chunks * digits);
     const std::uint64_t mask = digits - 1;
     for (int p = 0; p < passes; ++p) {
@@ -37,23 +40,27 @@ std::vector<std::uint64_t> radix_sort(std::span<const std::uint32_t> keys, int b
             std::uint32_t* count = &offset[c * digits];
             std::fill(count, count + digits, 0u);
             const auto r = chunk_range(c);
-            for (std::size_t i = r.begin(); i < r.end(); ++i) ++count[items[i] >> shift & mask];
+            for (std::size_t i = r.begin(); i < r.end(); ++i) ++count[from[i] >> shift & mask];
         });
         std::uint32_t sum = 0;
         for (std::size_t digit = 0; digit < digits; ++digit)
             for (std::size_t c = 0; c < chunks; ++c) sum += std::exchange(offset[c * digits + digit], sum);
         tbb::parallel_for(std::size_t(0), chunks, [&](std::size_t c) {
-            std::uint32_t* to = &offset[c * digits];
+            std::uint32_t* at = &offset[c * digits];
             const auto r = chunk_range(c);
-            for (std::size_t i = r.begin(); i < r.end(); ++i) next[to[items[i] >> shift & mask]++] = items[i];
+            for (std::size_t i = r.begin(); i < r.end(); ++i) to[at[from[i] >> shift & mask]++] = from[i];
         });
-        std::swap(items, next);
+        std::swap(from, to);
     }
-    return items;
+    if (from != items.data()) std::copy(from, from + n, items.data());  // an odd number of passes
 }
 
 std::vector<std::uint32_t> radix_order(std::span<const std::uint32_t> keys, int bits) {
-    const std::vector<std::uint64_t> items = radix_sort(keys, bits);
+    detail::ScratchArray<std::uint64_t> items(keys.size());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, keys.size(), 4096), [&](const auto& r) {
+        for (std::size_t i = r.begin(); i < r.end(); ++i) items[i] = std::uint64_t(keys[i]) << 32 | i;
+    });
+    radix_sort(std::span<std::uint64_t>(items.data(), items.size()), bits);
     std::vector<std::uint32_t> order(items.size());
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, items.size(), 4096), [&](const auto& r) {
         for (std::size_t i = r.begin(); i < r.end(); ++i) order[i] = std::uint32_t(items[i]);

@@ -19,6 +19,7 @@
 #include "bvhlab/ray_order.h"
 #include "bvhlab/visibility.h"
 #include "parallel.h"
+#include "scratch.h"
 
 namespace bvhlab {
 namespace {
@@ -327,17 +328,14 @@ template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 
-std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift, std::vector<Part>& parts) const {
+int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts) const {
     const std::size_t n = rays.size();
-    parts.resize(n);
     // The key of a ray: its affine area (rays of no area last), then, for a batch that is sorted,
     // a Morton key of where it crosses the area's window, on a 256 by 256 grid (fine enough for
     // a few rays a cell). Rays of no area keep the caller's order.
     const int area_bits = std::bit_width(areas_.size());
     const int window_bits = sort_rays_ && area_bits + 16 <= 32 ? 16 : 0;
-    shift = window_bits;
     const BitSpread spread(8, 2);
-    std::vector<std::uint32_t> key(n);
     std::atomic<bool> all_valid = true;
     // For a few areas, testing each volume in turn is cheaper than any index's lookup (whose
     // answer it is: the areas whose volume holds the origin within the tolerance).
@@ -349,8 +347,7 @@ std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 1024), [&](const auto& r) {
         bool valid = true;
         const Ray* in = rays.data();
-        std::uint32_t* keys = key.data();
-        Part* out = parts.data();
+        Part* out = parts;
         for (std::size_t i = r.begin(); i < r.end(); ++i) {
             // The rays are checked here, in the pass that reads them anyway.
             const Ray& ray = in[i];
@@ -360,7 +357,7 @@ std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift
             const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(ray, &gaps) : affine_area(ray, lookup);
             out[i].a = std::numeric_limits<float>::quiet_NaN();
             if (a < 0) {
-                keys[i] = std::uint32_t(areas_.size()) << window_bits;
+                items[i] = std::uint64_t(areas_.size()) << (32 + window_bits) | i;
                 continue;
             }
             if (locals_[std::size_t(a)] && !params_.compat_paper) {
@@ -368,7 +365,7 @@ std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift
                 if (!p.before) out[i] = {p.a, p.b};
             }
             if (!window_bits) {
-                keys[i] = std::uint32_t(a);
+                items[i] = std::uint64_t(a) << 32 | i;
                 continue;
             }
             const Point2 w = window_point(ray, std::size_t(a));
@@ -378,20 +375,22 @@ std::vector<std::uint32_t> Scene::classify(std::span<const Ray> rays, int& shift
                 return f >= 0 && f < 256 ? std::uint32_t(f) : f >= 256 ? 255u : 0u;  // NaN: 0
             };
             const std::uint32_t m = spread(cell(w.x, scale.x)) | spread(cell(w.y, scale.y)) << 1;
-            keys[i] = std::uint32_t(a) << window_bits | m;
+            items[i] = std::uint64_t(std::uint32_t(a) << window_bits | m) << 32 | i;
         }
         if (!valid) all_valid = false;
     });
     if (!all_valid) validate_rays(rays);  // throws, naming the first bad ray
-    return key;
+    return window_bits;
 }
 
 template <Mode mode>
 void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const {
-    int shift = 0;
-    std::vector<Part> parts;
-    const std::vector<std::uint32_t> keys = classify(rays, shift, parts);
     const std::size_t n = rays.size();
+    // The batch's temporaries come from the scratch cache (scratch.h): freshly mapped, their
+    // pages' faults cost a tenth of a batch's time.
+    detail::ScratchArray<std::uint64_t> items(n);
+    detail::ScratchArray<Part> parts(n);
+    const int shift = classify(rays, items.data(), parts.data());
     // One ray, classified: its local part through its area's local BVH, or the global BVH.
     const auto answer = [&](const Ray& ray, const Part& part, std::size_t a) -> Hit {
         NoStats none;
@@ -407,22 +406,31 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
         }
         return after_local<mode, NoStats>(ray, a, {double(ray.tmin), part.a, part.b, false}, unused);
     };
+    const auto area_of = [&](std::uint64_t item) { return std::size_t(item >> (32 + shift)); };
     constexpr std::size_t kBlock = 1024;
     const std::size_t blocks = (n + kBlock - 1) / kBlock;
     if (!sort_rays_) {  // trees that fit in cache: the caller's order, with no sort
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
             for (std::size_t i = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); i < end; ++i)
-                hits(i, answer(rays[i], parts[i], keys[i] >> shift));
+                hits(i, answer(rays[i], parts[i], area_of(items[i])));
         });
         return;
     }
-    const std::vector<std::uint64_t> order = radix_sort(keys, std::bit_width(areas_.size()) + shift);
-    // The rays in that order, side by side (one pass of scattered reads, many in flight at once,
-    // rather than a cache miss at each ray as it is traced), and their answers likewise.
-    const std::span<const std::uint64_t> permutation(order);
-    const std::vector<Ray> sorted = gather(rays, permutation);
-    const std::vector<Part> sorted_parts = gather(std::span<const Part>(parts), permutation);
-    std::vector<Hit> answers(n);
+    radix_sort(std::span<std::uint64_t>(items.data(), n), std::bit_width(areas_.size()) + shift);
+    // The rays and their parts in that order, side by side (one pass of scattered reads, many in
+    // flight at once, rather than a cache miss at each ray as it is traced). Each answer goes
+    // straight to its place in the caller's order.
+    struct Sorted {
+        Ray ray;
+        Part part;
+    };
+    detail::ScratchArray<Sorted> sorted(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const auto& r) {
+        for (std::size_t j = r.begin(); j < r.end(); ++j) {
+            const auto i = std::uint32_t(items[j]);
+            sorted[j] = {rays[i], parts[i]};
+        }
+    });
     // Blocks of the order. The local parts of a plane area's rays go through its local BVH in
     // runs (TriangleBvh::intersect_run: rays of one direction as packets), and what a local part
     // leaves after a miss as in `answer`; other rays one by one.
@@ -437,35 +445,35 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
             locals_[run_area]->intersect_run<mode>(std::span<const Ray>(run, std::size_t(m)), found);
             for (int q = 0; q < m; ++q) {
                 const std::size_t j = at[q];
+                const auto i = std::uint32_t(items[j]);
                 if (found[q].found() || complete_[run_area]) {
-                    answers[j] = found[q];
+                    hits(i, found[q]);
                     continue;
                 }
                 SceneRayStats unused;
-                const Part& part = sorted_parts[j];
-                const Plan plan{double(sorted[j].tmin), part.a, part.b, false};
-                answers[j] = after_local<mode, NoStats>(sorted[j], run_area, plan, unused);
+                const Part& part = sorted[j].part;
+                const Plan plan{double(sorted[j].ray.tmin), part.a, part.b, false};
+                hits(i, after_local<mode, NoStats>(sorted[j].ray, run_area, plan, unused));
             }
             m = 0;
         };
         for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
-            const auto a = std::size_t(order[j] >> (32 + shift));
-            const Part& part = sorted_parts[j];
+            const std::size_t a = area_of(items[j]);
+            const Sorted& s = sorted[j];
             // Runs only of a plane area's rays: only rays of one direction make packets.
-            if (a >= areas_.size() || !locals_[a] || !typed_[a].plane || !(part.a <= part.b)) {  // NaN: ray by ray
-                answers[j] = answer(sorted[j], part, a);
+            if (a >= areas_.size() || !locals_[a] || !typed_[a].plane || !(s.part.a <= s.part.b)) {  // NaN: ray by ray
+                hits(std::uint32_t(items[j]), answer(s.ray, s.part, a));
                 continue;
             }
             if (m == kRun || (m > 0 && a != run_area)) flush();
             run_area = a;
-            run[m] = sorted[j];
-            run[m].tmin = part.a;
-            run[m].tmax = part.b;
+            run[m] = s.ray;
+            run[m].tmin = s.part.a;
+            run[m].tmax = s.part.b;
             at[m++] = j;
         }
         if (m > 0) flush();
     });
-    scatter(std::span<const Hit>(answers), permutation, hits);
 }
 
 void Scene::trace(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<SceneRayStats> stats,

@@ -239,14 +239,20 @@ template <Mode mode>
 void trace_coherent(const TriangleBvh& accel, std::span<const Ray> rays, const HitSink& hits) {
     const std::vector<std::uint32_t> order = morton_order(rays);
     const std::size_t n = rays.size();
-    const std::vector<Ray> sorted = gather(rays, std::span<const std::uint32_t>(order));
-    std::vector<Hit> answers(n);
+    // The rays side by side in that order (one pass of scattered reads, many in flight at once);
+    // a block's answers go straight to their places in the caller's order.
+    detail::ScratchArray<Ray> sorted(n);
+    gather(rays, std::span<const std::uint32_t>(order), sorted.data());
+    constexpr std::size_t kBlock = 256;
     // Neighbours in the order that share a direction go as packets (intersect_run).
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 256), [&](const auto& r) {
-        const std::span<const Ray> run = std::span<const Ray>(sorted).subspan(r.begin(), r.size());
-        accel.intersect_run<mode>(run, answers.data() + r.begin());
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, kBlock), [&](const auto& r) {
+        Hit answers[kBlock];
+        for (std::size_t b = r.begin(); b < r.end(); b += kBlock) {
+            const std::size_t m = std::min(kBlock, r.end() - b);
+            accel.intersect_run<mode>(std::span<const Ray>(sorted.data() + b, m), answers);
+            for (std::size_t j = 0; j < m; ++j) hits(order[b + j], answers[j]);
+        }
     });
-    scatter(std::span<const Hit>(answers), std::span<const std::uint32_t>(order), hits);
 }
 
 }  // namespace

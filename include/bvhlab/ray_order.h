@@ -35,29 +35,19 @@ private:
     std::vector<std::uint32_t> table_;
 };
 
-// `items` in `order`: out[j] = items[order[j]] (in parallel). An order of 64-bit items is one
-// of radix_sort's (key << 32 | index): its low 32 bits are the index.
+// `items` in `order`: out[j] = items[order[j]] (in parallel; `out` holds order.size() items).
+// An order of 64-bit items is one of radix_sort's (key << 32 | index): its low 32 bits are the
+// index.
 template <class T, class I>
-[[nodiscard]] std::vector<T> gather(std::span<const T> items, std::span<const I> order) {
-    std::vector<T> out(order.size());
+void gather(std::span<const T> items, std::span<const I> order, T* out) {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 4096), [&](const auto& r) {
         for (std::size_t j = r.begin(); j < r.end(); ++j) out[j] = items[std::uint32_t(order[j])];
     });
-    return out;
 }
 
-// The inverse: out(order[j], items[j]) for each j (in parallel): `out` writes an item to its
-// place in the caller's order (a HitSink, or a lambda over a span).
-template <class T, class I, class Out>
-void scatter(std::span<const T> items, std::span<const I> order, const Out& out) {
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 4096), [&](const auto& r) {
-        for (std::size_t j = r.begin(); j < r.end(); ++j) out(std::size_t(std::uint32_t(order[j])), items[j]);
-    });
-}
-
-// `keys` (each below 2^bits, bits <= 32) sorted, stable, as (key << 32 | index) pairs: a least
-// significant digit radix sort, as few passes as digits of at most 11 bits allow.
-[[nodiscard]] std::vector<std::uint64_t> radix_sort(std::span<const std::uint32_t> keys, int bits);
+// (key << 32 | index) pairs, each key below 2^bits (bits <= 32), sorted by key in place, stable:
+// a least significant digit radix sort, as few passes as digits of at most 11 bits allow.
+void radix_sort(std::span<std::uint64_t> items, int bits);
 // The permutation alone: order[j] is the index of the j-th smallest key.
 [[nodiscard]] std::vector<std::uint32_t> radix_order(std::span<const std::uint32_t> keys, int bits);
 

@@ -36,7 +36,8 @@ struct SceneParams {
     bool paper_octree = false;
     // A coherent batch is sorted only when the trees outgrow this many bytes, or when a plane
     // area's rays can go as packets: below that they stay in cache in any order, and the sort,
-    // gather and scatter cost more than they save (0: always sorted). Not saved with the scene.
+    // the gather and the answers' scattered writes cost more than they save (0: always sorted).
+    // Not saved with the scene.
     std::size_t sort_above_bytes = std::size_t(1) << 20;
     // The local trees' query: all builds them on local.heuristic's P (PAH: the all-hits cost);
     // closest and any build each for that query from its area's visibility through the global
@@ -165,10 +166,10 @@ private:
         float a, b;
     };
     // The first pass over a batch: each ray checked, and its key and local part, in the caller's
-    // order. The key groups rays by affine area, each group along a Morton curve of where its
-    // rays cross the area's window: key >> shift is the ray's affine area (area_count() for none).
-    [[nodiscard]] std::vector<std::uint32_t> classify(std::span<const Ray> rays, int& shift,
-                                                      std::vector<Part>& parts) const;
+    // order: items[i] = key << 32 | i, parts[i]. The key groups rays by affine area, each group
+    // along a Morton curve of where its rays cross the area's window: key >> (the returned shift)
+    // is the ray's affine area (area_count() for none).
+    [[nodiscard]] int classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts) const;
     // A batch in coherent order, ray by ray from the first pass (closest and any modes, no counters).
     template <Mode mode>
     void trace_coherent(std::span<const Ray> rays, const HitSink& hits) const;

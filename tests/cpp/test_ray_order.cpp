@@ -71,7 +71,9 @@ TEST(RayOrder, RadixOrderIsAStableSort) {
         const std::uint32_t high = bits >= 20 ? std::uint32_t((std::uint64_t(1) << bits) - range) : 0;
         for (auto& k : keys) k = high + std::uint32_t(rng() % range);
         const auto order = radix_order(keys, bits);
-        const auto pairs = radix_sort(keys, bits);
+        std::vector<std::uint64_t> pairs(keys.size());
+        for (std::size_t i = 0; i < keys.size(); ++i) pairs[i] = std::uint64_t(keys[i]) << 32 | i;
+        radix_sort(pairs, bits);
         ASSERT_EQ(order.size(), keys.size());
         for (std::size_t i = 0; i < order.size(); ++i) {
             ASSERT_EQ(pairs[i], std::uint64_t(keys[order[i]]) << 32 | order[i]) << bits << " bits";
