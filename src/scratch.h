@@ -1,8 +1,10 @@
-// The large temporary arrays of a build (the builder's references and nodes), taken from a
-// process-wide cache of blocks that earlier builds gave back. A build touches tens of megabytes
-// of temporaries on a large mesh; freshly mapped, each page costs a fault and the kernel's
-// zeroing, a fifth of a single-threaded build's time on Sponza (perf). Programs that build
-// again and again (animation, parameter sweeps, the paper's suite) reuse the same pages instead.
+// The large temporary arrays of a build (the builder's references and nodes) and of a coherent
+// batch (its keys, order and sorted rays), taken from a process-wide cache of blocks that
+// earlier builds and batches gave back. A build touches tens of megabytes of temporaries on a
+// large mesh; freshly mapped, each page costs a fault and the kernel's zeroing, a fifth of a
+// single-threaded build's time on Sponza, a tenth of a scene batch's (perf). Programs that build
+// or trace again and again (animation, parameter sweeps, the paper's suite) reuse the same
+// pages instead.
 // release_build_memory (build.h) gives the cached blocks back to the system.
 #pragma once
 

@@ -169,9 +169,10 @@ public:
                         const InfluenceArea* area = nullptr, int threads = 0, BuildObserver* observer = nullptr,
                         const BoxProbabilityFunction* custom = nullptr, const ReferenceSplitter* splitter = nullptr);
 
-// A build's large temporary arrays come from a cache of blocks that earlier builds gave back
-// (the largest kept: at most 8 blocks and 256 MB), so that repeated builds do not fault in fresh
-// pages each time; this frees the cached blocks. Safe to call at any time, from any thread.
+// A build's large temporary arrays, and a coherent batch's, come from a cache of blocks that
+// earlier builds and batches gave back (the largest kept: at most 8 blocks and 256 MB), so that
+// repeated builds and batches do not fault in fresh pages each time; this frees the cached
+// blocks. Safe to call at any time, from any thread.
 void release_build_memory();
 
 }  // namespace bvhlab
