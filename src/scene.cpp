@@ -148,21 +148,17 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
     std::uint32_t* candidates = heap_room.empty() ? inline_room.data() : heap_room.data();
     const std::size_t count = index_->lookup(ray.org, candidates, lookup);
     std::int32_t found = -1;
-    const double len = count ? length_in_double(ray.dir) : 0;
     for (std::size_t k = 0; k < count && found < 0; ++k)
-        if (affine_to(ray, candidates[k], len)) found = std::int32_t(candidates[k]);
+        if (affine_to(ray, candidates[k])) found = std::int32_t(candidates[k]);
     lookup.volume_tests += std::uint32_t(eyes_.size());
     return eyes_.empty() ? found : eye_area_before(ray, found);
 }
 
 inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) const {
-    double len = -1;
     std::int32_t found = -1;
     if (paper_octree_) {  // the areas its cell lists, as the original found them
-        for (const std::uint32_t i : paper_octree_->lookup(ray.org)) {
-            if (len < 0) len = length_in_double(ray.dir);
-            if (affine_to(ray, i, len)) return std::int32_t(i);
-        }
+        for (const std::uint32_t i : paper_octree_->lookup(ray.org))
+            if (affine_to(ray, i)) return std::int32_t(i);
         return -1;
     }
     for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
@@ -174,8 +170,7 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
         if (t.plane && std::memcmp(&ray.dir, &t.direction, sizeof(Vec3)) == 0) {
             if (!t.own_direction_affine) continue;
         } else {
-            if (len < 0) len = length_in_double(ray.dir);
-            if (!affine_to(ray, i, len)) continue;
+            if (!affine_to(ray, i)) continue;
         }
         found = std::int32_t(i);
         if (gaps) *gaps = {found, {g[0], g[1]}};
@@ -194,7 +189,7 @@ void Scene::type_areas() {
             t.direction = t.plane->direction_at({});
             const Ray own{{}, 0.0f, t.direction, kInf};
             typed_.push_back(t);  // affine_to reads typed_
-            typed_.back().own_direction_affine = affine_to(own, i, length_in_double(t.direction));
+            typed_.back().own_direction_affine = affine_to(own, i);
         } else {
             typed_.push_back(t);
         }

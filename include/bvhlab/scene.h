@@ -119,9 +119,29 @@ private:
     // Batches without counters find the affine area of each ray by testing every volume when
     // the scene has at most this many areas, and through the index otherwise.
     static constexpr std::size_t kDirectAreas = 4;
-    [[nodiscard, gnu::always_inline]] bool affine_to(const Ray& ray, std::uint32_t area, double length) const {
-        const double c = alignment(ray, area);
-        return params_.compat_paper ? std::fabs(c) > 0.99 * length : c >= cos_tolerance_ * length;
+    // Whether the ray's direction lies within the affinity of the area's direction where it
+    // starts: alignment >= cos_tolerance |dir| (the paper's |alignment| > 0.99 |dir|), decided on
+    // squares, with no square root or division (which made up a third of a batch's first pass).
+    // The verdict only chooses which tree traces a ray; every answer is exact either way.
+    [[nodiscard, gnu::always_inline]] bool affine_to(const Ray& ray, std::uint32_t area) const {
+        const Typed& t = typed_[area];
+        const DVec3 d = d3(ray.dir);
+        // alignment = c / sqrt(w2): a point area's is (org - eye) . dir / |org - eye|.
+        double c, w2 = 1;
+        if (t.plane) {
+            c = t.plane->alignment(ray);
+        } else if (t.point) {
+            const DVec3 w = d3(ray.org) - t.point->frame().origin;
+            w2 = dot(w, w);
+            c = w2 > 0 ? dot(w, d) : dot(t.point->frame().forward, d);
+            if (!(w2 > 0)) w2 = 1;
+        } else {
+            c = areas_[area]->alignment(ray);
+        }
+        const double bound = w2 * dot(d, d);  // c^2 against k^2 |org - eye|^2 |dir|^2
+        if (params_.compat_paper) return c * c > 0.99 * 0.99 * bound;
+        const double k = cos_tolerance_;
+        return k >= 0 ? c >= 0 && c * c >= k * k * bound : c >= 0 || c * c <= k * k * bound;
     }
     // An origin's gaps to an area's planes, offset - n . org (PlaneLanes' halves), as the
     // volume test finds them, for the plan; `area` -1 when none were kept.
@@ -176,7 +196,7 @@ private:
 
     std::vector<const InfluenceArea*> areas_;
     // Each area as its own class where it is one of the two (else nullptr), so that the
-    // per-ray rule calls its alignment and window point directly, inlined.
+    // per-ray rule (affine_to, window_point) reads it directly, inlined.
     struct Typed {
         const PlaneArea* plane = nullptr;
         const PointArea* point = nullptr;
@@ -186,10 +206,6 @@ private:
         bool own_direction_affine = false;
     };
     std::vector<Typed> typed_;
-    [[nodiscard]] double alignment(const Ray& ray, std::size_t area) const {
-        const Typed& t = typed_[area];
-        return t.plane ? t.plane->alignment(ray) : t.point ? t.point->alignment(ray) : areas_[area]->alignment(ray);
-    }
     [[nodiscard]] Point2 window_point(const Ray& ray, std::size_t area) const {
         const Typed& t = typed_[area];
         return t.plane   ? t.plane->window_point(ray)
