@@ -38,6 +38,7 @@ set(BVHLAB_SOURCES
   src/ray_order.cpp
   src/reference.cpp
   src/query_build.cpp
+  src/ray_space.cpp
   src/reinsert.cpp
   src/save.cpp
   src/scene.cpp

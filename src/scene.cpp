@@ -112,13 +112,13 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         locals_.push_back(std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
                                                         std::span<const std::uint32_t>(faces)));
     }
-    survey_trees();
+    survey_trees(threads);
     IndexParams index_params = params.index_params;
     index_params.tolerance = tolerance_;
     index_ = make_index(params.index, areas_, index_params);
 }
 
-void Scene::survey_trees() {
+void Scene::survey_trees(int threads) {
     std::size_t bytes = global_->memory_bytes();
     for (const auto& local : locals_) bytes += local ? local->memory_bytes() : 0;
     // A plane area's rays share a direction: in coherent order they go as packets, which pays for
@@ -137,6 +137,44 @@ void Scene::survey_trees() {
             in[f] = 1;
         }
         complete_[i] = std::all_of(all.begin(), all.end(), [&](std::uint32_t f) { return f < in.size() && in[f]; });
+    }
+    // The ray-space trees, each kept where it costs less than the local tree on a grid of the
+    // area's own rays (closest hits; box and triangle tests weighed by the local build's
+    // constants, a ray-space box test taken as dear as a world one, though it is cheaper).
+    spaces_.clear();
+    spaces_.resize(areas_.size());
+    if (!params_.ray_space || params_.compat_paper) return;
+    const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
+    const CostConstants& costs = params_.local.costs;
+    const auto cost = [&](const TraversalStats& s) {
+        return double(costs.c_box) * s.box_tests + double(costs.c_tri) * s.triangle_tests;
+    };
+    for (std::size_t i = 0; i < areas_.size(); ++i) {
+        if (!locals_[i]) continue;
+        const std::optional<RaySpace> space = RaySpace::of(*areas_[i], bounds, tolerance_);
+        if (!space) continue;
+        std::vector<Triangle> triangles;
+        std::vector<std::uint32_t> faces;
+        locals_[i]->held_triangles(triangles, faces);
+        auto tree = std::make_unique<SpaceBvh>(*space, triangles, faces, params_.local, threads);
+        const InfluenceArea& area = *areas_[i];
+        constexpr int kGrid = 64;
+        double local_cost = 0, space_cost = 0;
+        for (int y = 0; y < kGrid; ++y) {
+            for (int x = 0; x < kGrid; ++x) {
+                const Point2 w{((x + 0.5) / kGrid * 2 - 1) * area.half_width(),
+                               ((y + 0.5) / kGrid * 2 - 1) * area.half_height()};
+                const Ray ray = area.ray_through(w);
+                SpaceRay own;
+                if (!tree->space().own(ray, own)) continue;
+                TraversalStats a, b;
+                (void)locals_[i]->intersect<Mode::closest>(ray, a);
+                (void)tree->intersect<Mode::closest>(ray, own, b);
+                local_cost += cost(a);
+                space_cost += cost(b);
+            }
+        }
+        if (space_cost < local_cost) spaces_[i] = std::move(tree);
     }
 }
 
@@ -396,7 +434,10 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
             Ray local = ray;
             local.tmin = part.a;
             local.tmax = part.b;
-            const Hit hit = locals_[a]->intersect<mode>(local, none);
+            SpaceRay own;
+            const SpaceBvh* space = spaces_[a].get();
+            const Hit hit = space && space->space().own(ray, own) ? space->intersect<mode>(local, own, none)
+                                                                  : locals_[a]->intersect<mode>(local, none);
             if (hit.found() || complete_[a]) return hit;  // a complete local BVH traced the whole segment
         }
         return after_local<mode, NoStats>(ray, a, {double(ray.tmin), part.a, part.b, false}, unused);
@@ -456,7 +497,8 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
             const std::size_t a = area_of(items[j]);
             const Sorted& s = sorted[j];
             // Runs only of a plane area's rays: only rays of one direction make packets.
-            if (a >= areas_.size() || !locals_[a] || !typed_[a].plane || !(s.part.a <= s.part.b)) {  // NaN: ray by ray
+            // (A ray-space tree takes single rays: a box test there costs a packet's.)
+            if (a >= areas_.size() || !locals_[a] || !typed_[a].plane || spaces_[a] || !(s.part.a <= s.part.b)) {
                 hits(std::uint32_t(items[j]), answer(s.ray, s.part, a));
                 continue;
             }

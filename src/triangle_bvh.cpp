@@ -11,6 +11,7 @@
 #include "bvhlab/clip.h"
 #include "bvhlab/paper.h"
 #include "bvhlab/ray_packet.h"
+#include "bvhlab/ray_space.h"
 #include "parallel.h"
 #include "scratch.h"
 
@@ -18,7 +19,14 @@ namespace bvhlab {
 
 TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
                          BuildObserver* observer, std::optional<std::span<const std::uint32_t>> selection,
-                         const BoxProbabilityFunction* custom, const TreeRefiner* refine) {
+                         const BoxProbabilityFunction* custom, const TreeRefiner* refine)
+    : TriangleBvh(mesh, params, threads, area, observer, selection, custom, refine, nullptr) {}
+
+TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
+                         BuildObserver* observer, std::optional<std::span<const std::uint32_t>> selection,
+                         const BoxProbabilityFunction* custom, const TreeRefiner* refine, const RaySpace* space) {
+    if (space && (params.spatial_splits || params.paper_splits || params.width == 2))
+        throw ParameterError("a ray-space tree is 4 or 8 wide and built with object splits");
     using Clock = std::chrono::steady_clock;
     const auto seconds_since = [](Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); };
     auto start = Clock::now();
@@ -40,7 +48,7 @@ TriangleBvh::TriangleBvh(const Mesh& mesh, const BuildParams& params, int thread
             for (std::size_t i = r.begin(); i < r.end(); ++i) {
                 const Triangle tri = mesh.triangle(face_of(i));
                 degenerate[i] = tri.degenerate() && !params.paper_splits;  // the original kept them
-                box_store[i] = tri.bounds();
+                box_store[i] = space ? space->bounds(tri) : tri.bounds();
             }
         });
     });
@@ -149,6 +157,26 @@ void TriangleBvh::pack_leaves(WideBvh<N>& wide, std::span<const Triangle> triang
             }
         }
     });
+}
+
+void TriangleBvh::held_triangles(std::vector<Triangle>& triangles, std::vector<std::uint32_t>& faces) const {
+    triangles.clear();
+    faces.clear();
+    std::vector<char> seen;
+    const auto add = [&](std::uint32_t face, const Triangle& tri) {
+        if (face >= seen.size()) seen.resize(std::size_t(face) + 1, 0);
+        if (seen[face]) return;
+        seen[face] = 1;
+        triangles.push_back(tri);
+        faces.push_back(face);
+    };
+    if (width_ == 2) {
+        for (std::size_t i = 0; i < tris_.size(); ++i) add(bvh_.prim_ids[i], tris_[i]);
+        return;
+    }
+    for (const TrianglePacket& p : packets_)
+        for (int lane = 0; lane < TrianglePacket::kLanes; ++lane)
+            if (p.prim[lane] >= 0) add(std::uint32_t(p.prim[lane]), p.triangle(lane));
 }
 
 void TriangleBvh::mark_shared() {

@@ -15,6 +15,7 @@
 #include "bvhlab/mesh.h"
 #include "bvhlab/paper.h"
 #include "bvhlab/query_build.h"
+#include "bvhlab/ray_space.h"
 #include "bvhlab/stats.h"
 #include "bvhlab/toplevel.h"
 #include "bvhlab/triangle_bvh.h"
@@ -39,6 +40,11 @@ struct SceneParams {
     // the gather and the answers' scattered writes cost more than they save (0: always sorted).
     // Not saved with the scene.
     std::size_t sort_above_bytes = std::size_t(1) << 20;
+    // Each plane or point area's local triangles are also built into a tree in the area's ray
+    // space (ray_space.h), kept where its predicted cost under the area's rays is below the local
+    // tree's: a coherent batch traces the area's own rays through it (the same answers). Not
+    // saved with the scene: a loaded scene makes them again.
+    bool ray_space = true;
     // The local trees' query: all builds them on local.heuristic's P (PAH: the all-hits cost);
     // closest and any build each for that query from its area's visibility through the global
     // BVH on a raster of visibility_resolution squared cells, the candidate on P_reach, on the
@@ -96,6 +102,8 @@ public:
     [[nodiscard]] const TriangleBvh& global() const { return *global_; }
     // The local BVH of an area, or nullptr when its volume meets no triangle.
     [[nodiscard]] const TriangleBvh* local(std::size_t area) const { return locals_[area].get(); }
+    // The ray-space tree of an area, or nullptr when it has none (SceneParams::ray_space).
+    [[nodiscard]] const SpaceBvh* space_tree(std::size_t area) const { return spaces_[area].get(); }
     // Of a local tree built for a query (SceneParams::local_query): the candidate kept and what
     // each was predicted to cost; nullptr for any other, and for every tree of a loaded scene.
     [[nodiscard]] const QueryChoice* local_query_build(std::size_t area) const {
@@ -158,8 +166,8 @@ private:
     [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
     // typed_ and eyes_ from areas_ (and the affinity: cos_tolerance_, compat_paper).
     void type_areas();
-    // complete_ and sort_rays_ from the trees.
-    void survey_trees();
+    // complete_ and sort_rays_ from the trees, and the ray-space trees (spaces_).
+    void survey_trees(int threads);
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {
@@ -213,6 +221,8 @@ private:
                          : areas_[area]->window_point(ray);
     }
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
+    // Per area: its ray-space tree where one is kept (SceneParams::ray_space), else nullptr.
+    std::vector<std::unique_ptr<SpaceBvh>> spaces_;
     std::vector<std::optional<QueryChoice>> local_choices_;  // as locals_, while built
     std::unique_ptr<TriangleBvh> global_;
     std::unique_ptr<TopLevelIndex> index_;

@@ -23,6 +23,9 @@
 
 namespace bvhlab {
 
+class RaySpace;
+struct SpaceRay;
+
 // Wall-clock seconds of the phases of a TriangleBvh's construction.
 struct BuildTimings {
     double prepare = 0;  // validation, triangle boxes, degenerate triangles set aside
@@ -65,6 +68,9 @@ public:
         return bvh_.memory_bytes() + wide4_.memory_bytes() + wide8_.memory_bytes() +
                tris_.size() * sizeof(Triangle) + packets_.size() * sizeof(TrianglePacket);
     }
+    // The triangles the tree holds, each once (spatial splits reference some from several
+    // leaves), with their faces, in the order their first leaf slots come.
+    void held_triangles(std::vector<Triangle>& triangles, std::vector<std::uint32_t>& faces) const;
     // Nodes and leaves of the tree that is traced (the wide one for width 4 and 8).
     [[nodiscard]] std::size_t traced_node_count() const;
     [[nodiscard]] std::size_t traced_leaf_count() const;
@@ -127,7 +133,16 @@ public:
     [[nodiscard]] static TriangleBvh load(ArchiveReader& in);
 
 private:
+    friend class SpaceBvh;
     TriangleBvh() = default;  // for load
+    // With `space`, the boxes are the triangles' in that ray space (RaySpace::bounds): such a
+    // tree answers only own rays, through intersect_in_space (SpaceBvh).
+    TriangleBvh(const Mesh& mesh, const BuildParams& params, int threads, const InfluenceArea* area,
+                BuildObserver* observer, std::optional<std::span<const std::uint32_t>> subset,
+                const BoxProbabilityFunction* custom, const TreeRefiner* refine, const RaySpace* space);
+    // An own ray through the 8-wide tree of a ray-space build (defined in ray_space.h).
+    template <Mode mode, class Stats>
+    [[nodiscard]] Hit intersect_in_space(const Ray& ray, const SpaceRay& space, Stats& stats) const;
     // Throws through `in` unless every index of the loaded tree stays inside its arrays.
     void check_structure(const ArchiveReader& in) const;
 

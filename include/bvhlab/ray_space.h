@@ -1,0 +1,192 @@
+// Ray-space local trees: a local BVH whose boxes are taken in the space of an area's own rays,
+// where those rays are parallel to z. For a plane area that space is the area's frame (window
+// x, y and depth z); for a point area it is the perspective frame of its eye (image u = x / z,
+// v = y / z, and depth z), in which every ray from the eye is a line of constant (u, v). There
+// a box test of an own ray is a 2-D point-in-rectangle test plus a depth interval: six
+// comparisons a box, no arithmetic, and boxes that are tight around what the rays see.
+// Triangles are still tested in world space with the world ray, so no answer changes; the boxes
+// are widened by a margin that dwarfs every rounding involved (docs/coherent.md, "Ray-space
+// trees").
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <memory>
+#include <optional>
+#include <span>
+
+#include "bvhlab/area.h"
+#include "bvhlab/build.h"
+#include "bvhlab/lanes.h"
+#include "bvhlab/traverse.h"
+#include "bvhlab/triangle_bvh.h"
+
+namespace bvhlab {
+
+// An own ray in ray space: its (x, y) (a point area's (u, v)) and the map t -> z = z0 + t dz.
+struct SpaceRay {
+    float x, y, z0, dz;
+};
+
+// The ray space of a plane or point area.
+class RaySpace {
+public:
+    // The space of `area` (nullopt for an area that is neither a plane nor a point area) for a
+    // scene whose triangles lie in `bounds`, with `tolerance` the scene's (Scene::tolerance).
+    [[nodiscard]] static std::optional<RaySpace> of(const InfluenceArea& area, const Aabb& bounds, double tolerance);
+
+    // The box of the triangle's image in ray space, widened by the margin and rounded outward.
+    [[nodiscard]] Aabb bounds(const Triangle& tri) const;
+    // Whether the ray, one of the area's (origin within the tolerance of its volume), is an own
+    // ray that the ray-space boxes are made for, and its position there (`out`): a plane area's
+    // ray of its direction to the bit, a point area's ray whose line passes the eye within the
+    // tolerance; either inside the window (give or take the tolerance) and from an origin inside
+    // the region the margin was made for (the scene's bounds, the eye or window, the near face).
+    [[nodiscard]] bool own(const Ray& ray, SpaceRay& out) const {
+        if (!(std::fabs(ray.org.x) <= reach_ && std::fabs(ray.org.y) <= reach_ && std::fabs(ray.org.z) <= reach_))
+            return false;
+        const DVec3 w = d3(ray.org) - frame_.origin, d = d3(ray.dir);
+        const double dz = dot(d, frame_.forward);
+        double x, y;
+        if (!radial_) {
+            if (std::memcmp(&ray.dir, &direction_, sizeof(Vec3)) != 0) return false;
+            x = dot(w, frame_.right);
+            y = dot(w, frame_.up);
+        } else {
+            // The line's distance from the eye, |w x d| / |d|, against the tolerance.
+            const DVec3 c = cross(w, d);
+            if (!(dz > 0) || dot(c, c) > offset2_ * dot(d, d)) return false;
+            const double scale = depth_ / dz;
+            x = dot(d, frame_.right) * scale;
+            y = dot(d, frame_.up) * scale;
+        }
+        if (!(std::fabs(x) <= extent_x_ && std::fabs(y) <= extent_y_)) return false;
+        out = {float(x), float(y), float(dot(w, frame_.forward)), float(dz)};
+        return true;
+    }
+
+private:
+    RaySpace() = default;
+    Frame frame_;
+    Vec3 direction_{};      // a plane area's direction (its own rays')
+    bool radial_ = false;   // a point area
+    double reach_ = 0;      // own rays start within this of 0 on every axis
+    double margin_ = 0;     // widening of every coordinate of a plane area's space, and of depth
+    double tolerance_ = 0;  // the scene's
+    double depth_ = 1;      // a point area's image plane: its space is (depth u, depth v, z)
+    double extent_x_ = 0;   // the largest |x| and |y| of an own ray: the window's, and a little
+    double extent_y_ = 0;   // more (boxes are cut to them)
+    double offset2_ = 0;    // the squared tolerance of an own ray's line to the eye
+};
+
+namespace detail {
+
+// The node intersector of a ray-space tree for one own ray: child i is met when the ray's (x, y)
+// lies in its rectangle and its depth range meets the segment's; its entry distance is where
+// the ray reaches the box's near depth.
+template <int N, class LeafPrefetch>
+class SpaceNodes {
+public:
+    using F = typename Lanes<N>::F;
+    static constexpr int kMaxChildren = N;
+    struct Met {
+        const WideNode<N>* node;
+        F t;
+    };
+    struct Segment {
+        F near, far;  // the segment's depth range
+    };
+
+    SpaceNodes(const WideBvh<N>& bvh, const SpaceRay& ray, const LeafPrefetch& leaf_prefetch)
+        : nodes_(bvh.nodes.data()), ray_(ray), x_(splat<N>(ray.x)), y_(splat<N>(ray.y)), z0_(splat<N>(ray.z0)),
+          inv_dz_(splat<N>(1.0f / ray.dz)), leaf_prefetch_(leaf_prefetch) {}
+
+    [[nodiscard]] Segment segment(float tmin, float far) const {
+        return {splat<N>(ray_.z0 + tmin * ray_.dz), splat<N>(ray_.z0 + far * ray_.dz)};
+    }
+    [[nodiscard]] unsigned meet(std::uint32_t index, const Segment& s, Met& met) const {
+        met.node = nodes_ + index;
+        __builtin_prefetch(met.node->first);
+        const auto& b = met.node->bounds;
+        const F lo_z = load(b[4]);
+        const auto in = (load(b[0]) <= x_) & (load(b[1]) >= x_) & (load(b[2]) <= y_) & (load(b[3]) >= y_) &
+                        (lo_z <= s.far) & (load(b[5]) >= s.near);
+        met.t = (lo_z - z0_) * inv_dz_;
+        return mask_bits<N>(in);
+    }
+    [[nodiscard]] static TraversalEntry entry(const Met& met, int i) {
+        return {met.node->first[i], met.node->count[i], met.t[i]};
+    }
+    [[nodiscard]] static float distance(const Met& met, int i) { return met.t[i]; }
+    [[nodiscard]] int children(std::uint32_t index) const { return nodes_[index].children(); }
+    [[gnu::always_inline]] void prefetch(const TraversalEntry& e) const {
+        if (e.count != 0) leaf_prefetch_(e.first, e.count);
+    }
+
+private:
+    [[nodiscard]] static F load(const float* row) {
+        F v;
+        std::memcpy(&v, row, sizeof v);
+        return v;
+    }
+    const WideNode<N>* nodes_;
+    SpaceRay ray_;
+    F x_, y_, z0_, inv_dz_;
+    const LeafPrefetch& leaf_prefetch_;
+};
+
+}  // namespace detail
+
+template <Mode mode, class Stats>
+Hit TriangleBvh::intersect_in_space(const Ray& ray, const SpaceRay& space, Stats& stats) const {
+    Record<mode> record;
+    if constexpr (mode == Mode::all) record.shared.shared = &shared_;
+    Deferred<LeafRay> shear;
+    const auto leaf = [&](std::uint32_t first, std::uint32_t count, float& tmax) {
+        if (!shear) shear.emplace(ray);
+        return wide_leaf<mode>(*shear, ray.tmin, first, count, tmax, stats, record);
+    };
+    const auto prefetch = [&](std::uint32_t first, std::uint32_t) { __builtin_prefetch(packets_.data() + first); };
+    const auto walk = [&]<int N>(const WideBvh<N>& tree) {
+        if (tree.nodes.empty()) return;
+        // The root's box first: six comparisons here, and most misses end at it.
+        stats.box(1);
+        const Aabb root = tree.root.bounds();
+        const float near = space.z0 + ray.tmin * space.dz, far = space.z0 + BoxRay::far_distance(ray.tmax) * space.dz;
+        if (!(root.lo.x <= space.x && space.x <= root.hi.x && root.lo.y <= space.y && space.y <= root.hi.y &&
+              root.lo.z <= far && near <= root.hi.z))
+            return;
+        const detail::SpaceNodes<N, decltype(prefetch)> nodes(tree, space, prefetch);
+        detail::walk<mode>(nodes, TraversalEntry{0, 0, 0.0f}, ray.tmin, ray.tmax, stats, leaf);
+    };
+    if (width_ == 8) walk(wide8_);
+    else walk(wide4_);
+    return record.hit;
+}
+
+// A local tree in an area's ray space over given triangles (a 4- or 8-wide tree of world-space
+// triangle packets, its boxes in ray space), for the area's own rays.
+class SpaceBvh {
+public:
+    // Over `triangles`, which are faces `faces` of the mesh (hits report those), built by SAH in
+    // ray space (`params`: its width, 4 or 8 (2 is taken as 4), bins, leaf sizes and costs;
+    // object splits).
+    SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, std::span<const std::uint32_t> faces,
+             const BuildParams& params, int threads);
+
+    [[nodiscard]] const RaySpace& space() const { return space_; }
+    [[nodiscard]] std::size_t memory_bytes() const { return tree_->memory_bytes(); }
+
+    // An own ray (`space`: RaySpace::own's answer for `ray`), as TriangleBvh::intersect answers it.
+    template <Mode mode, class Stats = NoStats>
+    [[nodiscard]] Hit intersect(const Ray& ray, const SpaceRay& space, Stats& stats) const {
+        return tree_->intersect_in_space<mode>(ray, space, stats);
+    }
+
+private:
+    RaySpace space_;
+    std::unique_ptr<TriangleBvh> tree_;
+};
+
+}  // namespace bvhlab

@@ -1,0 +1,132 @@
+#include "bvhlab/ray_space.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+namespace bvhlab {
+namespace {
+
+// The margin a ray-space box is widened by, as a share of the scale of the region own rays and
+// triangles lie in (its largest extent plus its largest coordinate), as Scene's reach: beyond
+// every rounding that separates what an own ray meets from its box. The world-space triangle
+// test reports a hit within some ten float roundings of that scale of the true triangle (the
+// vertices taken relative to the origin and sheared, each a rounding); an own ray's position
+// is its coordinates rounded once to float, its depth range a product and a sum in float; a
+// plane area's rays drift from the frame's z axis by the rounding of their direction to float,
+// under 1e-7 of the distance travelled. Together a few 1e-6 of the scale.
+constexpr double kMarginShare = 4e-5;
+
+float below(double x) { return std::nextafter(float(x), -kInf); }
+float above(double x) { return std::nextafter(float(x), kInf); }
+
+}  // namespace
+
+std::optional<RaySpace> RaySpace::of(const InfluenceArea& area, const Aabb& bounds, double tolerance) {
+    const auto* plane = dynamic_cast<const PlaneArea*>(&area);
+    const auto* point = dynamic_cast<const PointArea*>(&area);
+    if (!plane && !point) return std::nullopt;
+    RaySpace s;
+    s.frame_ = area.frame();
+    s.tolerance_ = tolerance;
+    // Own rays start in the scene's bounds, at the eye or window, or on the near face.
+    Aabb region = bounds;
+    const DVec3& o = s.frame_.origin;
+    region.extend(Vec3{float(o.x), float(o.y), float(o.z)});
+    for (int c = 0; c < 4; ++c) {  // the near face's corners (bit 4 clear)
+        const DVec3& p = area.corners()[std::size_t(c)];
+        region.extend(Vec3{float(p.x), float(p.y), float(p.z)});
+    }
+    double largest = 0;
+    for (int k = 0; k < 3; ++k)
+        largest = std::max({largest, std::fabs(double(region.lo[k])), std::fabs(double(region.hi[k]))});
+    s.reach_ = largest + tolerance;
+    s.margin_ = kMarginShare * (double(length(region.extent())) + largest) + tolerance;
+    // Own rays cross the window (their origins in the volume, give or take the tolerance); 1%
+    // more is allowed.
+    if (plane) {
+        s.direction_ = plane->direction_at({});
+        s.extent_x_ = 1.01 * area.half_width() + s.margin_;
+        s.extent_y_ = 1.01 * area.half_height() + s.margin_;
+        return s;
+    }
+    s.radial_ = true;
+    s.offset2_ = tolerance * tolerance;
+    // The image plane at the scene's depth, so that image and depth are alike in scale for SAH.
+    const Vec3 c = bounds.empty() ? Vec3{} : bounds.center();
+    s.depth_ = std::max(point->near(), dot(d3(c) - o, s.frame_.forward));
+    s.extent_x_ = 1.01 * s.depth_ * area.half_width();
+    s.extent_y_ = 1.01 * s.depth_ * area.half_height();
+    return s;
+}
+
+Aabb RaySpace::bounds(const Triangle& tri) const {
+    const Vec3 v[3] = {tri.v0, tri.v1, tri.v2};
+    double p[3][3];
+    double lo[3] = {kInf, kInf, kInf}, hi[3] = {-kInf, -kInf, -kInf};
+    for (int i = 0; i < 3; ++i) {
+        const DVec3 w = d3(v[i]) - frame_.origin;
+        p[i][0] = dot(w, frame_.right);
+        p[i][1] = dot(w, frame_.up);
+        p[i][2] = dot(w, frame_.forward);
+        lo[2] = std::min(lo[2], p[i][2]);
+        hi[2] = std::max(hi[2], p[i][2]);
+    }
+    Aabb box;
+    box.lo.z = below(lo[2] - margin_);
+    box.hi.z = above(hi[2] + margin_);
+    // A point area's image of a triangle in front of the eye is the triangle of its vertices'
+    // images; a hit point within the margin of the triangle at depth z >= z_min - margin, on a
+    // line within the tolerance of the eye, lies within (margin + tolerance) (1 + |u|) / z of it
+    // in u and v. Nearer the eye than twice the margin, or behind it: every (u, v).
+    // Every own ray's (x, y) lies within the extents, so x and y are cut to them: a triangle
+    // that reaches beyond the window, or has no bounded image, gets a box no larger than it.
+    const double ex = above(extent_x_), ey = above(extent_y_);
+    const bool bounded = !radial_ || lo[2] > 2 * margin_;
+    if (bounded) {
+        const double largest = std::max(extent_x_, extent_y_) / depth_;  // of |u| and |v|
+        const double m = radial_ ? depth_ * (margin_ + tolerance_) * (1 + largest) / (lo[2] - margin_) : margin_;
+        for (int i = 0; i < 3; ++i) {
+            const double x = radial_ ? depth_ * p[i][0] / p[i][2] : p[i][0];
+            const double y = radial_ ? depth_ * p[i][1] / p[i][2] : p[i][1];
+            lo[0] = std::min(lo[0], x - m);
+            hi[0] = std::max(hi[0], x + m);
+            lo[1] = std::min(lo[1], y - m);
+            hi[1] = std::max(hi[1], y + m);
+        }
+    }
+    box.lo.x = bounded ? below(std::clamp(lo[0], -ex, ex)) : float(-ex);
+    box.lo.y = bounded ? below(std::clamp(lo[1], -ey, ey)) : float(-ey);
+    box.hi.x = bounded ? above(std::clamp(hi[0], -ex, ex)) : float(ex);
+    box.hi.y = bounded ? above(std::clamp(hi[1], -ey, ey)) : float(ey);
+    return box;
+}
+
+SpaceBvh::SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, std::span<const std::uint32_t> faces,
+                   const BuildParams& params, int threads)
+    : space_(space) {
+    // The triangles as a mesh of their own (three vertices each); its face i is faces[i].
+    std::vector<Vec3> vertices;
+    vertices.reserve(3 * triangles.size());
+    std::vector<Face> own(triangles.size());
+    for (std::size_t i = 0; i < triangles.size(); ++i) {
+        vertices.insert(vertices.end(), {triangles[i].v0, triangles[i].v1, triangles[i].v2});
+        own[i] = {std::uint32_t(3 * i), std::uint32_t(3 * i + 1), std::uint32_t(3 * i + 2)};
+    }
+    BuildParams p = params;
+    p.heuristic = Heuristic::sah;
+    p.width = params.width == 8 ? 8 : 4;
+    p.spatial_splits = false;
+    p.paper_splits = false;
+    p.paper_probability = false;
+    const Mesh mesh{vertices, own};
+    tree_.reset(new TriangleBvh(mesh, p, threads, nullptr, nullptr, std::nullopt, nullptr, nullptr, &space_));
+    // Hits name the faces the triangles are.
+    for (std::uint32_t& id : tree_->bvh_.prim_ids) id = faces[id];
+    for (TrianglePacket& packet : tree_->packets_)
+        for (std::int32_t& prim : packet.prim)
+            if (prim >= 0) prim = std::int32_t(faces[std::size_t(prim)]);
+}
+
+}  // namespace bvhlab
