@@ -143,7 +143,7 @@ void Scene::survey_trees(int threads) {
     // constants, a ray-space box test taken as dear as a world one, though it is cheaper).
     spaces_.clear();
     spaces_.resize(areas_.size());
-    if (!params_.ray_space || params_.compat_paper) return;
+    if (params_.ray_space == RaySpaceTrees::off || params_.compat_paper) return;
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
     const CostConstants& costs = params_.local.costs;
     const auto cost = [&](const TraversalStats& s) {
@@ -157,6 +157,10 @@ void Scene::survey_trees(int threads) {
         std::vector<std::uint32_t> faces;
         locals_[i]->held_triangles(triangles, faces);
         auto tree = std::make_unique<SpaceBvh>(*space, triangles, faces, params_.local, threads);
+        if (params_.ray_space == RaySpaceTrees::always) {
+            spaces_[i] = std::move(tree);
+            continue;
+        }
         const InfluenceArea& area = *areas_[i];
         constexpr int kGrid = 64;
         double local_cost = 0, space_cost = 0;

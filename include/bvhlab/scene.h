@@ -22,6 +22,8 @@
 
 namespace bvhlab {
 
+enum class RaySpaceTrees { off, where_cheaper, always };
+
 struct SceneParams {
     BuildParams local;   // heuristic pah (every orientation) by default
     BuildParams global;  // heuristic sah
@@ -41,10 +43,10 @@ struct SceneParams {
     // Not saved with the scene.
     std::size_t sort_above_bytes = std::size_t(1) << 20;
     // Each plane or point area's local triangles are also built into a tree in the area's ray
-    // space (ray_space.h), kept where its predicted cost under the area's rays is below the local
-    // tree's: a coherent batch traces the area's own rays through it (the same answers). Not
-    // saved with the scene: a loaded scene makes them again.
-    bool ray_space = true;
+    // space (ray_space.h), kept where it costs less than the local tree on a grid of the area's
+    // rays (or always, or never): a coherent batch traces the area's own rays through it, with
+    // the same answers. Not saved with the scene: a loaded scene makes them again, where cheaper.
+    RaySpaceTrees ray_space = RaySpaceTrees::where_cheaper;
     // The local trees' query: all builds them on local.heuristic's P (PAH: the all-hits cost);
     // closest and any build each for that query from its area's visibility through the global
     // BVH on a raster of visibility_resolution squared cells, the candidate on P_reach, on the

@@ -11,6 +11,7 @@ add_executable(bvhlab_tests
   test_paper.cpp
   test_visibility.cpp
   test_packet.cpp
+  test_ray_space.cpp
   test_scratch.cpp)
 target_link_libraries(bvhlab_tests PRIVATE bvhlab GTest::gtest_main)
 # test_scratch.cpp tests an internal header of the library's
