@@ -29,6 +29,11 @@ std::optional<RaySpace> RaySpace::of(const InfluenceArea& area, const Aabb& boun
     if (!plane && !point) return std::nullopt;
     RaySpace s;
     s.frame_ = area.frame();
+    const auto f = [](const DVec3& v) { return Vec3{float(v.x), float(v.y), float(v.z)}; };
+    s.origin_ = f(s.frame_.origin);
+    s.right_ = f(s.frame_.right);
+    s.up_ = f(s.frame_.up);
+    s.forward_ = f(s.frame_.forward);
     s.tolerance_ = tolerance;
     // Own rays start in the scene's bounds, at the eye or window, or on the near face.
     Aabb region = bounds;
@@ -41,23 +46,24 @@ std::optional<RaySpace> RaySpace::of(const InfluenceArea& area, const Aabb& boun
     double largest = 0;
     for (int k = 0; k < 3; ++k)
         largest = std::max({largest, std::fabs(double(region.lo[k])), std::fabs(double(region.hi[k]))});
-    s.reach_ = largest + tolerance;
+    s.reach_ = float(largest);
     s.margin_ = kMarginShare * (double(length(region.extent())) + largest) + tolerance;
     // Own rays cross the window (their origins in the volume, give or take the tolerance); 1%
     // more is allowed.
     if (plane) {
         s.direction_ = plane->direction_at({});
-        s.extent_x_ = 1.01 * area.half_width() + s.margin_;
-        s.extent_y_ = 1.01 * area.half_height() + s.margin_;
+        s.extent_x_ = float(1.01 * area.half_width() + s.margin_);
+        s.extent_y_ = float(1.01 * area.half_height() + s.margin_);
         return s;
     }
     s.radial_ = true;
-    s.offset2_ = tolerance * tolerance;
+    s.offset2_ = float(tolerance * tolerance);
     // The image plane at the scene's depth, so that image and depth are alike in scale for SAH.
     const Vec3 c = bounds.empty() ? Vec3{} : bounds.center();
-    s.depth_ = std::max(point->near(), dot(d3(c) - o, s.frame_.forward));
-    s.extent_x_ = 1.01 * s.depth_ * area.half_width();
-    s.extent_y_ = 1.01 * s.depth_ * area.half_height();
+    s.depth_ = float(std::max(point->near(), dot(d3(c) - o, s.frame_.forward)));
+    s.window_per_unit_ = 1 / double(s.depth_);
+    s.extent_x_ = float(1.01 * s.depth_ * area.half_width());
+    s.extent_y_ = float(1.01 * s.depth_ * area.half_height());
     return s;
 }
 
@@ -78,15 +84,16 @@ Aabb RaySpace::bounds(const Triangle& tri) const {
     box.hi.z = above(hi[2] + margin_);
     // A point area's image of a triangle in front of the eye is the triangle of its vertices'
     // images; a hit point within the margin of the triangle at depth z >= z_min - margin, on a
-    // line within the tolerance of the eye, lies within (margin + tolerance) (1 + |u|) / z of it
-    // in u and v. Nearer the eye than twice the margin, or behind it: every (u, v).
+    // line within d of the eye, lies within (margin + d) (1 + |u|) / z of it in u and v. Nearer the eye than twice the margin, or behind it: every (u, v).
     // Every own ray's (x, y) lies within the extents, so x and y are cut to them: a triangle
     // that reaches beyond the window, or has no bounded image, gets a box no larger than it.
     const double ex = above(extent_x_), ey = above(extent_y_);
     const bool bounded = !radial_ || lo[2] > 2 * margin_;
     if (bounded) {
         const double largest = std::max(extent_x_, extent_y_) / depth_;  // of |u| and |v|
-        const double m = radial_ ? depth_ * (margin_ + tolerance_) * (1 + largest) / (lo[2] - margin_) : margin_;
+        // The tolerance twice over: own rays' distance from the eye is tested in float.
+        const double m =
+            radial_ ? depth_ * (margin_ + 2 * tolerance_) * (1 + largest) / (lo[2] - margin_) : margin_;
         for (int i = 0; i < 3; ++i) {
             const double x = radial_ ? depth_ * p[i][0] / p[i][2] : p[i][0];
             const double y = radial_ ? depth_ * p[i][1] / p[i][2] : p[i][1];

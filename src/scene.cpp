@@ -393,19 +393,29 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
             Gaps gaps;
             const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(ray, &gaps) : affine_area(ray, lookup);
             out[i].a = std::numeric_limits<float>::quiet_NaN();
+            out[i].space.dz = 0;
             if (a < 0) {
                 items[i] = std::uint64_t(areas_.size()) << (32 + window_bits) | i;
                 continue;
             }
+            const SpaceBvh* space = spaces_[std::size_t(a)].get();
+            bool own = false;
             if (locals_[std::size_t(a)] && !params_.compat_paper) {
                 const Plan p = plan(ray, std::size_t(a), &gaps);
-                if (!p.before) out[i] = {p.a, p.b};
+                if (!p.before) {
+                    out[i].a = p.a;
+                    out[i].b = p.b;
+                    own = space && space->space().own(ray, out[i].space);
+                }
             }
             if (!window_bits) {
                 items[i] = std::uint64_t(a) << 32 | i;
                 continue;
             }
-            const Point2 w = window_point(ray, std::size_t(a));
+            // An own ray's window point is its ray-space position, scaled.
+            const double per_unit = own ? space->space().window_per_unit() : 0;
+            const Point2 w = own ? Point2{out[i].space.x * per_unit, out[i].space.y * per_unit}
+                                 : window_point(ray, std::size_t(a));
             const Point2& scale = cells_per_unit[std::size_t(a)];
             const auto cell = [](double x, double per_unit) {
                 const double f = x * per_unit + 128;
@@ -438,10 +448,8 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
             Ray local = ray;
             local.tmin = part.a;
             local.tmax = part.b;
-            SpaceRay own;
-            const SpaceBvh* space = spaces_[a].get();
-            const Hit hit = space && space->space().own(ray, own) ? space->intersect<mode>(local, own, none)
-                                                                  : locals_[a]->intersect<mode>(local, none);
+            const Hit hit = part.space.dz > 0 ? spaces_[a]->intersect<mode>(local, part.space, none)
+                                              : locals_[a]->intersect<mode>(local, none);
             if (hit.found() || complete_[a]) return hit;  // a complete local BVH traced the whole segment
         }
         return after_local<mode, NoStats>(ray, a, {double(ray.tmin), part.a, part.b, false}, unused);

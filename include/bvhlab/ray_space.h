@@ -44,40 +44,46 @@ public:
     // tolerance; either inside the window (give or take the tolerance) and from an origin inside
     // the region the margin was made for (the scene's bounds, the eye or window, the near face).
     [[nodiscard]] bool own(const Ray& ray, SpaceRay& out) const {
+        // In float: each rounding here is some 1e-7 of the scale, far inside the margin.
         if (!(std::fabs(ray.org.x) <= reach_ && std::fabs(ray.org.y) <= reach_ && std::fabs(ray.org.z) <= reach_))
             return false;
-        const DVec3 w = d3(ray.org) - frame_.origin, d = d3(ray.dir);
-        const double dz = dot(d, frame_.forward);
-        double x, y;
+        const Vec3 w = ray.org - origin_, d = ray.dir;
+        const float dz = dot(d, forward_);
+        float x, y;
         if (!radial_) {
             if (std::memcmp(&ray.dir, &direction_, sizeof(Vec3)) != 0) return false;
-            x = dot(w, frame_.right);
-            y = dot(w, frame_.up);
+            x = dot(w, right_);
+            y = dot(w, up_);
         } else {
             // The line's distance from the eye, |w x d| / |d|, against the tolerance.
-            const DVec3 c = cross(w, d);
+            const Vec3 c = cross(w, d);
             if (!(dz > 0) || dot(c, c) > offset2_ * dot(d, d)) return false;
-            const double scale = depth_ / dz;
-            x = dot(d, frame_.right) * scale;
-            y = dot(d, frame_.up) * scale;
+            const float scale = depth_ / dz;
+            x = dot(d, right_) * scale;
+            y = dot(d, up_) * scale;
         }
         if (!(std::fabs(x) <= extent_x_ && std::fabs(y) <= extent_y_)) return false;
-        out = {float(x), float(y), float(dot(w, frame_.forward)), float(dz)};
+        out = {x, y, dot(w, forward_), dz};
         return true;
     }
+    // Window coordinates per ray-space x and y: 1, or a point area's 1 / depth of its image plane.
+    [[nodiscard]] double window_per_unit() const { return window_per_unit_; }
 
 private:
     RaySpace() = default;
     Frame frame_;
+    // The frame in float, for own: its origin (eye or window centre) and axes.
+    Vec3 origin_{}, right_{}, up_{}, forward_{};
     Vec3 direction_{};      // a plane area's direction (its own rays')
     bool radial_ = false;   // a point area
-    double reach_ = 0;      // own rays start within this of 0 on every axis
+    float reach_ = 0;       // own rays start within this of 0 on every axis
     double margin_ = 0;     // widening of every coordinate of a plane area's space, and of depth
     double tolerance_ = 0;  // the scene's
-    double depth_ = 1;      // a point area's image plane: its space is (depth u, depth v, z)
-    double extent_x_ = 0;   // the largest |x| and |y| of an own ray: the window's, and a little
-    double extent_y_ = 0;   // more (boxes are cut to them)
-    double offset2_ = 0;    // the squared tolerance of an own ray's line to the eye
+    float depth_ = 1;       // a point area's image plane: its space is (depth u, depth v, z)
+    double window_per_unit_ = 1;
+    float extent_x_ = 0;    // the largest |x| and |y| of an own ray: the window's, and a little
+    float extent_y_ = 0;    // more (boxes are cut to them)
+    float offset2_ = 0;     // the squared tolerance of an own ray's line to the eye
 };
 
 namespace detail {
