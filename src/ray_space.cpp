@@ -123,6 +123,7 @@ SpaceBvh::SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, s
     }
     BuildParams p = params;
     p.heuristic = Heuristic::sah;
+    if (p.orientation == Orientation::facing) p.orientation = Orientation::all;  // SPFH needs the area
     p.width = params.width == 8 ? 8 : 4;
     p.spatial_splits = false;
     p.paper_splits = false;
