@@ -140,7 +140,11 @@ void Scene::survey_trees(int threads) {
     }
     // The ray-space trees, each kept where it costs less than the local tree on a grid of the
     // area's own rays (closest hits; box and triangle tests weighed by the local build's
-    // constants, a ray-space box test taken as dear as a world one, though it is cheaper).
+    // constants, a ray-space box test taken as dear as a world one, though it is cheaper). On
+    // the bundled and the paper's scenes a plane area's packets through the local tree ran
+    // 1.0-1.5x faster than its rays alone through a ray-space tree of the same grid cost
+    // (docs/coherent.md): a plane area's ray-space tree must cost under kPlaneSpaceShare of it.
+    constexpr double kPlaneSpaceShare = 0.85;
     spaces_.clear();
     spaces_.resize(areas_.size());
     if (params_.ray_space == RaySpaceTrees::off || params_.compat_paper) return;
@@ -178,7 +182,9 @@ void Scene::survey_trees(int threads) {
                 space_cost += cost(b);
             }
         }
-        if (space_cost < local_cost) spaces_[i] = std::move(tree);
+        // A plane area's rays go through its local tree as packets, and through a ray-space tree
+        // alone: there it must save more than the packets do.
+        if (space_cost < (typed_[i].plane ? kPlaneSpaceShare : 1.0) * local_cost) spaces_[i] = std::move(tree);
     }
 }
 
