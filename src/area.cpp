@@ -340,15 +340,6 @@ PointArea::PointArea(Vec3 eye, Vec3 direction, float fov_h_deg, float fov_v_deg,
     window_measure_ = solid_angle({{-half_w_, -half_h_}, {half_w_, -half_h_}, {half_w_, half_h_}, {-half_w_, half_h_}});
 }
 
-bool PointArea::from_eye(const Ray& ray, double tolerance) const {
-    if (std::fabs(ray.org.x - frame_.origin.x) > tolerance || std::fabs(ray.org.y - frame_.origin.y) > tolerance ||
-        std::fabs(ray.org.z - frame_.origin.z) > tolerance)
-        return false;
-    const DVec3 d = d3(ray.dir);
-    const double z = dot(frame_.forward, d);
-    return z > 0 && std::fabs(dot(frame_.right, d)) <= half_w_ * z && std::fabs(dot(frame_.up, d)) <= half_h_ * z;
-}
-
 Vec3 PointArea::direction_at(const Vec3& p) const {
     const DVec3 d = d3(p) - frame_.origin;
     const double n = norm(d);

@@ -210,11 +210,17 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
         return -1;
     }
     for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
+        const Typed& t = typed_[i];
+        // A ray from a point area's eye is its ray (eye_area_before's rule, asked first: three
+        // comparisons, where the volume test fails for such a ray).
+        if (t.point && t.point->from_eye(ray, tolerance_)) {
+            found = std::int32_t(i);
+            break;
+        }
         // InfluenceArea::contains(org, tolerance_), keeping the gaps for the plan.
         PlaneLanes::D g[2];
         if (!areas_[i]->plane_lanes().holds(ray.org, tolerance_, g)) continue;
         // A plane area's own direction, to the bit, has its answer kept (typed_).
-        const Typed& t = typed_[i];
         if (t.plane && std::memcmp(&ray.dir, &t.direction, sizeof(Vec3)) == 0) {
             if (!t.own_direction_affine) continue;
         } else {
@@ -223,9 +229,7 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
         found = std::int32_t(i);
         if (gaps) *gaps = {found, {g[0], g[1]}};
     }
-    // Only a point area before the one found can take the ray from its eye.
-    if (eyes_.empty() || (found >= 0 && std::int32_t(eyes_.front()) >= found)) return found;
-    return eye_area_before(ray, found);
+    return found;
 }
 
 void Scene::type_areas() {

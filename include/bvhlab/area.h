@@ -244,7 +244,15 @@ public:
         return {dot(d, frame_.right) / z, dot(d, frame_.up) / z};
     }
     [[nodiscard]] Ray ray_through(Point2 w) const override;
-    [[nodiscard]] bool from_eye(const Ray& ray, double tolerance) const override;
+    // Inline: a scene's first pass asks it of every ray.
+    [[nodiscard]] bool from_eye(const Ray& ray, double tolerance) const override {
+        if (std::fabs(ray.org.x - frame_.origin.x) > tolerance || std::fabs(ray.org.y - frame_.origin.y) > tolerance ||
+            std::fabs(ray.org.z - frame_.origin.z) > tolerance)
+            return false;
+        const DVec3 d = d3(ray.dir);
+        const double z = dot(frame_.forward, d);
+        return z > 0 && std::fabs(dot(frame_.right, d)) <= half_w_ * z && std::fabs(dot(frame_.up, d)) <= half_h_ * z;
+    }
     // (org - eye) . dir / |org - eye| in double, without rounding the unit vector to float.
     [[nodiscard]] double alignment(const Ray& ray) const override {
         const DVec3 w = d3(ray.org) - frame_.origin, d = d3(ray.dir);

@@ -60,6 +60,12 @@ void bind_scene(nb::module_& m) {
                 return choice_dict(*choice);
             },
             "area"_a)
+        .def("ray_space_trees",
+             [](const Scene& s) {
+                 std::vector<bool> kept(s.area_count());
+                 for (std::size_t i = 0; i < kept.size(); ++i) kept[i] = s.space_tree(i) != nullptr;
+                 return kept;
+             })
         .def(
             "global_bvh", [](const Scene& s) { return &s.global(); }, nb::rv_policy::reference_internal)
         .def("index_cells",

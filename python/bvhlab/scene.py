@@ -311,6 +311,13 @@ class Scene:
                    self._records[area], None if choice is None else dict(query=self._local_query[0], **choice))
 
     @property
+    def ray_space_trees(self) -> list[bool]:
+        """Per area, whether a coherent batch traces its own rays through a local tree built in
+        the area's ray space (kept where a grid of the area's rays costs less there;
+        docs/coherent.md, "Ray-space trees"). The answers are the same either way."""
+        return list(self._core.ray_space_trees())
+
+    @property
     def global_bvh(self) -> Bvh:
         """The global BVH (SAH unless `global_` says otherwise), over every triangle."""
         core = self._core.global_bvh()
