@@ -35,8 +35,9 @@ extended to infinity: Scene.trace gets the rays in the order they were sampled (
 ordering is part of the time), Embree the better of that order and a Morton order for
 rtcIntersect1 and the Morton order for its coherent stream (rtcIntersect1M, coherent flag,
 256 rays a call; timed in the C++ harness, without Python's overhead). Also the global BVH
-alone, the share resolved locally, and the answers that differ from the global BVH's, with
-and without counters (must be 0).
+alone, the share resolved locally, whether the scene kept a ray-space tree for the area
+(Scene.ray_space_trees, docs/coherent.md), and the answers that differ from the global BVH's,
+with and without counters (must be 0).
 
 The workload table (`workloads`) runs the two workloads of bvhlab.workloads (shadow rays
 toward two lights over the bunny, any hit; a heliostat field's sun rays, closest hit, and its
@@ -167,7 +168,7 @@ def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
 def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
     table = Table(title=f"Specialised Scene on each area's own rays ({count} rays, median of {repeats})")
     for col in ("mesh", "area", "segment", "threads", "Mrays/s scene", "Mrays/s global", "Mrays/s Embree",
-                "Mrays/s stream", "scene/Embree", "scene/stream", "local %", "verdict", "differ"):
+                "Mrays/s stream", "scene/Embree", "scene/stream", "local %", "ray space", "verdict", "differ"):
         table.add_column(col, justify="left" if col in ("mesh", "area", "segment", "verdict") else "right")
     worst = 0
     with console.status("scenes") as status:
@@ -197,7 +198,8 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                     worst = max(worst, differ)
                     table.add_row(label, case, segment, str(threads), f"{ours:.2f}", f"{alone:.2f}", f"{single:.2f}",
                                   f"{stream:.2f}", f"{ours / single:.2f}x", f"{ours / stream:.2f}x",
-                                  f"{100 * hits.resolved_locally.mean():.1f}", verdict, str(differ))
+                                  f"{100 * hits.resolved_locally.mean():.1f}",
+                                  "yes" if scene.ray_space_trees[0] else "no", verdict, str(differ))
     return table, worst
 
 
