@@ -68,6 +68,7 @@ def test_scene_answers_exactly_as_the_global_bvh(kind, seed):
         np.testing.assert_array_equal(fast.prim, reference.prim)
         np.testing.assert_array_equal(fast.u, reference.u)
         np.testing.assert_array_equal(scene.trace(rays, mode="any", order=order).hit, reference.hit)
+    assert len(scene.ray_space_trees) == len(areas) and all(isinstance(k, bool) for k in scene.ray_space_trees)
     allhits = scene.trace(rays, mode="all", stats=True)
     np.testing.assert_array_equal(allhits.t, reference.t)
     assert np.all(allhits.local_box_tests >= hits.local_box_tests)
@@ -75,6 +76,31 @@ def test_scene_answers_exactly_as_the_global_bvh(kind, seed):
     assert affine.mean() > 0.3 and hits.resolved_locally[affine].mean() > 0.3
     assert np.all(hits.fallback_box_tests[hits.resolved_locally] == 0)
     assert np.all(hits.local_box_tests[~affine] == 0)
+
+
+def test_ray_space_trees_answer_as_the_global_bvh():
+    # The bundled bunny under a point area that frames it: its ray-space tree costs a fifth less
+    # on the grid of its rays, so the scene keeps it; its own rays (from the near plane and from
+    # the eye), tilted ones and others answer as the global BVH.
+    mesh = bvhlab.load_mesh(bvhlab.scene_path("bunny"))
+    lo, hi = mesh.bounds.astype(np.float64)
+    c, r = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
+    d = np.array([-0.48, -0.6, -0.64])
+    area = bvhlab.PointArea(c - d * 2.5 * r, d, fov=(50, 50), near=0.5 * r, far=5 * r)
+    scene = bvhlab.Scene(mesh, [area])
+    assert scene.ray_space_trees == [True]
+    rays = area.sample_rays(6000, seed=4)
+    rays[::3, 0:3] = area.eye                                        # from the eye
+    rays[1::3, 4:7] += np.float32(0.01)                              # tilted: not own rays
+    rays[2::6, 7] = np.inf
+    reference = scene.global_bvh.intersect(rays)
+    for mode in ("closest", "any"):
+        fast = scene.trace(rays, mode=mode)
+        np.testing.assert_array_equal(fast.hit, reference.hit)
+        if mode == "closest":
+            np.testing.assert_array_equal(fast.t, reference.t)
+            np.testing.assert_array_equal(fast.prim, reference.prim)
+            np.testing.assert_array_equal(fast.u, reference.u)
 
 
 def test_lookup_and_affinity_agree_with_brute_force():
