@@ -60,11 +60,12 @@ void bind_scene(nb::module_& m) {
                 return choice_dict(*choice);
             },
             "area"_a)
-        .def("ray_space_trees",
+        .def("ray_space_bytes",  // per area: its ray-space tree's bytes, 0 where it has none
              [](const Scene& s) {
-                 std::vector<bool> kept(s.area_count());
-                 for (std::size_t i = 0; i < kept.size(); ++i) kept[i] = s.space_tree(i) != nullptr;
-                 return kept;
+                 std::vector<std::size_t> bytes(s.area_count());
+                 for (std::size_t i = 0; i < bytes.size(); ++i)
+                     bytes[i] = s.space_tree(i) ? s.space_tree(i)->memory_bytes() : 0;
+                 return bytes;
              })
         .def(
             "global_bvh", [](const Scene& s) { return &s.global(); }, nb::rv_policy::reference_internal)

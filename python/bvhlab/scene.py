@@ -315,7 +315,7 @@ class Scene:
         """Per area, whether a coherent batch traces its own rays through a local tree built in
         the area's ray space (kept where a grid of the area's rays costs less there;
         docs/coherent.md, "Ray-space trees"). The answers are the same either way."""
-        return list(self._core.ray_space_trees())
+        return [b > 0 for b in self._core.ray_space_bytes()]
 
     @property
     def global_bvh(self) -> Bvh:
@@ -337,11 +337,13 @@ class Scene:
 
     @property
     def memory(self) -> dict:
-        """Bytes of the local BVHs (a list, per area), the global BVH, the index, and in total."""
+        """Bytes of the local BVHs (a list, per area), the ray-space trees (likewise, 0 where an
+        area has none: ray_space_trees), the global BVH, the index, and in total."""
         local = [b.memory_bytes if (b := self.local_bvh(i)) else 0 for i in range(len(self.areas))]
+        space = [int(b) for b in self._core.ray_space_bytes()]
         index = self._core.index_stats[2]
-        return {"local": local, "global": self._core.global_memory_bytes, "index": index,
-                "total": sum(local) + self._core.global_memory_bytes + index}
+        return {"local": local, "ray_space": space, "global": self._core.global_memory_bytes, "index": index,
+                "total": sum(local) + sum(space) + self._core.global_memory_bytes + index}
 
     @property
     def index_stats(self) -> dict:

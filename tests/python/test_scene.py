@@ -188,7 +188,8 @@ def test_break_even_and_memory():
     with pytest.raises(bvhlab.ParameterError, match="unknown query 'nearest'"):
         scene.break_even(rays, query="nearest")
     mem = scene.memory
-    assert mem["total"] == sum(mem["local"]) + mem["global"] + mem["index"] and mem["local"][0] > 0
+    assert mem["total"] == sum(mem["local"]) + sum(mem["ray_space"]) + mem["global"] + mem["index"]
+    assert mem["local"][0] > 0 and len(mem["ray_space"]) == len(mem["local"])
     local = scene.local_bvh(0)  # the scene's own local tree, with its records
     assert len(local.construction()) == local.node_count and mem["local"][0] == local.memory_bytes
     own = bvhlab.build_bvh(mesh, heuristic="pah", area=area, triangles=area.select_triangles(mesh))

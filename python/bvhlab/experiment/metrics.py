@@ -136,8 +136,8 @@ def run_case(spec, case, mesh, threads=None, viewer: bool = True) -> tuple[dict,
         "fallback_share": summary["fallback_share"], "mean_orientations_tried": summary["mean_orientations_tried"],
         "local_build_seconds": own.build_seconds, "scene_build_seconds": scene_seconds,
         **{k: v for k, v in summary.items() if k.startswith("build_") and k != "build_seconds"},
-        "memory_local_bytes": memory["local"][0], "memory_global_bytes": memory["global"],
-        "memory_index_bytes": memory["index"],
+        "memory_local_bytes": memory["local"][0], "memory_ray_space_bytes": memory["ray_space"][0],
+        "memory_global_bytes": memory["global"], "memory_index_bytes": memory["index"],
     }
     w = window_coordinates(area, rays)
     view = case_view(case, area, spec.areas[case.area], scene, own, closest, allhits, rays, w,
