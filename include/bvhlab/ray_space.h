@@ -21,6 +21,7 @@
 #include "bvhlab/lanes.h"
 #include "bvhlab/traverse.h"
 #include "bvhlab/triangle_bvh.h"
+#include "bvhlab/wide_traverse.h"
 
 namespace bvhlab {
 
@@ -92,54 +93,33 @@ namespace detail {
 // lies in its rectangle and its depth range meets the segment's; its entry distance is where
 // the ray reaches the box's near depth.
 template <int N, class LeafPrefetch>
-class SpaceNodes {
+class SpaceNodes : public WideNodeWalk<N, LeafPrefetch> {
 public:
     using F = typename Lanes<N>::F;
-    static constexpr int kMaxChildren = N;
-    struct Met {
-        const WideNode<N>* node;
-        F t;
-    };
+    using Met = typename WideNodeWalk<N, LeafPrefetch>::Met;
     struct Segment {
         F near, far;  // the segment's depth range
     };
 
     SpaceNodes(const WideBvh<N>& bvh, const SpaceRay& ray, const LeafPrefetch& leaf_prefetch)
-        : nodes_(bvh.nodes.data()), ray_(ray), x_(splat<N>(ray.x)), y_(splat<N>(ray.y)), z0_(splat<N>(ray.z0)),
-          inv_dz_(splat<N>(1.0f / ray.dz)), leaf_prefetch_(leaf_prefetch) {}
+        : WideNodeWalk<N, LeafPrefetch>(bvh, leaf_prefetch), ray_(ray), x_(splat<N>(ray.x)), y_(splat<N>(ray.y)),
+          z0_(splat<N>(ray.z0)), inv_dz_(splat<N>(1.0f / ray.dz)) {}
 
     [[nodiscard]] Segment segment(float tmin, float far) const {
         return {splat<N>(ray_.z0 + tmin * ray_.dz), splat<N>(ray_.z0 + far * ray_.dz)};
     }
     [[nodiscard]] unsigned meet(std::uint32_t index, const Segment& s, Met& met) const {
-        met.node = nodes_ + index;
-        __builtin_prefetch(met.node->first);
-        const auto& b = met.node->bounds;
-        const F lo_z = load(b[4]);
-        const auto in = (load(b[0]) <= x_) & (load(b[1]) >= x_) & (load(b[2]) <= y_) & (load(b[3]) >= y_) &
-                        (lo_z <= s.far) & (load(b[5]) >= s.near);
+        const auto& b = this->visit(index, met).bounds;
+        const F lo_z = load_lanes<N>(b[4]);
+        const auto in = (load_lanes<N>(b[0]) <= x_) & (load_lanes<N>(b[1]) >= x_) & (load_lanes<N>(b[2]) <= y_) &
+                        (load_lanes<N>(b[3]) >= y_) & (lo_z <= s.far) & (load_lanes<N>(b[5]) >= s.near);
         met.t = (lo_z - z0_) * inv_dz_;
         return mask_bits<N>(in);
     }
-    [[nodiscard]] static TraversalEntry entry(const Met& met, int i) {
-        return {met.node->first[i], met.node->count[i], met.t[i]};
-    }
-    [[nodiscard]] static float distance(const Met& met, int i) { return met.t[i]; }
-    [[nodiscard]] int children(std::uint32_t index) const { return nodes_[index].children(); }
-    [[gnu::always_inline]] void prefetch(const TraversalEntry& e) const {
-        if (e.count != 0) leaf_prefetch_(e.first, e.count);
-    }
 
 private:
-    [[nodiscard]] static F load(const float* row) {
-        F v;
-        std::memcpy(&v, row, sizeof v);
-        return v;
-    }
-    const WideNode<N>* nodes_;
     SpaceRay ray_;
     F x_, y_, z0_, inv_dz_;
-    const LeafPrefetch& leaf_prefetch_;
 };
 
 }  // namespace detail

@@ -17,9 +17,10 @@ namespace bvhlab {
 
 namespace detail {
 
-// The node intersector of a wide tree: one SIMD test of a node's N child boxes.
+// What the node intersectors of a wide tree share, whatever their box test: the node met and its
+// children's entry distances, a child's entry, and what a leaf met asks for.
 template <int N, class LeafPrefetch>
-class WideNodes {
+class WideNodeWalk {
 public:
     static constexpr int kMaxChildren = N;
     struct Met {
@@ -27,23 +28,6 @@ public:
         typename Lanes<N>::F t;
     };
 
-    WideNodes(const WideBvh<N>& bvh, const BoxRay& ray, const LeafPrefetch& leaf_prefetch)
-        : nodes_(bvh.nodes.data()), ray_(ray), leaf_prefetch_(leaf_prefetch) {}
-
-    struct Segment {
-        typename Lanes<N>::F tmin, far;
-    };
-    [[nodiscard]] static Segment segment(float tmin, float far) {
-        return {splat<N>(tmin), splat<N>(WideBoxRay<N>::finite_far(far))};
-    }
-    [[nodiscard]] unsigned meet(std::uint32_t index, const Segment& s, Met& met) const {
-        met.node = nodes_ + index;
-        // The child references lie past the boxes (the node's last cache line for N = 8):
-        // ask for them now, so that their latency overlaps the box test's.
-        __builtin_prefetch(met.node->first);
-        const WideNode<N>& node = *met.node;
-        return ray_.meet(&node.bounds[0][0], s.tmin, s.far, met.t);
-    }
     [[nodiscard]] static TraversalEntry entry(const Met& met, int i) {
         return {met.node->first[i], met.node->count[i], met.t[i]};
     }
@@ -61,10 +45,44 @@ public:
         if (e.count != 0) leaf_prefetch_(e.first, e.count);
     }
 
+protected:
+    WideNodeWalk(const WideBvh<N>& bvh, const LeafPrefetch& leaf_prefetch)
+        : nodes_(bvh.nodes.data()), leaf_prefetch_(leaf_prefetch) {}
+    // Node `index`, as met. Its child references lie past the boxes (the node's last cache line
+    // for N = 8): they are asked for now, so that their latency overlaps the box test's.
+    [[nodiscard, gnu::always_inline]] const WideNode<N>& visit(std::uint32_t index, Met& met) const {
+        met.node = nodes_ + index;
+        __builtin_prefetch(met.node->first);
+        return *met.node;
+    }
+
 private:
     const WideNode<N>* nodes_;
-    WideBoxRay<N> ray_;
     const LeafPrefetch& leaf_prefetch_;
+};
+
+// The node intersector of a wide tree: one SIMD test of a node's N child boxes.
+template <int N, class LeafPrefetch>
+class WideNodes : public WideNodeWalk<N, LeafPrefetch> {
+public:
+    using Met = typename WideNodeWalk<N, LeafPrefetch>::Met;
+
+    WideNodes(const WideBvh<N>& bvh, const BoxRay& ray, const LeafPrefetch& leaf_prefetch)
+        : WideNodeWalk<N, LeafPrefetch>(bvh, leaf_prefetch), ray_(ray) {}
+
+    struct Segment {
+        typename Lanes<N>::F tmin, far;
+    };
+    [[nodiscard]] static Segment segment(float tmin, float far) {
+        return {splat<N>(tmin), splat<N>(WideBoxRay<N>::finite_far(far))};
+    }
+    [[nodiscard]] unsigned meet(std::uint32_t index, const Segment& s, Met& met) const {
+        const WideNode<N>& node = this->visit(index, met);
+        return ray_.meet(&node.bounds[0][0], s.tmin, s.far, met.t);
+    }
+
+private:
+    WideBoxRay<N> ray_;
 };
 
 }  // namespace detail

@@ -47,6 +47,19 @@ std::vector<Ray> own_rays(const InfluenceArea& area, std::uint32_t seed, int cou
     return rays;
 }
 
+// A world tree over the mesh, the area's ray space for it, and the triangles the tree holds.
+struct Trees {
+    TriangleBvh world;
+    std::optional<RaySpace> space;
+    std::vector<Triangle> triangles;
+    std::vector<std::uint32_t> faces;
+    Trees(const Mesh& mesh, const InfluenceArea& area) : world(mesh, BuildParams{}, 2) {
+        const Aabb bounds = world.bvh().nodes[0].bounds();
+        space = RaySpace::of(area, bounds, tolerance_of(bounds));
+        world.held_triangles(triangles, faces);
+    }
+};
+
 void expect_same(const Hit& got, const Hit& want, const std::string& what) {
     ASSERT_EQ(got.prim, want.prim) << what;
     ASSERT_EQ(got.t, want.t) << what;
@@ -57,18 +70,14 @@ void expect_same(const Hit& got, const Hit& want, const std::string& what) {
 // Every own ray of `area` through a ray-space tree of the whole mesh against the world tree
 // (closest: to the bit; any: hit or miss) and brute force.
 void check_area(const Mesh& mesh, const InfluenceArea& area, const std::string& name, int count = 3000) {
-    BuildParams params;
-    params.width = 8;
-    const TriangleBvh world(mesh, params, 2);
-    const Aabb bounds = world.bvh().nodes[0].bounds();
-    const std::optional<RaySpace> space = RaySpace::of(area, bounds, tolerance_of(bounds));
+    const Trees trees(mesh, area);
+    const TriangleBvh& world = trees.world;
+    const std::optional<RaySpace>& space = trees.space;
     ASSERT_TRUE(space.has_value());
-    std::vector<Triangle> triangles;
-    std::vector<std::uint32_t> faces;
-    world.held_triangles(triangles, faces);
     for (const int width : {4, 8}) {
+        BuildParams params;
         params.width = width;
-        const SpaceBvh tree(*space, triangles, faces, params, 2);
+        const SpaceBvh tree(*space, trees.triangles, trees.faces, params, 2);
         int own = 0, found = 0;
         const std::vector<Ray> rays = own_rays(area, 17, count);
         for (std::size_t i = 0; i < rays.size(); ++i) {
@@ -119,15 +128,11 @@ TEST(RaySpace, RaysAlongSharedEdgesAndVerticesFindOneOfTheirTriangles) {
         }
     const Mesh mesh{vertices, faces};
     const PlaneArea plane({12, 12, 5}, {0, 0, -1}, 20, 20, 10);
-    BuildParams params;
-    const TriangleBvh world(mesh, params, 2);
-    const Aabb bounds = world.bvh().nodes[0].bounds();
-    const std::optional<RaySpace> space = RaySpace::of(plane, bounds, tolerance_of(bounds));
+    const Trees trees(mesh, plane);
+    const TriangleBvh& world = trees.world;
+    const std::optional<RaySpace>& space = trees.space;
     ASSERT_TRUE(space.has_value());
-    std::vector<Triangle> triangles;
-    std::vector<std::uint32_t> held;
-    world.held_triangles(triangles, held);
-    const SpaceBvh tree(*space, triangles, held, params, 2);
+    const SpaceBvh tree(*space, trees.triangles, trees.faces, BuildParams{}, 2);
     int hits = 0;
     for (int y = 4; y <= 20; ++y)
         for (int x = 4; x <= 20; ++x)
