@@ -36,8 +36,9 @@ ordering is part of the time), Embree the better of that order and a Morton orde
 rtcIntersect1 and the Morton order for its coherent stream (rtcIntersect1M, coherent flag,
 256 rays a call; timed in the C++ harness, without Python's overhead). Also the global BVH
 alone, the share resolved locally, whether the scene kept a ray-space tree for the area
-(Scene.ray_space_trees, docs/coherent.md), and the answers that differ from the global BVH's,
-with and without counters (must be 0).
+(Scene.ray_space_trees, docs/coherent.md) and, where it did, the same scene without one
+(ray_space="off"), and the answers that differ from the global BVH's, with and without
+counters (must be 0).
 
 The workload table (`workloads`) runs the two workloads of bvhlab.workloads (shadow rays
 toward two lights over the bunny, any hit; a heliostat field's sun rays, closest hit, and its
@@ -167,13 +168,16 @@ def scene_cases() -> list[tuple[str, bvhlab.Mesh, str, bvhlab.InfluenceArea]]:
 
 def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]:
     table = Table(title=f"Specialised Scene on each area's own rays ({count} rays, median of {repeats})")
-    for col in ("mesh", "area", "segment", "threads", "Mrays/s scene", "Mrays/s global", "Mrays/s Embree",
-                "Mrays/s stream", "scene/Embree", "scene/stream", "local %", "ray space", "verdict", "differ"):
+    for col in ("mesh", "area", "segment", "threads", "Mrays/s scene", "Mrays/s no ray space", "Mrays/s global",
+                "Mrays/s Embree", "Mrays/s stream", "scene/Embree", "scene/stream", "local %", "ray space", "verdict",
+                "differ"):
         table.add_column(col, justify="left" if col in ("mesh", "area", "segment", "verdict") else "right")
     worst = 0
     with console.status("scenes") as status:
         for label, mesh, case, area in scene_cases():
             scene = bvhlab.Scene(mesh, [area])
+            kept = scene.ray_space_trees[0]
+            plain = bvhlab.Scene(mesh, [area], ray_space="off") if kept else scene
             glob = scene.global_bvh
             sampled = area.sample_rays(count, seed=1)
             infinite = sampled.copy()
@@ -186,6 +190,7 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                     # bvhlab gets the rays in the order they were sampled; Embree the better of that
                     # order and a Morton order for rtcIntersect1, and the Morton order for its stream.
                     ours = rate(lambda: scene.trace(rays, threads=threads), len(rays), repeats)
+                    without = rate(lambda: plain.trace(rays, threads=threads), len(rays), repeats) if kept else ours
                     alone = rate(lambda: glob.intersect(rays, threads=threads), len(rays), repeats)
                     as_sampled = run_case(mesh, rays, threads, repeats)
                     in_order = run_case(mesh, coherent, threads, repeats)
@@ -196,10 +201,10 @@ def scene_table(count: int, repeats: int, console: Console) -> tuple[Table, int]
                     differ = int(np.sum((hits.t != ref.t) | (hits.prim != ref.prim) |
                                         (fast.t != ref.t) | (fast.prim != ref.prim)))
                     worst = max(worst, differ)
-                    table.add_row(label, case, segment, str(threads), f"{ours:.2f}", f"{alone:.2f}", f"{single:.2f}",
-                                  f"{stream:.2f}", f"{ours / single:.2f}x", f"{ours / stream:.2f}x",
-                                  f"{100 * hits.resolved_locally.mean():.1f}",
-                                  "yes" if scene.ray_space_trees[0] else "no", verdict, str(differ))
+                    table.add_row(label, case, segment, str(threads), f"{ours:.2f}", f"{without:.2f}", f"{alone:.2f}",
+                                  f"{single:.2f}", f"{stream:.2f}", f"{ours / single:.2f}x", f"{ours / stream:.2f}x",
+                                  f"{100 * hits.resolved_locally.mean():.1f}", "yes" if kept else "no", verdict,
+                                  str(differ))
     return table, worst
 
 

@@ -150,8 +150,10 @@ void Scene::save(ArchiveWriter& out) const {
     global_->save(out);
 }
 
-std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceArea* const> areas) {
+std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceArea* const> areas,
+                                   RaySpaceTrees ray_space) {
     std::unique_ptr<Scene> s(new Scene);
+    s->params_.ray_space = ray_space;
     const auto count = in.value<std::uint64_t>("area count");
     if (count != areas.size())
         throw AreaError("the saved scene has " + std::to_string(count) + " area(s), " +
@@ -201,9 +203,9 @@ std::string Scene::save() const {
 }
 
 std::unique_ptr<Scene> Scene::load(std::string_view file, std::span<const InfluenceArea* const> areas,
-                                   const std::string& source) {
+                                   const std::string& source, RaySpaceTrees ray_space) {
     ArchiveReader in(file, ArchiveKind::scene, source);
-    std::unique_ptr<Scene> s = load(in, areas);
+    std::unique_ptr<Scene> s = load(in, areas, ray_space);
     in.finish();
     return s;
 }

@@ -45,7 +45,7 @@ struct SceneParams {
     // Each plane or point area's local triangles are also built into a tree in the area's ray
     // space (ray_space.h), kept where it costs less than the local tree on a grid of the area's
     // rays (or always, or never): a coherent batch traces the area's own rays through it, with
-    // the same answers. Not saved with the scene: a loaded scene makes them again, where cheaper.
+    // the same answers. Not saved with the scene: load makes them again, as it is told.
     RaySpaceTrees ray_space = RaySpaceTrees::where_cheaper;
     // The local trees' query: all builds them on local.heuristic's P (PAH: the all-hits cost);
     // closest and any build each for that query from its area's visibility through the global
@@ -119,10 +119,13 @@ public:
     // constructor did (which must outlive the scene) and refuses others by number; the index
     // over the volumes is made again. The build parameters are not kept. Throws ArchiveError.
     [[nodiscard]] std::string save() const;
+    // `ray_space` says which ray-space trees the loaded scene makes (SceneParams::ray_space).
     [[nodiscard]] static std::unique_ptr<Scene> load(std::string_view file, std::span<const InfluenceArea* const> areas,
-                                                     const std::string& source = "bytes");
+                                                     const std::string& source = "bytes",
+                                                     RaySpaceTrees ray_space = RaySpaceTrees::where_cheaper);
     void save(ArchiveWriter& out) const;
-    [[nodiscard]] static std::unique_ptr<Scene> load(ArchiveReader& in, std::span<const InfluenceArea* const> areas);
+    [[nodiscard]] static std::unique_ptr<Scene> load(ArchiveReader& in, std::span<const InfluenceArea* const> areas,
+                                                     RaySpaceTrees ray_space = RaySpaceTrees::where_cheaper);
 
 private:
     Scene() = default;  // for load

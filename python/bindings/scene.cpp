@@ -3,6 +3,18 @@
 
 namespace bvhlab::bindings {
 
+namespace {
+
+// The Python names of SceneParams::ray_space.
+RaySpaceTrees parse_ray_space(const std::string& name) {
+    if (name == "auto") return RaySpaceTrees::where_cheaper;
+    if (name == "off") return RaySpaceTrees::off;
+    if (name == "always") return RaySpaceTrees::always;
+    throw ParameterError("unknown ray_space '" + name + "' (expected 'auto', 'off' or 'always')");
+}
+
+}  // namespace
+
 void bind_scene(nb::module_& m) {
     nb::class_<Scene>(m, "Scene")
         .def(
@@ -11,8 +23,9 @@ void bind_scene(nb::module_& m) {
                const std::vector<const InfluenceArea*>& areas, const BuildParams& local, const BuildParams& global,
                const std::string& index, int max_depth, int resolution, double affinity_deg, bool compat_paper,
                bool paper_octree, const std::string& local_query, int visibility_resolution, int threads,
-               const std::vector<Construction*>& records) {
+               const std::vector<Construction*>& records, const std::string& ray_space) {
                 SceneParams p;
+                p.ray_space = parse_ray_space(ray_space);
                 p.local_query = as_mode(local_query);
                 p.visibility_resolution = visibility_resolution;
                 p.local = local;
@@ -30,17 +43,18 @@ void bind_scene(nb::module_& m) {
             },
             "vertices"_a, "faces"_a, "areas"_a, "local"_a, "global_"_a, "index"_a, "max_depth"_a, "resolution"_a,
             "affinity_deg"_a, "compat_paper"_a, "paper_octree"_a, "local_query"_a, "visibility_resolution"_a,
-            "threads"_a, "records"_a)
+            "threads"_a, "records"_a, "ray_space"_a)
         .def("save", [](const Scene& s) { return as_bytes(s.save()); })
         .def_static(
             "load",
             [](const In<std::uint8_t, -1>& data, const std::vector<const InfluenceArea*>& areas,
-               const std::string& source) {
+               const std::string& source, const std::string& ray_space) {
                 const std::string_view file(reinterpret_cast<const char*>(data.data()), data.shape(0));
+                const RaySpaceTrees kept = parse_ray_space(ray_space);
                 nb::gil_scoped_release release;
-                return Scene::load(file, areas, source);
+                return Scene::load(file, areas, source, kept);
             },
-            "data"_a, "areas"_a, "source"_a)
+            "data"_a, "areas"_a, "source"_a, "ray_space"_a)
         .def(
             "local",
             [](const Scene& s, std::size_t i) {

@@ -26,6 +26,8 @@ from .mesh import Mesh
 from .rays import check_rays
 
 TOP_LEVELS = _core.INDEX_KINDS
+# Which ray-space trees a scene keeps (docs/coherent.md, "Ray-space trees").
+RAY_SPACE = ("auto", "off", "always")
 TOP_LEVEL_PARAMETERS = {"max_depth": 5, "resolution": 16}
 TOP_LEVEL_RANGES = {"max_depth": (0, _core.INDEX_MAX_DEPTH), "resolution": (1, _core.INDEX_MAX_RESOLUTION)}
 
@@ -80,7 +82,10 @@ class Scene:
     an octree cell that lists the area, and a ray is in the areas its origin's cell lists
     (`top_level_params` max_depth levels). `width` (2, 4 or 8)
     is the local and global trees' (see build_bvh; default the fastest on this CPU), unless
-    `local` or `global_` give their own.
+    `local` or `global_` give their own. `ray_space`: "auto" builds each plane and point area's
+    local triangles into a tree in the area's ray space too and keeps it where a grid of the
+    area's rays costs less there (its own rays then go through it, with the same answers;
+    `ray_space_trees` says which were kept), "off" builds none, "always" keeps every one.
 
     Each local BVH holds the triangles that meet its area's volume, and those within 1e-5 of
     the scene's diagonal of it (so that rounding where a ray leaves the volume never decides an
@@ -91,9 +96,9 @@ class Scene:
     def __init__(self, mesh: Mesh, areas, local: dict | None = None, global_: dict | None = None,
                  top_level: str = "octree", top_level_params: dict | None = None, affinity_deg: float = 5.0,
                  compat: str | None = None, threads: int | None = None, width: int | None = None,
-                 paper_octree: bool = False):
+                 paper_octree: bool = False, ray_space: str = "auto"):
         self._configure(mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width,
-                        paper_octree)
+                        paper_octree, ray_space)
         self._records = [_core.Construction() for _ in self.areas]
         tl = self.top_level_params
         try:
@@ -101,13 +106,16 @@ class Scene:
                                      self._global_params, top_level, int(tl["max_depth"]), int(tl["resolution"]),
                                      self.affinity_deg, compat == "paper", self.paper_octree,
                                      self._local_query[0], self._local_query[1], _threads(threads),
-                                     self._records)
+                                     self._records, self.ray_space)
         except MeshError as e:
             raise MeshError(f"{mesh.name}: {e}") from e
 
     def _configure(self, mesh, areas, local, global_, top_level, top_level_params, affinity_deg, compat, width,
-                   paper_octree=False):
+                   paper_octree=False, ray_space="auto"):
         """Checks the arguments and sets everything but the core scene and its records."""
+        if ray_space not in RAY_SPACE:
+            raise ParameterError(f"unknown ray_space {ray_space!r} (expected {_choices(RAY_SPACE)})")
+        self.ray_space = ray_space
         if not isinstance(mesh, Mesh):
             raise TypeError(f"mesh must be a bvhlab.Mesh, got {type(mesh).__name__}")
         self.areas = list(areas)
@@ -162,7 +170,8 @@ class Scene:
         global_ = dict(zip(("heuristic", "orientation"), self._global_names, strict=True))
         header = dict(areas=[a.spec() for a in self.areas], top_level=self.top_level,
                       top_level_params=self.top_level_params, affinity_deg=self.affinity_deg, compat=self.compat,
-                      paper_octree=self.paper_octree, local=local | build_params_dict(self._local_params),
+                      paper_octree=self.paper_octree, ray_space=self.ray_space,
+                      local=local | build_params_dict(self._local_params),
                       global_=global_ | build_params_dict(self._global_params))
         records = [saved.record_array(r) for r in self._records]
         return saved.encode("scene", header, self.mesh, records, self._core.save())
@@ -359,9 +368,10 @@ def scene_from_bytes(data: bytes, source: str = "bytes") -> Scene:
         raise SavedFileError(f"{source}: corrupt file: {len(rows)} build records for {len(areas)} areas")
     scene = Scene.__new__(Scene)
     scene._configure(mesh, areas, head["local"], head["global_"], head["top_level"], head["top_level_params"],
-                     head["affinity_deg"], head["compat"], None, head.get("paper_octree", False))
+                     head["affinity_deg"], head["compat"], None, head.get("paper_octree", False),
+                     head.get("ray_space", "auto"))
     scene._records = [saved.restore_record(r) for r in rows]
-    scene._core = _core.Scene.load(core, [a._core for a in areas], source)
+    scene._core = _core.Scene.load(core, [a._core for a in areas], source, scene.ray_space)
     return scene
 
 

@@ -1,5 +1,7 @@
 """The specialised scene: exactly the global BVH's answers, for every index kind and ray."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -94,13 +96,21 @@ def test_ray_space_trees_answer_as_the_global_bvh():
     rays[1::3, 4:7] += np.float32(0.01)                              # tilted: not own rays
     rays[2::6, 7] = np.inf
     reference = scene.global_bvh.intersect(rays)
-    for mode in ("closest", "any"):
-        fast = scene.trace(rays, mode=mode)
-        np.testing.assert_array_equal(fast.hit, reference.hit)
-        if mode == "closest":
-            np.testing.assert_array_equal(fast.t, reference.t)
-            np.testing.assert_array_equal(fast.prim, reference.prim)
-            np.testing.assert_array_equal(fast.u, reference.u)
+    off = bvhlab.Scene(mesh, [area], ray_space="off")
+    assert off.ray_space_trees == [False] and off.memory["ray_space"] == [0] < scene.memory["ray_space"]
+    loaded = pickle.loads(pickle.dumps(off))  # what a scene was told is kept with it
+    assert loaded.ray_space == "off" and loaded.ray_space_trees == [False]
+    assert pickle.loads(pickle.dumps(scene)).ray_space_trees == [True]
+    for s in (scene, off):
+        for mode in ("closest", "any"):
+            fast = s.trace(rays, mode=mode)
+            np.testing.assert_array_equal(fast.hit, reference.hit)
+            if mode == "closest":
+                np.testing.assert_array_equal(fast.t, reference.t)
+                np.testing.assert_array_equal(fast.prim, reference.prim)
+                np.testing.assert_array_equal(fast.u, reference.u)
+    with pytest.raises(bvhlab.ParameterError, match="unknown ray_space 'maybe'"):
+        bvhlab.Scene(mesh, [area], ray_space="maybe")
 
 
 def test_lookup_and_affinity_agree_with_brute_force():
