@@ -193,8 +193,8 @@ private:
     [[nodiscard]] Hit after_local(const Ray& ray, std::size_t area, const Plan& plan, SceneRayStats& stats) const;
     // A ray's local part [a, b] in a coherent batch (Plan, without the part before the volume),
     // or a = NaN for a ray of an area with a local BVH that takes the ray by ray path (a part
-    // before the volume, the paper's protocol); and an own ray's place in the area's ray space. A ray of no area, or of an area without a local
-    // BVH, goes to the global BVH whole.
+    // before the volume, the paper's protocol); and an own ray's place in the area's ray space.
+    // A ray of no area, or of an area without a local BVH, goes to the global BVH whole.
     struct Part {
         float a, b;
         SpaceRay space;  // where the area's ray-space tree takes the ray (dz > 0), else dz = 0
