@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <vector>
 
 namespace bvhlab {
@@ -84,7 +83,8 @@ Aabb RaySpace::bounds(const Triangle& tri) const {
     box.hi.z = above(hi[2] + margin_);
     // A point area's image of a triangle in front of the eye is the triangle of its vertices'
     // images; a hit point within the margin of the triangle at depth z >= z_min - margin, on a
-    // line within d of the eye, lies within (margin + d) (1 + |u|) / z of it in u and v. Nearer the eye than twice the margin, or behind it: every (u, v).
+    // line within d of the eye, lies within (margin + d) (1 + |u|) / z of it in u and v. A
+    // triangle nearer the eye than twice the margin, or behind it, may be met at any (u, v).
     // Every own ray's (x, y) lies within the extents, so x and y are cut to them: a triangle
     // that reaches beyond the window, or has no bounded image, gets a box no larger than it.
     const double ex = above(extent_x_), ey = above(extent_y_);
@@ -130,11 +130,7 @@ SpaceBvh::SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, s
     p.paper_probability = false;
     const Mesh mesh{vertices, own};
     tree_.reset(new TriangleBvh(mesh, p, threads, nullptr, nullptr, std::nullopt, nullptr, nullptr, &space_));
-    // Hits name the faces the triangles are.
-    for (std::uint32_t& id : tree_->bvh_.prim_ids) id = faces[id];
-    for (TrianglePacket& packet : tree_->packets_)
-        for (std::int32_t& prim : packet.prim)
-            if (prim >= 0) prim = std::int32_t(faces[std::size_t(prim)]);
+    tree_->renumber_faces(faces);  // hits name the faces the triangles are
 }
 
 }  // namespace bvhlab

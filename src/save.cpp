@@ -189,7 +189,8 @@ std::unique_ptr<Scene> Scene::load(ArchiveReader& in, std::span<const InfluenceA
                                                                   : nullptr);
     s->global_ = std::make_unique<TriangleBvh>(TriangleBvh::load(in));
     s->type_areas();  // after the affinity, which it reads
-    s->survey_trees(0);
+    s->survey_trees();
+    s->make_space_trees(0);
     IndexParams index_params = s->params_.index_params;
     index_params.tolerance = s->tolerance_;
     s->index_ = make_index(s->params_.index, s->areas_, index_params);

@@ -112,13 +112,14 @@ Scene::Scene(const Mesh& mesh, std::span<const InfluenceArea* const> areas, cons
         locals_.push_back(std::make_unique<TriangleBvh>(mesh, params.local, threads, &a, observer,
                                                         std::span<const std::uint32_t>(faces)));
     }
-    survey_trees(threads);
+    survey_trees();
+    make_space_trees(threads);
     IndexParams index_params = params.index_params;
     index_params.tolerance = tolerance_;
     index_ = make_index(params.index, areas_, index_params);
 }
 
-void Scene::survey_trees(int threads) {
+void Scene::survey_trees() {
     std::size_t bytes = global_->memory_bytes();
     for (const auto& local : locals_) bytes += local ? local->memory_bytes() : 0;
     // A plane area's rays share a direction: in coherent order they go as packets, which pays for
@@ -138,6 +139,9 @@ void Scene::survey_trees(int threads) {
         }
         complete_[i] = std::all_of(all.begin(), all.end(), [&](std::uint32_t f) { return f < in.size() && in[f]; });
     }
+}
+
+void Scene::make_space_trees(int threads) {
     // The ray-space trees, each kept where it costs less than the local tree on a grid of the
     // area's own rays (closest hits; box and triangle tests weighed by the local build's
     // constants, a ray-space box test taken as dear as a world one, though it is cheaper). On

@@ -179,6 +179,14 @@ void TriangleBvh::held_triangles(std::vector<Triangle>& triangles, std::vector<s
             if (p.prim[lane] >= 0) add(std::uint32_t(p.prim[lane]), p.triangle(lane));
 }
 
+void TriangleBvh::renumber_faces(std::span<const std::uint32_t> faces) {
+    for (std::uint32_t& id : bvh_.prim_ids) id = faces[id];
+    for (TrianglePacket& packet : packets_)
+        for (std::int32_t& prim : packet.prim)
+            if (prim >= 0) prim = std::int32_t(faces[std::size_t(prim)]);
+    mark_shared();
+}
+
 void TriangleBvh::mark_shared() {
     shared_.clear();
     if (bvh_.prim_ids.size() == triangle_count_) return;

@@ -19,7 +19,6 @@
 #include "bvhlab/area.h"
 #include "bvhlab/build.h"
 #include "bvhlab/lanes.h"
-#include "bvhlab/traverse.h"
 #include "bvhlab/triangle_bvh.h"
 #include "bvhlab/wide_traverse.h"
 
@@ -165,7 +164,7 @@ public:
     [[nodiscard]] std::size_t memory_bytes() const { return tree_->memory_bytes(); }
 
     // An own ray (`space`: RaySpace::own's answer for `ray`), as TriangleBvh::intersect answers it.
-    template <Mode mode, class Stats = NoStats>
+    template <Mode mode, class Stats>
     [[nodiscard]] Hit intersect(const Ray& ray, const SpaceRay& space, Stats& stats) const {
         return tree_->intersect_in_space<mode>(ray, space, stats);
     }

@@ -171,8 +171,10 @@ private:
     [[nodiscard]] std::int32_t eye_area_before(const Ray& ray, std::int32_t found) const;
     // typed_ and eyes_ from areas_ (and the affinity: cos_tolerance_, compat_paper).
     void type_areas();
-    // complete_ and sort_rays_ from the trees, and the ray-space trees (spaces_).
-    void survey_trees(int threads);
+    // complete_ and sort_rays_ from the trees.
+    void survey_trees();
+    // spaces_: each plane or point area's ray-space tree, where kept (SceneParams::ray_space).
+    void make_space_trees(int threads);
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
     struct Plan {

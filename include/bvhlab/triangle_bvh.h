@@ -269,6 +269,8 @@ private:
     void pack_leaves(WideBvh<N>& wide, std::span<const Triangle> triangles);
     // shared_ from the leaves' references.
     void mark_shared();
+    // Hits of triangle i name face faces[i] (a tree built over a mesh of its own, SpaceBvh).
+    void renumber_faces(std::span<const std::uint32_t> faces);
 
     Bvh bvh_;
     int width_ = 2;
