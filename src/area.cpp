@@ -1,13 +1,18 @@
 #include "bvhlab/area.h"
 
-#include "bvhlab/mesh.h"
-#include "bvhlab/names.h"
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <sstream>
 #include <stdexcept>
+#include <string>
+
+#include "bvhlab/mesh.h"
+#include "bvhlab/names.h"
+#include "parallel.h"
 
 namespace bvhlab {
 namespace {
@@ -494,6 +499,24 @@ double PointArea::probability(const Aabb& box) const {
         // (found by the fuzzer).
     }
     return window_share(projected_polygon(box, false));
+}
+
+void first_covering(std::span<const InfluenceArea* const> areas, std::span<const Ray> rays, double cos_tolerance,
+                    double tolerance, std::span<std::int32_t> out, int threads) {
+    if (out.size() != rays.size())
+        throw std::invalid_argument("first_covering: " + std::to_string(out.size()) + " answers for " +
+                                    std::to_string(rays.size()) + " rays");
+    detail::run_with_threads(threads, [&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, rays.size(), 4096), [&](const auto& r) {
+            for (std::size_t i = r.begin(); i < r.end(); ++i) {
+                const double length = length_in_double(rays[i].dir);
+                std::int32_t found = -1;
+                for (std::size_t a = 0; a < areas.size() && found < 0; ++a)
+                    if (areas[a]->covers(rays[i], length, cos_tolerance, tolerance)) found = std::int32_t(a);
+                out[i] = found;
+            }
+        });
+    });
 }
 
 }  // namespace bvhlab

@@ -4,7 +4,9 @@
 
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -274,5 +276,11 @@ private:
     double fov_h_, fov_v_, near_, far_;
     double window_measure_ = 1;  // solid angle of the window, for `solid_angle`
 };
+
+// For each ray, the first of `areas` that covers it (InfluenceArea::covers, the length in
+// double), as its index, or -1: how a batch's rays are assigned to areas fitted to them. In
+// parallel (threads <= 0: all cores).
+void first_covering(std::span<const InfluenceArea* const> areas, std::span<const Ray> rays, double cos_tolerance,
+                    double tolerance, std::span<std::int32_t> out, int threads = 0);
 
 }  // namespace bvhlab

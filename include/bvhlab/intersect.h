@@ -194,8 +194,9 @@ struct TriangleRay {
     I4 box_negative;  // all ones on the axes whose near plane is the box's upper one
     bool behind;
 
-    explicit TriangleRay(const Ray& ray) {
-        const BoxRay box(ray);
+    explicit TriangleRay(const Ray& ray) : TriangleRay(ray, BoxRay(ray)) {}
+    // The same from the ray's BoxRay, made already (a traversal's).
+    TriangleRay(const Ray& ray, const BoxRay& box) {
         constexpr float nan = std::numeric_limits<float>::quiet_NaN();
         box_org = F4{box.org.x, box.org.y, box.org.z, 0.0f};
         box_inv = F4{box.inv_dir.x, box.inv_dir.y, box.inv_dir.z, nan};
@@ -206,16 +207,20 @@ struct TriangleRay {
         behind = box.behind;
         const Vec3 a{std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)};
         kz = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
-        kx = (kz + 1) % 3;
-        ky = (kx + 1) % 3;
-        if (ray.dir[kz] < 0.0f) std::swap(kx, ky);  // keep the winding
-        ox = ray.org[kx];
-        oy = ray.org[ky];
-        oz = ray.org[kz];
-        dx = ray.dir[kx];
-        dy = ray.dir[ky];
-        dz = ray.dir[kz];
-        sz = box.inv_dir[kz];  // 1 / dz, as BoxRay made it
+        constexpr int next[3] = {1, 2, 0};
+        kx = next[kz];
+        ky = next[kx];
+        float o[3], d[3];  // indexed, as Vec3's operator[] chooses by comparisons
+        std::memcpy(o, &ray.org, sizeof(o));
+        std::memcpy(d, &ray.dir, sizeof(d));
+        if (d[kz] < 0.0f) std::swap(kx, ky);  // keep the winding
+        ox = o[kx];
+        oy = o[ky];
+        oz = o[kz];
+        dx = d[kx];
+        dy = d[ky];
+        dz = d[kz];
+        sz = box_inv[kz];  // 1 / dz, as BoxRay made it
         sx = dx * sz;
         sy = dy * sz;
     }

@@ -213,7 +213,7 @@ private:
         const std::uint32_t end = first + (count + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
         for (std::uint32_t k = first; k < end; ++k) {
             const TrianglePacket& p = packets_[k];
-            const PacketRay::Result r = ray.packet.intersect(p, tmin, tmax);
+            const PacketRay::Result r = ray.packet.intersect(p, ray.scalar, tmin, tmax);
             for (unsigned lanes = r.hits; lanes != 0; lanes &= lanes - 1) {
                 const int lane = std::countr_zero(lanes);
                 // A hit of an earlier lane may have shortened the segment.

@@ -124,11 +124,10 @@ struct PacketRay {
     using I = Lanes<4>::I;
     int kx, ky, kz;
     F ox, oy, oz, sx, sy, sz;
-    WideBoxRay<4> box;  // the scalar test's BoxRay data, lane for lane, for `reaches`
 
     explicit PacketRay(const TriangleRay& r)
         : kx(r.kx), ky(r.ky), kz(r.kz), ox(splat<4>(r.ox)), oy(splat<4>(r.oy)), oz(splat<4>(r.oz)),
-          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)), sz(splat<4>(r.sz)), box(r) {}
+          sx(splat<4>(r.sx)), sy(splat<4>(r.sy)), sz(splat<4>(r.sz)) {}
 
     struct Result {
         unsigned hits;    // lanes hit inside [tmin, tmax], with t, u, v below
@@ -136,7 +135,9 @@ struct PacketRay {
         F t, u, v;
     };
 
-    [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, float tmin, float tmax) const {
+    // The packet against the ray `r` this was made of.
+    [[nodiscard, gnu::always_inline]] Result intersect(const TrianglePacket& p, const TriangleRay& r, float tmin,
+                                                       float tmax) const {
         const auto vertex = [&](int i, int axis) { return load_lanes<4>(p.v[i][axis]); };
         const WatertightEdges<4> e = watertight_edges<4>(vertex, kx, ky, kz, ox, oy, oz, sx, sy);
         I prims;
@@ -146,26 +147,29 @@ struct PacketRay {
         // determinant's division is not waited for.
         if (mask_bits<4>(used & ~e.outside) == 0) return {0, 0, F{}, F{}, F{}};
         const WatertightLanes<4> w = watertight_finish<4>(e, sz, splat<4>(tmin), splat<4>(tmax));
-        Result r{0, 0, w.t, w.u, w.v};
-        r.hits = mask_bits<4>(used & w.inside);
-        r.scalar = mask_bits<4>(used & w.unsure);
-        if (r.hits != 0) {
+        Result res{0, 0, w.t, w.u, w.v};
+        res.hits = mask_bits<4>(used & w.inside);
+        res.scalar = mask_bits<4>(used & w.unsure);
+        if (res.hits != 0) {
             // A hit that fails TriangleRay::reaches is the scalar test's to settle.
-            const unsigned far_off = r.hits & ~reaches(p, tmin, r.t);
-            r.hits &= ~far_off;
-            r.scalar |= far_off;
+            const unsigned far_off = res.hits & ~reaches(p, r, tmin, res.t);
+            res.hits &= ~far_off;
+            res.scalar |= far_off;
         }
-        return r;
+        return res;
     }
 
-    // TriangleRay::reaches, lane by lane: WideBoxRay on the four triangles' boxes.
-    [[nodiscard, gnu::always_inline]] unsigned reaches(const TrianglePacket& p, float tmin, F t) const {
+    // TriangleRay::reaches, lane by lane: WideBoxRay on the four triangles' boxes. Its lanes
+    // are made here, from `r`'s, as only hits need them (most rays that reach a leaf hit once).
+    [[nodiscard, gnu::always_inline]] static unsigned reaches(const TrianglePacket& p, const TriangleRay& r,
+                                                              float tmin, F t) {
         F lo[3], hi[3];
         for (int k = 0; k < 3; ++k) {
             const F a = load_lanes<4>(p.v[0][k]), b = load_lanes<4>(p.v[1][k]), c = load_lanes<4>(p.v[2][k]);
             lo[k] = lane_min(lane_min(a, b), c);
             hi[k] = lane_max(lane_max(a, b), c);
         }
+        const WideBoxRay<4> box(r);
         F t_enter;
         return box.meet([&](int k, bool far) { return far != box.negative(k) ? hi[k] : lo[k]; }, splat<4>(tmin),
                         WideBoxRay<4>::finite_far(BoxRay::far_distances(t)), t_enter);

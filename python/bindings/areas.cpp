@@ -39,8 +39,13 @@ void bind_areas(nb::module_& m) {
             [](const InfluenceArea& a, const In<float, -1, 8>& rays, double cos_tolerance, double tolerance,
                Out<bool, -1> out) {
                 const auto r = as_rays(rays);
-                for (std::size_t i = 0; i < r.size(); ++i)
-                    out.data()[i] = a.covers(r[i], length_in_double(r[i].dir), cos_tolerance, tolerance);
+                std::vector<std::int32_t> found(r.size());
+                {
+                    nb::gil_scoped_release release;
+                    const InfluenceArea* one[] = {&a};
+                    first_covering(one, r, cos_tolerance, tolerance, found);
+                }
+                for (std::size_t i = 0; i < r.size(); ++i) out.data()[i] = found[i] == 0;
             },
             "rays"_a, "cos_tolerance"_a, "tolerance"_a, "out"_a)
         .def(
@@ -93,6 +98,16 @@ void bind_areas(nb::module_& m) {
             "lo_a"_a, "hi_a"_a, "lo_b"_a, "hi_b"_a, "culled"_a, "out"_a)
         .def_prop_ro("half_width", &InfluenceArea::half_width)
         .def_prop_ro("half_height", &InfluenceArea::half_height);
+
+    m.def(
+        "first_covering",
+        [](const std::vector<const InfluenceArea*>& areas, const In<float, -1, 8>& rays, double cos_tolerance,
+           double tolerance, Out<std::int32_t, -1> out) {
+            const auto r = as_rays(rays);
+            nb::gil_scoped_release release;
+            first_covering(areas, r, cos_tolerance, tolerance, std::span<std::int32_t>(out.data(), out.shape(0)));
+        },
+        "areas"_a, "rays"_a, "cos_tolerance"_a, "tolerance"_a, "out"_a);
 
     nb::class_<PlaneArea, InfluenceArea>(m, "PlaneArea")
         .def(

@@ -326,7 +326,7 @@ def fit_areas(rays: np.ndarray, max_areas: int = 8, affinity_deg: float = 5.0, m
             break
         areas.append(area)
         left[idx[got]] = False
-    assignment = np.full(n, -1, dtype=np.int32)
-    for i, area in enumerate(areas):
-        assignment[(assignment < 0) & covers(area, rays, affinity_deg, tolerance)] = i
+    assignment = np.empty(n, dtype=np.int32)
+    _core.first_covering([a._core for a in areas], np.ascontiguousarray(rays, dtype=np.float32),
+                         float(cos_affinity), float(tolerance), assignment)
     return FittedAreas(areas, assignment)

@@ -81,3 +81,34 @@ TEST(Area, RayThroughAWindowPointIsTheAreasRay) {
         }
     }
 }
+
+TEST(Area, FirstCoveringIsTheFirstAreaThatCovers) {
+    const PlaneArea plane({0, 0, -5}, {0.2f, 0.1f, 1}, 6, 5, 12);
+    const PointArea point({0, 0, -5}, {0.2f, 0.1f, 1}, 70, 50, 1, 14);
+    const PointArea other({4, 1, 0}, {-1, 0, 0}, 40, 30, 0.5f, 8);
+    const InfluenceArea* areas[] = {&plane, &point, &other};
+    std::mt19937 rng(5);
+    std::uniform_real_distribution<float> u(-1, 1);
+    std::vector<Ray> rays;
+    for (int i = 0; i < 20000; ++i) {
+        // Each area's own rays, and rays from anywhere in any direction.
+        const InfluenceArea& a = *areas[i % 3];
+        Ray r = a.ray_through({a.half_width() * u(rng), a.half_height() * u(rng)});
+        if (i % 4 == 3) r = {{6 * u(rng), 6 * u(rng), 6 * u(rng)}, 0, {u(rng), u(rng), u(rng) + 0.01f}, kInf};
+        rays.push_back(r);
+    }
+    const double cos_tolerance = std::cos(0.05), tolerance = 1e-5;
+    std::vector<std::int32_t> first(rays.size());
+    first_covering(areas, rays, cos_tolerance, tolerance, first, 2);
+    int found[4] = {};
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        std::int32_t expected = -1;
+        for (int a = 2; a >= 0; --a)
+            if (areas[a]->covers(rays[i], length_in_double(rays[i].dir), cos_tolerance, tolerance)) expected = a;
+        ASSERT_EQ(first[i], expected) << "ray " << i;
+        ++found[expected + 1];
+    }
+    for (int k = 0; k < 4; ++k) EXPECT_GT(found[k], 100) << k;  // every answer occurs
+    std::vector<std::int32_t> short_out(3);
+    EXPECT_THROW(first_covering(areas, rays, cos_tolerance, tolerance, short_out), std::invalid_argument);
+}

@@ -128,7 +128,7 @@ TEST(TrianglePacket, LanesAnswerAsTheScalarTest) {
         if (round % 5 == 0) ray.dir = {0, 0, -1};
         if (round % 7 == 0) ray.tmax = 5.0f;
         const TriangleRay scalar(ray);
-        const PacketRay::Result r = PacketRay(scalar).intersect(p, ray.tmin, ray.tmax);
+        const PacketRay::Result r = PacketRay(scalar).intersect(p, scalar, ray.tmin, ray.tmax);
         EXPECT_EQ(r.hits & r.scalar, 0u);
         for (int lane = 0; lane < 4; ++lane) {
             float t, u, v;

@@ -69,6 +69,12 @@ def test_the_generating_areas_are_recovered(bunny, seed):
     for i, area in enumerate(fitted.areas):
         mine = fitted.assignment == i
         assert covers(area, rays[mine], 5.0, 4e-7 * 4 * size).all()
+    # The assignment's rule, in parallel in the core: each ray to the first area that covers it.
+    covered = np.stack([covers(area, rays, 5.0, 4e-7 * 4 * size) for area in fitted.areas])
+    first = np.empty(len(rays), dtype=np.int32)
+    bvhlab._core.first_covering([a._core for a in fitted.areas], rays, float(np.cos(np.radians(5.0))),
+                                4e-7 * 4 * size, first)
+    assert np.array_equal(first, np.where(covered.any(axis=0), covered.argmax(axis=0), -1))
     scene = bvhlab.Scene(bunny, fitted.areas)
     reference = scene.global_bvh.intersect(rays)
     for order in ("caller", "coherent"):
