@@ -1,8 +1,13 @@
 #include "bvhlab/ray_space.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <vector>
+
+#include "parallel.h"
 
 namespace bvhlab {
 namespace {
@@ -111,8 +116,12 @@ Aabb RaySpace::bounds(const Triangle& tri) const {
 }
 
 SpaceBvh::SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, std::span<const std::uint32_t> faces,
-                   const BuildParams& params, int threads)
-    : space_(space) {
+                   const BuildParams& params, int threads, SpaceLayout layout)
+    : space_(space), layout_(layout) {
+    if (layout == SpaceLayout::grid) {
+        build_grid(triangles, faces, threads);
+        return;
+    }
     // The triangles as a mesh of their own (three vertices each); its face i is faces[i].
     std::vector<Vec3> vertices;
     vertices.reserve(3 * triangles.size());
@@ -131,6 +140,91 @@ SpaceBvh::SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, s
     const Mesh mesh{vertices, own};
     tree_.reset(new TriangleBvh(mesh, p, threads, nullptr, nullptr, std::nullopt, nullptr, nullptr, &space_));
     tree_->renumber_faces(faces);  // hits name the faces the triangles are
+}
+
+void SpaceBvh::build_grid(std::span<const Triangle> triangles, std::span<const std::uint32_t> faces, int threads) {
+    tree_.reset(new TriangleBvh());
+    tree_->width_ = 8;
+    tree_->triangle_count_ = triangles.size();
+    const std::size_t n = triangles.size();
+    std::vector<Aabb> boxes(n);
+    Aabb all;
+    for (std::size_t i = 0; i < n; ++i) {
+        boxes[i] = space_.bounds(triangles[i]);
+        all.extend(boxes[i]);
+    }
+    Grid& g = grid_;
+    g.nx = g.ny = 1;
+    if (n > 0) {
+        g.x0 = all.lo.x;
+        g.y0 = all.lo.y;
+        const double wx = std::max(double(all.hi.x) - all.lo.x, 1e-30), wy = std::max(double(all.hi.y) - all.lo.y, 1e-30);
+        // Cells of about the window's aspect; their number lowered while the triangles would fill
+        // more than kCellsPerTriangle cells each.
+        constexpr int kMaxCells = 1024;  // a side
+        for (double cells = std::max(1.0, double(n) / kTrianglesPerCell);; cells /= 2) {
+            g.nx = std::clamp(int(std::sqrt(cells * wx / wy)), 1, kMaxCells);
+            g.ny = std::clamp(int(cells / g.nx), 1, kMaxCells);
+            g.sx = float(g.nx / wx);
+            g.sy = float(g.ny / wy);
+            double entries = 0;
+            for (const Aabb& b : boxes)
+                entries += double(Grid::at(b.hi.x, g.x0, g.sx, g.nx) - Grid::at(b.lo.x, g.x0, g.sx, g.nx) + 1) *
+                           double(Grid::at(b.hi.y, g.y0, g.sy, g.ny) - Grid::at(b.lo.y, g.y0, g.sy, g.ny) + 1);
+            if (entries <= kCellsPerTriangle * double(n) || cells <= 1) break;
+        }
+    }
+    // Each cell's triangles (a counting sort), in order of near depth (then index: the same
+    // grid on every run).
+    const std::size_t cells = std::size_t(g.nx) * std::size_t(g.ny);
+    std::vector<std::uint32_t> first(cells + 1, 0);
+    const auto each_cell = [&](const Aabb& b, const auto& f) {
+        for (int y = Grid::at(b.lo.y, g.y0, g.sy, g.ny), y1 = Grid::at(b.hi.y, g.y0, g.sy, g.ny); y <= y1; ++y)
+            for (int x = Grid::at(b.lo.x, g.x0, g.sx, g.nx), x1 = Grid::at(b.hi.x, g.x0, g.sx, g.nx); x <= x1; ++x)
+                f(std::size_t(y) * std::size_t(g.nx) + std::size_t(x));
+    };
+    for (const Aabb& b : boxes) each_cell(b, [&](std::size_t c) { ++first[c + 1]; });
+    for (std::size_t c = 0; c < cells; ++c) first[c + 1] += first[c];
+    std::vector<std::uint32_t> entries(first[cells]), at(first.begin(), first.end() - 1);
+    for (std::size_t i = 0; i < n; ++i) each_cell(boxes[i], [&](std::size_t c) { entries[at[c]++] = std::uint32_t(i); });
+    g.start.assign(cells + 1, 0);
+    detail::run_with_threads(threads, [&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const auto& r) {
+            for (std::size_t c = r.begin(); c < r.end(); ++c) {
+                std::sort(entries.begin() + first[c], entries.begin() + first[c + 1], [&](std::uint32_t a, std::uint32_t b) {
+                    return boxes[a].lo.z < boxes[b].lo.z || (boxes[a].lo.z == boxes[b].lo.z && a < b);
+                });
+                g.start[c + 1] = (first[c + 1] - first[c] + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
+            }
+        });
+    });
+    for (std::size_t c = 0; c < cells; ++c) g.start[c + 1] += g.start[c];
+    // Packets of four consecutive triangles of a cell (unused lanes last: prim -1).
+    auto& packets = tree_->packets_;
+    packets.resize(g.start[cells]);
+    g.near.resize(packets.size());
+    g.count.resize(packets.size());
+    detail::run_with_threads(threads, [&] {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const auto& r) {
+            for (std::size_t c = r.begin(); c < r.end(); ++c) {
+                std::uint32_t k = g.start[c];
+                for (std::uint32_t e = first[c]; e < first[c + 1]; e += TrianglePacket::kLanes, ++k) {
+                    const std::uint32_t used = std::min<std::uint32_t>(TrianglePacket::kLanes, first[c + 1] - e);
+                    TrianglePacket& p = packets[k];
+                    for (int lane = 0; lane < TrianglePacket::kLanes; ++lane) {
+                        const bool in = std::uint32_t(lane) < used;
+                        const std::uint32_t i = entries[e + (in ? std::uint32_t(lane) : 0)];
+                        const Vec3 v[3] = {triangles[i].v0, triangles[i].v1, triangles[i].v2};
+                        for (int j = 0; j < 3; ++j)
+                            for (int a = 0; a < 3; ++a) p.v[j][a][lane] = in ? v[j][a] : 0.0f;
+                        p.prim[lane] = in ? std::int32_t(faces[i]) : -1;
+                    }
+                    g.near[k] = boxes[entries[e]].lo.z;
+                    g.count[k] = std::uint8_t(used);
+                }
+            }
+        });
+    });
 }
 
 }  // namespace bvhlab

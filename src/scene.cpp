@@ -142,21 +142,21 @@ void Scene::survey_trees() {
 }
 
 void Scene::make_space_trees(int threads) {
-    // The ray-space trees, each kept where it costs less than the local tree on a grid of the
-    // area's own rays (closest hits; box and triangle tests weighed by the local build's
-    // constants, a ray-space box test taken as dear as a world one, though it is cheaper). On
-    // the bundled and the paper's scenes a plane area's packets through the local tree ran
-    // 1.0-1.5x faster than its rays alone through a ray-space tree of the same grid cost
-    // (docs/coherent.md): a plane area's ray-space tree must cost under kPlaneSpaceShare of it.
-    constexpr double kPlaneSpaceShare = 0.85;
+    // The ray-space structures: for each area a tree and a grid, the cheaper kept where it costs
+    // less than the local tree on a grid of the area's own rays (closest hits). Tests are weighed
+    // by what they cost in instructions in these layouts (measured on the bundled scenes): a box
+    // test of a wide node about kBoxWork, a triangle of a packet about kTriangleWork (a ray-space
+    // box test, or a grid's look-up, taken as dear as a world one, though it is cheaper). On the
+    // bundled and the paper's scenes a plane area's packets through the local tree ran 1.0-1.5x
+    // faster than its rays alone through a ray-space tree of the same cost (docs/coherent.md): a
+    // plane area's ray-space structure must cost under kPlaneSpaceShare of it.
+    constexpr double kPlaneSpaceShare = 0.85, kBoxWork = 8, kTriangleWork = 25;
     spaces_.clear();
     spaces_.resize(areas_.size());
+    whole_own_.clear();
     if (params_.ray_space == RaySpaceTrees::off || params_.compat_paper) return;
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
-    const CostConstants& costs = params_.local.costs;
-    const auto cost = [&](const TraversalStats& s) {
-        return double(costs.c_box) * s.box_tests + double(costs.c_tri) * s.triangle_tests;
-    };
+    const auto cost = [&](const TraversalStats& s) { return kBoxWork * s.box_tests + kTriangleWork * s.triangle_tests; };
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         if (!locals_[i]) continue;
         const std::optional<RaySpace> space = RaySpace::of(*areas_[i], bounds, tolerance_);
@@ -164,32 +164,42 @@ void Scene::make_space_trees(int threads) {
         std::vector<Triangle> triangles;
         std::vector<std::uint32_t> faces;
         locals_[i]->held_triangles(triangles, faces);
-        auto tree = std::make_unique<SpaceBvh>(*space, triangles, faces, params_.local, threads);
-        if (params_.ray_space == RaySpaceTrees::always) {
-            spaces_[i] = std::move(tree);
-            continue;
-        }
+        // Grids only for point areas: a plane area's rays through a grid, one by one, measured
+        // slower than its packets through the local tree on Cottage and WoodScene (docs/coherent.md).
+        const int layouts = typed_[i].plane ? 1 : 2;
+        std::unique_ptr<SpaceBvh> made[2];
+        for (int k = 0; k < layouts; ++k)
+            made[k] = std::make_unique<SpaceBvh>(*space, triangles, faces, params_.local, threads, SpaceLayout(k));
         const InfluenceArea& area = *areas_[i];
         constexpr int kGrid = 64;
-        double local_cost = 0, space_cost = 0;
+        double local_cost = 0, space_cost[2] = {0, 0};
         for (int y = 0; y < kGrid; ++y) {
             for (int x = 0; x < kGrid; ++x) {
                 const Point2 w{((x + 0.5) / kGrid * 2 - 1) * area.half_width(),
                                ((y + 0.5) / kGrid * 2 - 1) * area.half_height()};
                 const Ray ray = area.ray_through(w);
                 SpaceRay own;
-                if (!tree->space().own(ray, own)) continue;
-                TraversalStats a, b;
+                if (!space->own(ray, own)) continue;
+                TraversalStats a;
                 (void)locals_[i]->intersect<Mode::closest>(ray, a);
-                (void)tree->intersect<Mode::closest>(ray, own, b);
                 local_cost += cost(a);
-                space_cost += cost(b);
+                for (int k = 0; k < layouts; ++k) {
+                    TraversalStats b;
+                    (void)made[k]->intersect<Mode::closest>(ray, own, b);
+                    space_cost[k] += cost(b);
+                }
             }
         }
-        // A plane area's rays go through its local tree as packets, and through a ray-space tree
-        // alone: there it must save more than the packets do.
-        if (space_cost < (typed_[i].plane ? kPlaneSpaceShare : 1.0) * local_cost) spaces_[i] = std::move(tree);
+        // A plane area's rays go through its local tree as packets, and through a ray-space
+        // structure alone: there it must save more than the packets do.
+        const int best = layouts == 2 && space_cost[1] < space_cost[0] ? 1 : 0;
+        if (params_.ray_space == RaySpaceTrees::always ||
+            space_cost[best] < (typed_[i].plane ? kPlaneSpaceShare : 1.0) * local_cost)
+            spaces_[i] = std::move(made[best]);
     }
+    whole_own_.clear();
+    for (std::uint32_t i = 0; i < areas_.size(); ++i)
+        if (spaces_[i] && complete_[i]) whole_own_.push_back(i);
 }
 
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
@@ -403,25 +413,40 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
             // The rays are checked here, in the pass that reads them anyway.
             const Ray& ray = in[i];
             valid &= valid_ray(ray);
-            LookupStats lookup;
-            Gaps gaps;
-            const std::int32_t a = !valid ? -1 : direct ? affine_area_directly(ray, &gaps) : affine_area(ray, lookup);
             out[i].a = std::numeric_limits<float>::quiet_NaN();
             out[i].space.dz = 0;
-            if (a < 0) {
-                items[i] = std::uint64_t(areas_.size()) << (32 + window_bits) | i;
-                continue;
-            }
-            const SpaceBvh* space = spaces_[std::size_t(a)].get();
+            // An own ray of an area whose local tree is complete goes to its ray-space structure
+            // whole, wherever it starts: no volume, affinity or plan to work out. (It may be
+            // affine to an earlier area too; any tree that holds every triangle answers exactly.)
+            std::int32_t a = -1;
             bool own = false;
-            if (locals_[std::size_t(a)] && !params_.compat_paper) {
-                const Plan p = plan(ray, std::size_t(a), &gaps);
-                if (!p.before) {
-                    out[i].a = p.a;
-                    out[i].b = p.b;
-                    own = space && space->space().own(ray, out[i].space);
+            for (std::size_t k = 0; valid && k < whole_own_.size(); ++k) {
+                if (!spaces_[whole_own_[k]]->space().own(ray, out[i].space)) continue;
+                a = std::int32_t(whole_own_[k]);
+                own = true;
+                out[i].a = ray.tmin;
+                out[i].b = ray.tmax;
+                break;
+            }
+            if (!own) {
+                LookupStats lookup;
+                Gaps gaps;
+                a = !valid ? -1 : direct ? affine_area_directly(ray, &gaps) : affine_area(ray, lookup);
+                if (a < 0) {
+                    items[i] = std::uint64_t(areas_.size()) << (32 + window_bits) | i;
+                    continue;
+                }
+                const SpaceBvh* space = spaces_[std::size_t(a)].get();
+                if (locals_[std::size_t(a)] && !params_.compat_paper) {
+                    const Plan p = plan(ray, std::size_t(a), &gaps);
+                    if (!p.before) {
+                        out[i].a = p.a;
+                        out[i].b = p.b;
+                        own = space && space->space().own(ray, out[i].space);
+                    }
                 }
             }
+            const SpaceBvh* space = spaces_[std::size_t(a)].get();
             if (!window_bits) {
                 items[i] = std::uint64_t(a) << 32 | i;
                 continue;

@@ -9,12 +9,14 @@
 // trees").
 #pragma once
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <memory>
 #include <optional>
 #include <span>
+#include <vector>
 
 #include "bvhlab/area.h"
 #include "bvhlab/build.h"
@@ -150,28 +152,91 @@ Hit TriangleBvh::intersect_in_space(const Ray& ray, const SpaceRay& space, Stats
     return record.hit;
 }
 
-// A local tree in an area's ray space over given triangles (a 4- or 8-wide tree of world-space
-// triangle packets, its boxes in ray space), for the area's own rays.
+// How a ray-space structure holds its triangles: as a tree whose boxes are taken in ray space,
+// or as a grid over the window, each cell's triangles in packets in order of their nearest
+// depth. An own ray meets the triangles of one cell, the nearest first.
+enum class SpaceLayout { tree, grid };
+inline constexpr std::array<const char*, 2> kSpaceLayoutNames = {"tree", "grid"};
+
+// A local structure in an area's ray space over given triangles (world-space triangle packets,
+// found by their ray-space boxes: through a 4- or 8-wide tree or a grid), for the area's own rays.
 class SpaceBvh {
 public:
-    // Over `triangles`, which are faces `faces` of the mesh (hits report those), built by SAH in
-    // ray space (`params`: its width, 4 or 8 (2 is taken as 4), bins, leaf sizes and costs;
-    // object splits).
+    // Over `triangles`, which are faces `faces` of the mesh (hits report those). A tree is
+    // built by SAH in ray space (`params`: its width, 4 or 8 (2 is taken as 4), bins, leaf sizes
+    // and costs; object splits); a grid has about one cell for every kTrianglesPerCell
+    // triangles, fewer where large triangles would put more than kCellsPerTriangle cells a
+    // triangle.
     SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, std::span<const std::uint32_t> faces,
-             const BuildParams& params, int threads);
+             const BuildParams& params, int threads, SpaceLayout layout = SpaceLayout::tree);
+    static constexpr double kTrianglesPerCell = 4;
+    static constexpr double kCellsPerTriangle = 6;
 
     [[nodiscard]] const RaySpace& space() const { return space_; }
-    [[nodiscard]] std::size_t memory_bytes() const { return tree_->memory_bytes(); }
+    [[nodiscard]] SpaceLayout layout() const { return layout_; }
+    [[nodiscard]] std::size_t memory_bytes() const {
+        return tree_->memory_bytes() + grid_.start.size() * sizeof(std::uint32_t) +
+               grid_.near.size() * (sizeof(float) + sizeof(std::uint8_t));
+    }
+    // The grid's cells across and up (0 for a tree).
+    [[nodiscard]] int cells_x() const { return grid_.nx; }
+    [[nodiscard]] int cells_y() const { return grid_.ny; }
 
     // An own ray (`space`: RaySpace::own's answer for `ray`), as TriangleBvh::intersect answers it.
     template <Mode mode, class Stats>
     [[nodiscard]] Hit intersect(const Ray& ray, const SpaceRay& space, Stats& stats) const {
+        if (layout_ == SpaceLayout::grid) return intersect_in_grid<mode>(ray, space, stats);
         return tree_->intersect_in_space<mode>(ray, space, stats);
     }
 
 private:
+    // Cells of ray-space x and y: cell(x) = clamp(int((x - x0) sx), 0, n - 1). The map is
+    // monotone in x (a float difference and product, then a floor), so a triangle entered in
+    // the cells from its box's lower corner's to its upper corner's is in the cell of every
+    // (x, y) its box holds.
+    struct Grid {
+        int nx = 0, ny = 0;
+        float x0 = 0, y0 = 0, sx = 0, sy = 0;
+        std::vector<std::uint32_t> start;  // cell c's packets: [start[c], start[c + 1]), c = y nx + x
+        std::vector<float> near;           // each packet's least near depth (its first triangle's)
+        std::vector<std::uint8_t> count;   // each packet's triangles
+        [[nodiscard]] static int at(float x, float x0, float s, int n) {
+            const float f = (x - x0) * s;
+            return f >= 0 ? (f < float(n) ? int(f) : n - 1) : 0;  // NaN: 0
+        }
+        [[nodiscard]] std::size_t cell(float x, float y) const {
+            return std::size_t(at(y, y0, sy, ny)) * std::size_t(nx) + std::size_t(at(x, x0, sx, nx));
+        }
+    };
+    void build_grid(std::span<const Triangle> triangles, std::span<const std::uint32_t> faces, int threads);
+    // An own ray through the grid: its cell's packets in order, until one starts beyond the
+    // segment's far depth (the ray-space tree's rule for a box, SpaceNodes), which shrinks with
+    // each hit in closest mode. Every triangle the ray can meet is in its cell, and every
+    // packet passed over holds only triangles beyond that depth, so the answer is the tree's.
+    template <Mode mode, class Stats>
+    [[nodiscard]] Hit intersect_in_grid(const Ray& ray, const SpaceRay& space, Stats& stats) const {
+        TriangleBvh::Record<mode> record;
+        if constexpr (mode == Mode::all) record.shared.shared = &tree_->shared_;
+        TriangleBvh::Deferred<TriangleBvh::LeafRay> shear;
+        stats.box(1);  // the cell's look-up
+        const std::size_t c = grid_.cell(space.x, space.y);
+        float tmax = ray.tmax;
+        float far = space.z0 + BoxRay::far_distance(tmax) * space.dz;
+        for (std::uint32_t k = grid_.start[c], end = grid_.start[c + 1]; k < end; ++k) {
+            if (grid_.near[k] > far) break;
+            if (!shear) shear.emplace(ray);
+            stats.leaf();
+            if (tree_->wide_leaf<mode>(*shear, ray.tmin, k, grid_.count[k], tmax, stats, record)) break;
+            if constexpr (mode == Mode::closest) far = space.z0 + BoxRay::far_distance(tmax) * space.dz;
+        }
+        return record.hit;
+    }
+
     RaySpace space_;
+    SpaceLayout layout_ = SpaceLayout::tree;
+    // A tree: the tree. A grid: the packets (its packets_; no nodes), in cell order.
     std::unique_ptr<TriangleBvh> tree_;
+    Grid grid_;
 };
 
 }  // namespace bvhlab

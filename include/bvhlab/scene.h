@@ -229,8 +229,11 @@ private:
                          : areas_[area]->window_point(ray);
     }
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
-    // Per area: its ray-space tree where one is kept (SceneParams::ray_space), else nullptr.
+    // Per area: its ray-space tree or grid where one is kept (SceneParams::ray_space), else nullptr.
     std::vector<std::unique_ptr<SpaceBvh>> spaces_;
+    // The areas with a ray-space structure and a complete local tree, in order: their own rays
+    // are traced there whole (classify).
+    std::vector<std::uint32_t> whole_own_;
     std::vector<std::optional<QueryChoice>> local_choices_;  // as locals_, while built
     std::unique_ptr<TriangleBvh> global_;
     std::unique_ptr<TopLevelIndex> index_;

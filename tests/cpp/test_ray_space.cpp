@@ -1,5 +1,6 @@
-// Ray-space trees: an own ray's answer through a tree boxed in its area's ray space is the world
-// tree's, to the bit, and brute force's; a scene with ray-space trees answers as one without.
+// Ray-space trees and grids: an own ray's answer through a tree boxed in its area's ray space, or
+// through a grid over it, is the world tree's, to the bit, and brute force's; a scene with
+// ray-space structures answers as one without.
 #include <gtest/gtest.h>
 
 #include <random>
@@ -74,10 +75,17 @@ void check_area(const Mesh& mesh, const InfluenceArea& area, const std::string& 
     const TriangleBvh& world = trees.world;
     const std::optional<RaySpace>& space = trees.space;
     ASSERT_TRUE(space.has_value());
-    for (const int width : {4, 8}) {
+    // Trees of width 4 and 8, and a grid (width 0 here).
+    for (const int width : {4, 8, 0}) {
         BuildParams params;
-        params.width = width;
-        const SpaceBvh tree(*space, trees.triangles, trees.faces, params, 2);
+        params.width = width == 0 ? 8 : width;
+        const SpaceBvh tree(*space, trees.triangles, trees.faces, params, 2,
+                            width == 0 ? SpaceLayout::grid : SpaceLayout::tree);
+        // A grid of many cells, but round an eye inside the soup: triangles beside and behind it
+        // have no bounded image and fill every cell, so there the grid stays coarse.
+        if (width == 0 && name != "point inside") {
+            EXPECT_GT(tree.cells_x() * tree.cells_y(), 100) << name;
+        }
         int own = 0, found = 0;
         const std::vector<Ray> rays = own_rays(area, 17, count);
         for (std::size_t i = 0; i < rays.size(); ++i) {
@@ -132,20 +140,23 @@ TEST(RaySpace, RaysAlongSharedEdgesAndVerticesFindOneOfTheirTriangles) {
     const TriangleBvh& world = trees.world;
     const std::optional<RaySpace>& space = trees.space;
     ASSERT_TRUE(space.has_value());
-    const SpaceBvh tree(*space, trees.triangles, trees.faces, BuildParams{}, 2);
-    int hits = 0;
-    for (int y = 4; y <= 20; ++y)
-        for (int x = 4; x <= 20; ++x)
-            for (const float dx : {0.0f, 0.5f}) {  // a vertex, or the middle of an edge
-                const Ray ray{{float(x) + dx, float(y), 5}, 0.0f, plane.direction_at({}), 10};
-                SpaceRay s;
-                ASSERT_TRUE(space->own(ray, s));
-                NoStats none;
-                const Hit want = world.intersect<Mode::closest>(ray, none);
-                expect_same(tree.intersect<Mode::closest>(ray, s, none), want, "grid ray " + std::to_string(x));
-                hits += want.found();
-            }
-    EXPECT_EQ(hits, 17 * 17 * 2) << "a ray through a shared vertex or edge hits one of its triangles";
+    for (const SpaceLayout layout : {SpaceLayout::tree, SpaceLayout::grid}) {
+        const SpaceBvh tree(*space, trees.triangles, trees.faces, BuildParams{}, 2, layout);
+        int hits = 0;
+        for (int y = 4; y <= 20; ++y)
+            for (int x = 4; x <= 20; ++x)
+                for (const float dx : {0.0f, 0.5f}) {  // a vertex, or the middle of an edge
+                    const Ray ray{{float(x) + dx, float(y), 5}, 0.0f, plane.direction_at({}), 10};
+                    SpaceRay s;
+                    ASSERT_TRUE(space->own(ray, s));
+                    NoStats none;
+                    const Hit want = world.intersect<Mode::closest>(ray, none);
+                    expect_same(tree.intersect<Mode::closest>(ray, s, none), want,
+                                std::string(kSpaceLayoutNames[std::size_t(layout)]) + " ray " + std::to_string(x));
+                    hits += want.found();
+                }
+        EXPECT_EQ(hits, 17 * 17 * 2) << "a ray through a shared vertex or edge hits one of its triangles";
+    }
 }
 
 TEST(RaySpace, AScenesAnswersAreTheSameWithAndWithoutRaySpaceTrees) {
