@@ -81,6 +81,13 @@ void bind_scene(nb::module_& m) {
                      bytes[i] = s.space_tree(i) ? s.space_tree(i)->memory_bytes() : 0;
                  return bytes;
              })
+        .def("ray_space_layouts",  // per area: "tree" or "grid", "" where it has none
+             [](const Scene& s) {
+                 std::vector<std::string> layouts(s.area_count());
+                 for (std::size_t i = 0; i < layouts.size(); ++i)
+                     if (s.space_tree(i)) layouts[i] = kSpaceLayoutNames[std::size_t(s.space_tree(i)->layout())];
+                 return layouts;
+             })
         .def(
             "global_bvh", [](const Scene& s) { return &s.global(); }, nb::rv_policy::reference_internal)
         .def("index_cells",

@@ -26,7 +26,7 @@ from .mesh import Mesh
 from .rays import check_rays
 
 TOP_LEVELS = _core.INDEX_KINDS
-# Which ray-space trees a scene keeps (docs/coherent.md, "Ray-space trees").
+# Which ray-space structures a scene keeps (docs/coherent.md, "Ray-space trees and grids").
 RAY_SPACE = ("auto", "off", "always")
 TOP_LEVEL_PARAMETERS = {"max_depth": 5, "resolution": 16}
 TOP_LEVEL_RANGES = {"max_depth": (0, _core.INDEX_MAX_DEPTH), "resolution": (1, _core.INDEX_MAX_RESOLUTION)}
@@ -321,10 +321,18 @@ class Scene:
 
     @property
     def ray_space_trees(self) -> list[bool]:
-        """Per area, whether a coherent batch traces its own rays through a local tree built in
-        the area's ray space (kept where a grid of the area's rays costs less there;
-        docs/coherent.md, "Ray-space trees"). The answers are the same either way."""
+        """Per area, whether a coherent batch traces its own rays through a local structure built
+        in the area's ray space, a tree or a grid (kept where a grid of the area's rays costs
+        less there; docs/coherent.md, "Ray-space trees and grids"). The answers are the same
+        either way."""
         return [b > 0 for b in self._core.ray_space_bytes()]
+
+    @property
+    def ray_space_layouts(self) -> list[str | None]:
+        """Per area, the layout of its ray-space structure: "tree" (boxes in ray space), "grid"
+        (cells of the window, each cell's triangles nearest first; point areas), or None where
+        ray_space_trees is False."""
+        return [layout or None for layout in self._core.ray_space_layouts()]
 
     @property
     def global_bvh(self) -> Bvh:

@@ -81,16 +81,19 @@ def test_scene_answers_exactly_as_the_global_bvh(kind, seed):
 
 
 def test_ray_space_trees_answer_as_the_global_bvh():
-    # The bundled bunny under a point area that frames it: its ray-space tree costs a fifth less
-    # on the grid of its rays, so the scene keeps it; its own rays (from the near plane and from
-    # the eye), tilted ones and others answer as the global BVH.
+    # The bundled bunny under a point area that frames it: its ray-space grid costs two fifths
+    # less than the local tree on the grid of its rays, so the scene keeps it; its own rays (from
+    # the near plane and from the eye), tilted ones and others answer as the global BVH. A plane
+    # area's ray-space structure is always a tree.
     mesh = bvhlab.load_mesh(bvhlab.scene_path("bunny"))
     lo, hi = mesh.bounds.astype(np.float64)
     c, r = (lo + hi) / 2, np.linalg.norm(hi - lo) / 2
     d = np.array([-0.48, -0.6, -0.64])
     area = bvhlab.PointArea(c - d * 2.5 * r, d, fov=(50, 50), near=0.5 * r, far=5 * r)
     scene = bvhlab.Scene(mesh, [area])
-    assert scene.ray_space_trees == [True]
+    assert scene.ray_space_trees == [True] and scene.ray_space_layouts == ["grid"]
+    plane = bvhlab.PlaneArea(c - d * r * 1.1, d, size=(2 * r, 2 * r), depth=2.2 * r)
+    assert bvhlab.Scene(mesh, [plane], ray_space="always").ray_space_layouts == ["tree"]
     rays = area.sample_rays(6000, seed=4)
     rays[::3, 0:3] = area.eye                                        # from the eye
     rays[1::3, 4:7] += np.float32(0.01)                              # tilted: not own rays
@@ -98,6 +101,7 @@ def test_ray_space_trees_answer_as_the_global_bvh():
     reference = scene.global_bvh.intersect(rays)
     off = bvhlab.Scene(mesh, [area], ray_space="off")
     assert off.ray_space_trees == [False] and off.memory["ray_space"] == [0] < scene.memory["ray_space"]
+    assert off.ray_space_layouts == [None]
     loaded = pickle.loads(pickle.dumps(off))  # what a scene was told is kept with it
     assert loaded.ray_space == "off" and loaded.ray_space_trees == [False]
     assert pickle.loads(pickle.dumps(scene)).ray_space_trees == [True]
