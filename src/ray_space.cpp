@@ -158,7 +158,8 @@ void SpaceBvh::build_grid(std::span<const Triangle> triangles, std::span<const s
     if (n > 0) {
         g.x0 = all.lo.x;
         g.y0 = all.lo.y;
-        const double wx = std::max(double(all.hi.x) - all.lo.x, 1e-30), wy = std::max(double(all.hi.y) - all.lo.y, 1e-30);
+        const double wx = std::max(double(all.hi.x) - all.lo.x, 1e-30);
+        const double wy = std::max(double(all.hi.y) - all.lo.y, 1e-30);
         // Cells of about the window's aspect; their number lowered while the triangles would fill
         // more than kCellsPerTriangle cells each.
         constexpr int kMaxCells = 1024;  // a side
@@ -186,14 +187,16 @@ void SpaceBvh::build_grid(std::span<const Triangle> triangles, std::span<const s
     for (const Aabb& b : boxes) each_cell(b, [&](std::size_t c) { ++first[c + 1]; });
     for (std::size_t c = 0; c < cells; ++c) first[c + 1] += first[c];
     std::vector<std::uint32_t> entries(first[cells]), at(first.begin(), first.end() - 1);
-    for (std::size_t i = 0; i < n; ++i) each_cell(boxes[i], [&](std::size_t c) { entries[at[c]++] = std::uint32_t(i); });
+    for (std::size_t i = 0; i < n; ++i)
+        each_cell(boxes[i], [&](std::size_t c) { entries[at[c]++] = std::uint32_t(i); });
     g.start.assign(cells + 1, 0);
     detail::run_with_threads(threads, [&] {
         tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const auto& r) {
             for (std::size_t c = r.begin(); c < r.end(); ++c) {
-                std::sort(entries.begin() + first[c], entries.begin() + first[c + 1], [&](std::uint32_t a, std::uint32_t b) {
+                const auto nearer = [&](std::uint32_t a, std::uint32_t b) {
                     return boxes[a].lo.z < boxes[b].lo.z || (boxes[a].lo.z == boxes[b].lo.z && a < b);
-                });
+                };
+                std::sort(entries.begin() + first[c], entries.begin() + first[c + 1], nearer);
                 g.start[c + 1] = (first[c + 1] - first[c] + TrianglePacket::kLanes - 1) / TrianglePacket::kLanes;
             }
         });

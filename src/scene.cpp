@@ -142,21 +142,24 @@ void Scene::survey_trees() {
 }
 
 void Scene::make_space_trees(int threads) {
-    // The ray-space structures: for each area a tree and a grid, the cheaper kept where it costs
-    // less than the local tree on a grid of the area's own rays (closest hits). Tests are weighed
-    // by what they cost in instructions in these layouts (measured on the bundled scenes): a box
-    // test of a wide node about kBoxWork, a triangle of a packet about kTriangleWork (a ray-space
-    // box test, or a grid's look-up, taken as dear as a world one, though it is cheaper). On the
-    // bundled and the paper's scenes a plane area's packets through the local tree ran 1.0-1.5x
-    // faster than its rays alone through a ray-space tree of the same cost (docs/coherent.md): a
-    // plane area's ray-space structure must cost under kPlaneSpaceShare of it.
+    // The ray-space structures: for each area a tree, for a point area a grid too, the cheaper
+    // kept where it costs less than the local tree on a grid of the area's own rays (closest
+    // hits). Tests are weighed by what they cost in instructions in these layouts (measured on
+    // the bundled scenes): a box test of a wide node about kBoxWork, a triangle of a packet
+    // about kTriangleWork (a ray-space box test, or a grid's look-up, taken as dear as a world
+    // one, though it is cheaper). On the bundled and the paper's scenes a plane area's packets
+    // through the local tree ran 1.0-1.5x faster than its rays alone through a ray-space tree of
+    // the same cost (docs/coherent.md): a plane area's ray-space tree must cost under
+    // kPlaneSpaceShare of it.
     constexpr double kPlaneSpaceShare = 0.85, kBoxWork = 8, kTriangleWork = 25;
     spaces_.clear();
     spaces_.resize(areas_.size());
     whole_own_.clear();
     if (params_.ray_space == RaySpaceTrees::off || params_.compat_paper) return;
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
-    const auto cost = [&](const TraversalStats& s) { return kBoxWork * s.box_tests + kTriangleWork * s.triangle_tests; };
+    const auto cost = [](const TraversalStats& s) {
+        return kBoxWork * s.box_tests + kTriangleWork * s.triangle_tests;
+    };
     for (std::size_t i = 0; i < areas_.size(); ++i) {
         if (!locals_[i]) continue;
         const std::optional<RaySpace> space = RaySpace::of(*areas_[i], bounds, tolerance_);
@@ -197,7 +200,6 @@ void Scene::make_space_trees(int threads) {
             space_cost[best] < (typed_[i].plane ? kPlaneSpaceShare : 1.0) * local_cost)
             spaces_[i] = std::move(made[best]);
     }
-    whole_own_.clear();
     for (std::uint32_t i = 0; i < areas_.size(); ++i)
         if (spaces_[i] && complete_[i]) whole_own_.push_back(i);
 }

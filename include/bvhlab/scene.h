@@ -43,9 +43,10 @@ struct SceneParams {
     // Not saved with the scene.
     std::size_t sort_above_bytes = std::size_t(1) << 20;
     // Each plane or point area's local triangles are also built into a tree in the area's ray
-    // space (ray_space.h), kept where it costs less than the local tree on a grid of the area's
-    // rays (or always, or never): a coherent batch traces the area's own rays through it, with
-    // the same answers. Not saved with the scene: load makes them again, as it is told.
+    // space, and a point area's into a grid over its window too (ray_space.h); the cheaper is
+    // kept where it costs less than the local tree on a grid of the area's rays (or always, or
+    // never): a coherent batch traces the area's own rays through it, with the same answers.
+    // Not saved with the scene: load makes them again, as it is told.
     RaySpaceTrees ray_space = RaySpaceTrees::where_cheaper;
     // The local trees' query: all builds them on local.heuristic's P (PAH: the all-hits cost);
     // closest and any build each for that query from its area's visibility through the global
@@ -104,7 +105,7 @@ public:
     [[nodiscard]] const TriangleBvh& global() const { return *global_; }
     // The local BVH of an area, or nullptr when its volume meets no triangle.
     [[nodiscard]] const TriangleBvh* local(std::size_t area) const { return locals_[area].get(); }
-    // The ray-space tree of an area, or nullptr when it has none (SceneParams::ray_space).
+    // The ray-space tree or grid of an area, or nullptr when it has none (SceneParams::ray_space).
     [[nodiscard]] const SpaceBvh* space_tree(std::size_t area) const { return spaces_[area].get(); }
     // Of a local tree built for a query (SceneParams::local_query): the candidate kept and what
     // each was predicted to cost; nullptr for any other, and for every tree of a loaded scene.
@@ -119,7 +120,7 @@ public:
     // constructor did (which must outlive the scene) and refuses others by number; the index
     // over the volumes is made again. The build parameters are not kept. Throws ArchiveError.
     [[nodiscard]] std::string save() const;
-    // `ray_space` says which ray-space trees the loaded scene makes (SceneParams::ray_space).
+    // `ray_space` says which ray-space structures the loaded scene makes (SceneParams::ray_space).
     [[nodiscard]] static std::unique_ptr<Scene> load(std::string_view file, std::span<const InfluenceArea* const> areas,
                                                      const std::string& source = "bytes",
                                                      RaySpaceTrees ray_space = RaySpaceTrees::where_cheaper);
@@ -173,7 +174,8 @@ private:
     void type_areas();
     // complete_ and sort_rays_ from the trees.
     void survey_trees();
-    // spaces_: each plane or point area's ray-space tree, where kept (SceneParams::ray_space).
+    // spaces_: each plane or point area's ray-space tree or grid, where kept (SceneParams::ray_space),
+    // and whole_own_.
     void make_space_trees(int threads);
     // How an affine ray's segment is split: [a, b] in the local BVH (nothing when a > b) and,
     // when `before`, first the part up to `in` in the global BVH.
@@ -199,7 +201,7 @@ private:
     // A ray of no area, or of an area without a local BVH, goes to the global BVH whole.
     struct Part {
         float a, b;
-        SpaceRay space;  // where the area's ray-space tree takes the ray (dz > 0), else dz = 0
+        SpaceRay space;  // where the area's ray-space structure takes the ray (dz > 0), else dz = 0
     };
     // The first pass over a batch: each ray checked, and its key and local part, in the caller's
     // order: items[i] = key << 32 | i, parts[i]. The key groups rays by affine area, each group

@@ -184,8 +184,11 @@ class Scene:
                   min_share: float = 0.01, sample: int = 100_000, seed: int = 0, query: str = "closest",
                   threads: int | None = None, **scene_params) -> Scene:
         """A scene specialised to a batch of rays, in one call: areas fitted to a sample of them
-        (`bvhlab.fit_areas`), each kept only if its break-even verdict, measured on the sample
-        traced as `query`, says specialising pays. The scene's `fitted` attribute reports it:
+        (`bvhlab.fit_areas`), each kept only if specialising pays for its rays of the sample
+        traced as `query`, as measured: the scene's batch on them faster than the global BVH's
+        (`speedup` above 1; the cost model's verdict, which counts box and triangle tests of the
+        ray-by-ray path and is blind to ray-space structures, packets and the batch's first
+        pass, is reported beside it). The scene's `fitted` attribute reports it:
         `areas` (a DataFrame: each area's kind, share of the rays, verdict, h, h*, measured
         speed-up, kept, reading, spec), `expected_speedup` (the sample's time in the global BVH
         alone, in its faster order, over its time in the scene), `assignment` (per ray of the
@@ -211,7 +214,7 @@ class Scene:
         for i, (area, share, ok) in enumerate(zip(fitted.areas, fitted.shares, inside, strict=True)):
             row = next(verdicts) if ok else dict(verdict="outside the mesh's bounds",
                                                  reading="its volume misses the mesh: nothing to specialise")
-            keep = row["verdict"] == "specialise"
+            keep = bool(ok and np.isfinite(row.get("speedup", np.nan)) and row["speedup"] > 1)
             rows.append(dict(area=i, kind=area.kind, share=share, verdict=row["verdict"], h=row.get("h", np.nan),
                              h_star=row.get("h_star", np.nan), speedup=row.get("speedup", np.nan), kept=keep,
                              reading=row["reading"], spec=area.spec()))

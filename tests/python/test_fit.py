@@ -120,7 +120,8 @@ def test_a_scene_from_rays_reports_what_it_kept(bunny):
     table = scene.fitted["areas"]
     assert len(table) == 4 and set(table.columns) >= {"kind", "share", "verdict", "h", "h_star", "speedup", "kept",
                                                        "reading", "spec"}
-    assert list(table.kept) == list(table.verdict == "specialise") and len(scene.areas) == int(table.kept.sum())
+    # Kept where the scene's batch measured faster on the area's rays than the global BVH's.
+    assert list(table.kept) == list(table.speedup > 1) and len(scene.areas) == int(table.kept.sum())
     assert np.isfinite(scene.fitted["expected_speedup"]) and scene.fitted["expected_speedup"] > 0
     kept = np.flatnonzero(table.kept)
     assert set(np.unique(scene.fitted["assignment"])) <= set(range(len(kept))) | {-1}
