@@ -194,9 +194,8 @@ struct TriangleRay {
     I4 box_negative;  // all ones on the axes whose near plane is the box's upper one
     bool behind;
 
-    explicit TriangleRay(const Ray& ray) : TriangleRay(ray, BoxRay(ray)) {}
-    // The same from the ray's BoxRay, made already (a traversal's).
-    TriangleRay(const Ray& ray, const BoxRay& box) {
+    explicit TriangleRay(const Ray& ray) {
+        const BoxRay box(ray);
         constexpr float nan = std::numeric_limits<float>::quiet_NaN();
         box_org = F4{box.org.x, box.org.y, box.org.z, 0.0f};
         box_inv = F4{box.inv_dir.x, box.inv_dir.y, box.inv_dir.z, nan};
@@ -210,7 +209,8 @@ struct TriangleRay {
         constexpr int next[3] = {1, 2, 0};
         kx = next[kz];
         ky = next[kx];
-        float o[3], d[3];  // indexed, as Vec3's operator[] chooses by comparisons
+        float o[3], d[3];  // read by index (Vec3's operator[] picks by comparisons)
+        static_assert(sizeof(Vec3) == sizeof(o));
         std::memcpy(o, &ray.org, sizeof(o));
         std::memcpy(d, &ray.dir, sizeof(d));
         if (d[kz] < 0.0f) std::swap(kx, ky);  // keep the winding
@@ -220,7 +220,7 @@ struct TriangleRay {
         dx = d[kx];
         dy = d[ky];
         dz = d[kz];
-        sz = box_inv[kz];  // 1 / dz, as BoxRay made it
+        sz = box.inv_dir[kz];  // 1 / dz, as BoxRay made it
         sx = dx * sz;
         sy = dy * sz;
     }

@@ -1,12 +1,13 @@
-// Ray-space local trees: a local BVH whose boxes are taken in the space of an area's own rays,
-// where those rays are parallel to z. For a plane area that space is the area's frame (window
-// x, y and depth z); for a point area it is the perspective frame of its eye (image u = x / z,
-// v = y / z, and depth z), in which every ray from the eye is a line of constant (u, v). There
-// a box test of an own ray is a 2-D point-in-rectangle test plus a depth interval: six
-// comparisons a box, no arithmetic, and boxes that are tight around what the rays see.
-// Triangles are still tested in world space with the world ray, so no answer changes; the boxes
-// are widened by a margin that dwarfs every rounding involved (docs/coherent.md, "Ray-space
-// trees").
+// Ray-space local trees and grids: a local BVH whose boxes are taken in the space of an area's
+// own rays, where those rays are parallel to z, or a grid over that space's window. For a plane
+// area that space is the area's frame (window x, y and depth z); for a point area it is the
+// perspective frame of its eye (image u = x / z, v = y / z, and depth z), in which every ray
+// from the eye is a line of constant (u, v). There a box test of an own ray is a 2-D
+// point-in-rectangle test plus a depth interval: six comparisons a box, no arithmetic, and
+// boxes that are tight around what the rays see; a grid cell holds every triangle whose box
+// meets it, nearest first. Triangles are still tested in world space with the world ray, so no
+// answer changes; the boxes are widened by a margin that dwarfs every rounding involved
+// (docs/coherent.md, "Ray-space trees and grids").
 #pragma once
 
 #include <array>
