@@ -35,7 +35,7 @@ extended to infinity: Scene.trace gets the rays in the order they were sampled (
 ordering is part of the time), Embree the better of that order and a Morton order for
 rtcIntersect1 and the Morton order for its coherent stream (rtcIntersect1M, coherent flag,
 256 rays a call; timed in the C++ harness, without Python's overhead). Also the global BVH
-alone, the share resolved locally, whether the scene kept a ray-space tree for the area
+alone, the share resolved locally, whether the scene kept a ray-space tree or grid for the area
 (Scene.ray_space_trees, docs/coherent.md) and, where it did, the same scene without one
 (ray_space="off"), and the answers that differ from the global BVH's, with and without
 counters (must be 0).

@@ -143,9 +143,7 @@ SpaceBvh::SpaceBvh(const RaySpace& space, std::span<const Triangle> triangles, s
 }
 
 void SpaceBvh::build_grid(std::span<const Triangle> triangles, std::span<const std::uint32_t> faces, int threads) {
-    tree_.reset(new TriangleBvh());
-    tree_->width_ = 8;
-    tree_->triangle_count_ = triangles.size();
+    tree_.reset(new TriangleBvh());  // only its packets_ are used
     const std::size_t n = triangles.size();
     std::vector<Aabb> boxes(n);
     Aabb all;

@@ -438,12 +438,12 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
                     items[i] = std::uint64_t(areas_.size()) << (32 + window_bits) | i;
                     continue;
                 }
-                const SpaceBvh* space = spaces_[std::size_t(a)].get();
                 if (locals_[std::size_t(a)] && !params_.compat_paper) {
                     const Plan p = plan(ray, std::size_t(a), &gaps);
                     if (!p.before) {
                         out[i].a = p.a;
                         out[i].b = p.b;
+                        const SpaceBvh* space = spaces_[std::size_t(a)].get();
                         own = space && space->space().own(ray, out[i].space);
                     }
                 }

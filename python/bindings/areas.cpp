@@ -35,20 +35,6 @@ void bind_areas(nb::module_& m) {
             },
             "points"_a, "slack"_a, "out"_a)
         .def(
-            "covers",
-            [](const InfluenceArea& a, const In<float, -1, 8>& rays, double cos_tolerance, double tolerance,
-               Out<bool, -1> out) {
-                const auto r = as_rays(rays);
-                std::vector<std::int32_t> found(r.size());
-                {
-                    nb::gil_scoped_release release;
-                    const InfluenceArea* one[] = {&a};
-                    first_covering(one, r, cos_tolerance, tolerance, found);
-                }
-                for (std::size_t i = 0; i < r.size(); ++i) out.data()[i] = found[i] == 0;
-            },
-            "rays"_a, "cos_tolerance"_a, "tolerance"_a, "out"_a)
-        .def(
             "direction_at",
             [](const InfluenceArea& a, const In<float, -1, 3>& points, Out<float, -1, 3> out) {
                 const auto* p = reinterpret_cast<const Vec3*>(points.data());

@@ -265,9 +265,9 @@ def covers(area: InfluenceArea, rays: np.ndarray, affinity_deg: float, tolerance
     core): origin in the volume (within the tolerance) and direction within the affinity of the
     area's there, or, for a point area, origin at the eye and direction in the frustum."""
     rays = np.ascontiguousarray(rays, dtype=np.float32)
-    out = np.empty(len(rays), dtype=bool)
-    area._core.covers(rays, float(np.cos(np.radians(affinity_deg))), float(tolerance), out)
-    return out
+    first = np.empty(len(rays), dtype=np.int32)
+    _core.first_covering([area._core], rays, float(np.cos(np.radians(affinity_deg))), float(tolerance), first)
+    return first == 0
 
 
 def fit_areas(rays: np.ndarray, max_areas: int = 8, affinity_deg: float = 5.0, min_share: float = 0.01,

@@ -83,9 +83,10 @@ class Scene:
     (`top_level_params` max_depth levels). `width` (2, 4 or 8)
     is the local and global trees' (see build_bvh; default the fastest on this CPU), unless
     `local` or `global_` give their own. `ray_space`: "auto" builds each plane and point area's
-    local triangles into a tree in the area's ray space too and keeps it where a grid of the
-    area's rays costs less there (its own rays then go through it, with the same answers;
-    `ray_space_trees` says which were kept), "off" builds none, "always" keeps every one.
+    local triangles into a tree in the area's ray space too, and a point area's into a grid
+    over its window, and keeps the cheaper where a grid of the area's rays costs less there
+    (its own rays then go through it, with the same answers; `ray_space_trees` and
+    `ray_space_layouts` say what was kept), "off" builds none, "always" keeps one for every area.
 
     Each local BVH holds the triangles that meet its area's volume, and those within 1e-5 of
     the scene's diagonal of it (so that rounding where a ray leaves the volume never decides an
