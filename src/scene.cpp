@@ -155,7 +155,15 @@ void Scene::make_space_trees(int threads) {
     spaces_.clear();
     spaces_.resize(areas_.size());
     whole_own_.clear();
-    if (params_.ray_space == RaySpaceTrees::off || params_.compat_paper) return;
+    if (params_.compat_paper) return;
+    // A complete plane area's rays of its own direction need no ray-space structure to be traced
+    // whole: their packets go through its local tree.
+    const auto whole_own = [&] {
+        for (std::uint32_t i = 0; i < areas_.size(); ++i)
+            if (complete_[i] && locals_[i] && (spaces_[i] || (typed_[i].plane && typed_[i].own_direction_affine)))
+                whole_own_.push_back(i);
+    };
+    if (params_.ray_space == RaySpaceTrees::off) return whole_own();
     const Aabb bounds = global_->bvh().empty() ? Aabb{} : global_->bvh().nodes[0].bounds();
     const auto cost = [](const TraversalStats& s) {
         return kBoxWork * s.box_tests + kTriangleWork * s.triangle_tests;
@@ -200,8 +208,7 @@ void Scene::make_space_trees(int threads) {
             space_cost[best] < (typed_[i].plane ? kPlaneSpaceShare : 1.0) * local_cost)
             spaces_[i] = std::move(made[best]);
     }
-    for (std::uint32_t i = 0; i < areas_.size(); ++i)
-        if (spaces_[i] && complete_[i]) whole_own_.push_back(i);
+    whole_own();
 }
 
 std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
@@ -418,19 +425,24 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
             out[i].a = std::numeric_limits<float>::quiet_NaN();
             out[i].space.dz = 0;
             // An own ray of an area whose local tree is complete goes to its ray-space structure
-            // whole, wherever it starts: no volume, affinity or plan to work out. (It may be
-            // affine to an earlier area too; any tree that holds every triangle answers exactly.)
+            // whole, or as a plane area's ray of its own direction (to the bit) to its local tree,
+            // wherever it starts: no volume, affinity or plan to work out. (It may be affine to an
+            // earlier area too; any tree that holds every triangle answers exactly.)
             std::int32_t a = -1;
             bool own = false;
             for (std::size_t k = 0; valid && k < whole_own_.size(); ++k) {
-                if (!spaces_[whole_own_[k]]->space().own(ray, out[i].space)) continue;
-                a = std::int32_t(whole_own_[k]);
-                own = true;
+                const std::uint32_t w = whole_own_[k];
+                const SpaceBvh* space = spaces_[w].get();
+                if (space ? !space->space().own(ray, out[i].space)
+                          : std::memcmp(&ray.dir, &typed_[w].direction, sizeof(Vec3)) != 0)
+                    continue;
+                a = std::int32_t(w);
+                own = space != nullptr;
                 out[i].a = ray.tmin;
                 out[i].b = ray.tmax;
                 break;
             }
-            if (!own) {
+            if (a < 0) {
                 LookupStats lookup;
                 Gaps gaps;
                 a = !valid ? -1 : direct ? affine_area_directly(ray, &gaps) : affine_area(ray, lookup);

@@ -233,8 +233,8 @@ private:
     std::vector<std::unique_ptr<TriangleBvh>> locals_;
     // Per area: its ray-space tree or grid where one is kept (SceneParams::ray_space), else nullptr.
     std::vector<std::unique_ptr<SpaceBvh>> spaces_;
-    // The areas with a ray-space structure and a complete local tree, in order: their own rays
-    // are traced there whole (classify).
+    // The areas with a complete local tree and a ray-space structure, or a plane area's own
+    // direction, in order: their own rays are traced whole, there or by packets (classify).
     std::vector<std::uint32_t> whole_own_;
     std::vector<std::optional<QueryChoice>> local_choices_;  // as locals_, while built
     std::unique_ptr<TriangleBvh> global_;

@@ -268,31 +268,41 @@ TEST(Scene, ALocalBvhWithEveryTriangleAnswersTheWholeSegment) {
     const Scene scene(soup.mesh(), areas, {}, 2);
     ASSERT_NE(scene.local(0), nullptr);
     ASSERT_EQ(scene.local(0)->triangle_count(), scene.global().triangle_count());
+    // Without a ray-space tree, the area's rays of its own direction go whole, as packets, through
+    // its local tree from wherever they start: every fifth here starts outside the volume.
+    SceneParams bare;
+    bare.ray_space = RaySpaceTrees::off;
+    const Scene packets(soup.mesh(), areas, bare, 2);
     std::vector<Ray> rays;
     for (int i = 0; i < 4000; ++i) {
-        const Vec3 o{5 + 3 * u(rng), 5 + 3 * u(rng), i % 2 ? -1.0f : 5 + 5 * u(rng)};
+        Vec3 o{5 + 3 * u(rng), 5 + 3 * u(rng), i % 2 ? -1.0f : 5 + 5 * u(rng)};
+        if (i % 5 == 4) o = {5 + 8 * u(rng), 5 + 8 * u(rng), 5 + 14 * u(rng)};
         Vec3 d{0, 0, 1};
         if (i % 3 == 1) d = d + Vec3{0.03f * u(rng), 0.03f * u(rng), 0};  // within the affinity
         rays.push_back({o, i % 4 == 1 ? -20.0f : 0.0f, d, i % 5 == 2 ? 6.0f : kInf});
     }
     const std::unique_ptr<Scene> loaded = Scene::load(scene.save(), areas);
-    std::vector<Hit> reference(rays.size());
+    std::vector<Hit> reference(rays.size()), any_reference(rays.size());
     scene.global().intersect(rays, Mode::closest, reference);
-    for (const Scene* s : {static_cast<const Scene*>(&scene), static_cast<const Scene*>(loaded.get())}) {
-        std::vector<Hit> fast(rays.size()), counted(rays.size());
+    scene.global().intersect(rays, Mode::any, any_reference);
+    for (const Scene* s : {&scene, &packets, static_cast<const Scene*>(loaded.get())}) {
+        std::vector<Hit> fast(rays.size()), counted(rays.size()), any(rays.size());
         std::vector<SceneRayStats> stats(rays.size());
         s->trace(rays, Mode::closest, fast);
         s->trace(rays, Mode::closest, counted, stats);
+        s->trace(rays, Mode::any, any);
         int local = 0;
         for (std::size_t i = 0; i < rays.size(); ++i) {
             ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
             ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+            ASSERT_EQ(fast[i].u, reference[i].u) << "ray " << i;
             ASSERT_EQ(counted[i].prim, reference[i].prim) << "ray " << i;
+            ASSERT_EQ(any[i].found(), any_reference[i].found()) << "ray " << i;
             if (stats[i].area < 0) continue;
             ++local;
             ASSERT_TRUE(stats[i].resolved_locally) << "ray " << i;
             ASSERT_EQ(stats[i].fallback.box_tests, 0u) << "ray " << i << " went to the global BVH";
         }
-        EXPECT_GT(local, 3000);
+        EXPECT_GT(local, 2500);
     }
 }
