@@ -398,7 +398,7 @@ template Hit Scene::trace<Mode::closest>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::any>(const Ray&, SceneRayStats*) const;
 template Hit Scene::trace<Mode::all>(const Ray&, SceneRayStats*) const;
 
-int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts) const {
+int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts, std::size_t& breaks) const {
     const std::size_t n = rays.size();
     // The key of a ray: its affine area (rays of no area last), then, for a batch that is sorted,
     // a Morton key of where it crosses the area's window, on a 256 by 256 grid (fine enough for
@@ -407,6 +407,7 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
     const int window_bits = sort_rays_ && area_bits + 16 <= 32 ? 16 : 0;
     const BitSpread spread(8, 2);
     std::atomic<bool> all_valid = true;
+    std::atomic<std::size_t> all_breaks = 0;
     // For a few areas, testing each volume in turn is cheaper than any index's lookup (whose
     // answer it is: the areas whose volume holds the origin within the tolerance).
     const bool direct = areas_.size() <= kDirectAreas;
@@ -477,9 +478,14 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
             const std::uint32_t m = spread(cell(w.x, scale.x)) | spread(cell(w.y, scale.y)) << 1;
             items[i] = std::uint64_t(std::uint32_t(a) << window_bits | m) << 32 | i;
         }
+        // Where the order leaves a 16 by 16 cell of an area's window (or its rays for another's).
+        std::size_t leaves = 0;
+        for (std::size_t i = r.begin() + 1; i < r.end(); ++i) leaves += (items[i] ^ items[i - 1]) >> 40 != 0;
+        all_breaks += leaves;
         if (!valid) all_valid = false;
     });
     if (!all_valid) validate_rays(rays);  // throws, naming the first bad ray
+    breaks = all_breaks;
     return window_bits;
 }
 
@@ -490,7 +496,8 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
     // pages' faults cost a tenth of a batch's time.
     detail::ScratchArray<std::uint64_t> items(n);
     detail::ScratchArray<Part> parts(n);
-    const int shift = classify(rays, items.data(), parts.data());
+    std::size_t breaks = 0;
+    const int shift = classify(rays, items.data(), parts.data(), breaks);
     // One ray, classified: its local part through its area's local BVH, or the global BVH.
     const auto answer = [&](const Ray& ray, const Part& part, std::size_t a) -> Hit {
         NoStats none;
@@ -517,10 +524,64 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
         });
         return;
     }
+    // Blocks of an order, the j-th ray of which is ray(j) with part(j), number index(j) in the
+    // caller's. The local parts of a plane area's rays go through its local BVH in runs
+    // (TriangleBvh::intersect_run: rays of one direction as packets), and what a local part
+    // leaves after a miss as in `answer`; other rays one by one. Each answer goes straight to its
+    // place in the caller's order.
+    const auto trace_blocks = [&](const auto& ray, const auto& part, const auto& index) {
+        tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
+            constexpr int kRun = 64;
+            Ray run[kRun];
+            Hit found[kRun];
+            std::size_t at[kRun];
+            std::size_t run_area = 0;
+            int m = 0;
+            const auto flush = [&] {
+                locals_[run_area]->intersect_run<mode>(std::span<const Ray>(run, std::size_t(m)), found);
+                for (int q = 0; q < m; ++q) {
+                    const std::size_t j = at[q];
+                    if (found[q].found() || complete_[run_area]) {
+                        hits(index(j), found[q]);
+                        continue;
+                    }
+                    SceneRayStats unused;
+                    const Plan plan{double(ray(j).tmin), part(j).a, part(j).b, false};
+                    hits(index(j), after_local<mode, NoStats>(ray(j), run_area, plan, unused));
+                }
+                m = 0;
+            };
+            for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
+                const std::size_t a = area_of(items[j]);
+                const Part& p = part(j);
+                // Runs only of a plane area's rays: only rays of one direction make packets.
+                // (A ray-space tree takes single rays: a box test there costs a packet's.)
+                if (a >= areas_.size() || !locals_[a] || !typed_[a].plane || spaces_[a] || !(p.a <= p.b)) {
+                    hits(index(j), answer(ray(j), p, a));
+                    continue;
+                }
+                if (m == kRun || (m > 0 && a != run_area)) flush();
+                run_area = a;
+                run[m] = ray(j);
+                run[m].tmin = p.a;
+                run[m].tmax = p.b;
+                at[m++] = j;
+            }
+            if (m > 0) flush();
+        });
+    };
+    // A caller's order that stays in one cell of a 16 by 16 grid of an area's window for
+    // kInOrderRun rays at a time, on average, is coherent already (a camera's or a light's rays
+    // in scanline order): the sort and the gather would cost more than they save.
+    constexpr std::size_t kInOrderRun = 4;
+    if (breaks * kInOrderRun <= n) {
+        trace_blocks([&](std::size_t j) -> const Ray& { return rays[j]; },
+                     [&](std::size_t j) -> const Part& { return parts[j]; }, [](std::size_t j) { return j; });
+        return;
+    }
     radix_sort(std::span<std::uint64_t>(items.data(), n), std::bit_width(areas_.size()) + shift);
     // The rays and their parts in that order, side by side (one pass of scattered reads, many in
-    // flight at once, rather than a cache miss at each ray as it is traced). Each answer goes
-    // straight to its place in the caller's order.
+    // flight at once, rather than a cache miss at each ray as it is traced).
     struct Sorted {
         Ray ray;
         Part part;
@@ -532,50 +593,9 @@ void Scene::trace_coherent(std::span<const Ray> rays, const HitSink& hits) const
             sorted[j] = {rays[i], parts[i]};
         }
     });
-    // Blocks of the order. The local parts of a plane area's rays go through its local BVH in
-    // runs (TriangleBvh::intersect_run: rays of one direction as packets), and what a local part
-    // leaves after a miss as in `answer`; other rays one by one.
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks), [&](const auto& r) {
-        constexpr int kRun = 64;
-        Ray run[kRun];
-        Hit found[kRun];
-        std::size_t at[kRun];
-        std::size_t run_area = 0;
-        int m = 0;
-        const auto flush = [&] {
-            locals_[run_area]->intersect_run<mode>(std::span<const Ray>(run, std::size_t(m)), found);
-            for (int q = 0; q < m; ++q) {
-                const std::size_t j = at[q];
-                const auto i = std::uint32_t(items[j]);
-                if (found[q].found() || complete_[run_area]) {
-                    hits(i, found[q]);
-                    continue;
-                }
-                SceneRayStats unused;
-                const Part& part = sorted[j].part;
-                const Plan plan{double(sorted[j].ray.tmin), part.a, part.b, false};
-                hits(i, after_local<mode, NoStats>(sorted[j].ray, run_area, plan, unused));
-            }
-            m = 0;
-        };
-        for (std::size_t j = r.begin() * kBlock, end = std::min(n, r.end() * kBlock); j < end; ++j) {
-            const std::size_t a = area_of(items[j]);
-            const Sorted& s = sorted[j];
-            // Runs only of a plane area's rays: only rays of one direction make packets.
-            // (A ray-space tree takes single rays: a box test there costs a packet's.)
-            if (a >= areas_.size() || !locals_[a] || !typed_[a].plane || spaces_[a] || !(s.part.a <= s.part.b)) {
-                hits(std::uint32_t(items[j]), answer(s.ray, s.part, a));
-                continue;
-            }
-            if (m == kRun || (m > 0 && a != run_area)) flush();
-            run_area = a;
-            run[m] = s.ray;
-            run[m].tmin = s.part.a;
-            run[m].tmax = s.part.b;
-            at[m++] = j;
-        }
-        if (m > 0) flush();
-    });
+    trace_blocks([&](std::size_t j) -> const Ray& { return sorted[j].ray; },
+                 [&](std::size_t j) -> const Part& { return sorted[j].part; },
+                 [&](std::size_t j) { return std::uint32_t(items[j]); });
 }
 
 void Scene::trace(std::span<const Ray> rays, Mode mode, HitSink hits, std::span<SceneRayStats> stats,

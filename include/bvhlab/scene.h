@@ -206,8 +206,10 @@ private:
     // The first pass over a batch: each ray checked, and its key and local part, in the caller's
     // order: items[i] = key << 32 | i, parts[i]. The key groups rays by affine area, each group
     // along a Morton curve of where its rays cross the area's window: key >> (the returned shift)
-    // is the ray's affine area (area_count() for none).
-    [[nodiscard]] int classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts) const;
+    // is the ray's affine area (area_count() for none). `breaks`: how many rays of a sorted
+    // batch's key lie in another 16 by 16 cell of the window than the ray before (in the
+    // caller's order), a measure of how coherent that order is already.
+    [[nodiscard]] int classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts, std::size_t& breaks) const;
     // A batch in coherent order, ray by ray from the first pass (closest and any modes, no counters).
     template <Mode mode>
     void trace_coherent(std::span<const Ray> rays, const HitSink& hits) const;

@@ -79,17 +79,39 @@ TEST(Scene, ManyAreasAnswerExactlyInCoherentOrder) {
         const Vec3 p{float(o.x), float(o.y), float(o.z)};
         rays.push_back({p, i % 3 ? 0.0f : -1.0f, a.direction_at(p), i % 5 ? kInf : 4.0f});
     }
-    for (const IndexKind kind : {IndexKind::octree, IndexKind::kdtree}) {
-        SceneParams params;
-        params.index = kind;
-        params.sort_above_bytes = kind == IndexKind::kdtree ? 0 : SceneParams{}.sort_above_bytes;  // both batch orders
-        const Scene scene(soup.mesh(), areas, params, 2);
-        std::vector<Hit> fast(rays.size()), reference(rays.size());
-        scene.trace(rays, Mode::closest, fast);
-        scene.global().intersect(rays, Mode::closest, reference);
-        for (std::size_t i = 0; i < rays.size(); ++i) {
-            ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
-            ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+    // The same areas' rays in scanline order of each window, a few random rays last: an order
+    // coherent already, which a sorted batch traces as given.
+    std::vector<Ray> scanlines;
+    for (std::size_t k = 0; k < areas.size(); ++k) {
+        for (int y = 0; y < 50; ++y) {
+            for (int x = 0; x < 50; ++x) {
+                const int i = int(scanlines.size());
+                const DVec3 o = areas[k]->frame().world({0.8 * (x / 49.0 - 0.5), 0.8 * (y / 49.0 - 0.5), 0.6});
+                const Vec3 p{float(o.x), float(o.y), float(o.z)};
+                scanlines.push_back({p, i % 3 ? 0.0f : -1.0f, areas[k]->direction_at(p), i % 5 ? kInf : 4.0f});
+            }
+        }
+    }
+    const std::vector<Ray> few = test::random_rays(10, 500);
+    scanlines.insert(scanlines.end(), few.begin(), few.end());
+    for (const std::vector<Ray>* batch : {&rays, &scanlines}) {
+        for (const IndexKind kind : {IndexKind::octree, IndexKind::kdtree}) {
+            SceneParams params;
+            params.index = kind;
+            // Both batch orders: the caller's, and sorted (or as given, where coherent already).
+            params.sort_above_bytes = kind == IndexKind::kdtree ? 0 : SceneParams{}.sort_above_bytes;
+            const Scene scene(soup.mesh(), areas, params, 2);
+            const std::size_t n = batch->size();
+            std::vector<Hit> fast(n), reference(n), any(n), any_reference(n);
+            scene.trace(*batch, Mode::closest, fast);
+            scene.trace(*batch, Mode::any, any);
+            scene.global().intersect(*batch, Mode::closest, reference);
+            scene.global().intersect(*batch, Mode::any, any_reference);
+            for (std::size_t i = 0; i < n; ++i) {
+                ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
+                ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+                ASSERT_EQ(any[i].found(), any_reference[i].found()) << "ray " << i;
+            }
         }
     }
 }
