@@ -485,7 +485,7 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
         if (!valid) all_valid = false;
     });
     if (!all_valid) validate_rays(rays);  // throws, naming the first bad ray
-    breaks = all_breaks;
+    breaks = window_bits ? all_breaks.load() : n;  // keys of areas alone say nothing of the order
     return window_bits;
 }
 
