@@ -232,14 +232,12 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
             if (affine_to(ray, i)) return std::int32_t(i);
         return -1;
     }
+    // A ray from a point area's eye is its ray (eye_area_before's rule), asked of every eye
+    // first: three comparisons each, where a volume test fails for such a ray.
+    for (const std::uint32_t i : eyes_)
+        if (typed_[i].point->from_eye(ray, tolerance_)) return std::int32_t(i);
     for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
         const Typed& t = typed_[i];
-        // A ray from a point area's eye is its ray (eye_area_before's rule, asked first: three
-        // comparisons, where the volume test fails for such a ray).
-        if (t.point && t.point->from_eye(ray, tolerance_)) {
-            found = std::int32_t(i);
-            break;
-        }
         // InfluenceArea::contains(org, tolerance_), keeping the gaps for the plan.
         PlaneLanes::D g[2];
         if (!areas_[i]->plane_lanes().holds(ray.org, tolerance_, g)) continue;

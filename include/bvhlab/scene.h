@@ -163,9 +163,11 @@ private:
         std::int32_t area = -1;
         PlaneLanes::D half[2] = {};
     };
-    // affine_area's answer, by testing every volume; with `gaps`, also those of the area found.
-    // Inlined (as plan is) into the batch's first pass: the calls' frames cost as much as a
-    // volume test.
+    // affine_area's answer, by testing every volume, except that a ray from a point area's eye
+    // goes to that area even where an earlier area's volume takes it too (any area a ray is
+    // affine to answers it exactly, and its eye's serves it best); with `gaps`, also those of the
+    // area found. Inlined (as plan is) into the batch's first pass: the calls' frames cost as much
+    // as a volume test.
     [[nodiscard, gnu::always_inline]] std::int32_t affine_area_directly(const Ray& ray, Gaps* gaps = nullptr) const;
     // The first point area before `found` (an area the ray is affine to, or -1: any) whose eye
     // the ray starts at, its direction inside the frustum; `found` if none.

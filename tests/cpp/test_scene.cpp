@@ -271,6 +271,27 @@ TEST(Scene, RaysFromAPointAreasEyeAreItsRays) {
             EXPECT_GT(in_cap, 100);  // hits before the near plane, found in the local BVH
         }
     }
+    // An earlier area whose volume holds the eye, of the light's direction: the eye's rays near
+    // that direction are affine to it too, and a coherent batch gives them to the light.
+    const PlaneArea around({5, 5, -7}, {0, 0, 1}, 8, 8, 30);
+    const InfluenceArea* both[] = {&around, &light};
+    ASSERT_TRUE(around.contains(eye, 0));
+    const Scene scene(soup.mesh(), both, {}, 2);
+    std::vector<Hit> reference(rays.size()), fast(rays.size()), any(rays.size()), counted(rays.size());
+    std::vector<SceneRayStats> stats(rays.size());
+    scene.trace(rays, Mode::closest, counted, stats);
+    scene.trace(rays, Mode::closest, fast);
+    scene.trace(rays, Mode::any, any);
+    scene.global().intersect(rays, Mode::closest, reference);
+    int to_around = 0;
+    for (std::size_t i = 0; i < rays.size(); ++i) {
+        ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
+        ASSERT_EQ(fast[i].prim, reference[i].prim) << "ray " << i;
+        ASSERT_EQ(fast[i].u, reference[i].u) << "ray " << i;
+        ASSERT_EQ(any[i].found(), reference[i].found()) << "ray " << i;
+        to_around += stats[i].area == 0;
+    }
+    EXPECT_GT(to_around, 20);  // the ray by ray path's rule: the first area, in order
 }
 
 // A volume that meets every triangle without holding them all (each reaches far outside): the
