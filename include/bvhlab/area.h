@@ -66,7 +66,7 @@ struct PlaneLanes {
     // Whether p lies within `slack` of the inner side of every plane (n . p <= offset + slack;
     // lanes 6 and 7 pass every point the others can pass, a NaN fails them all), and its gaps
     // offset - n . p, planes [4 h, 4 h + 4) in gaps[h].
-    [[nodiscard]] bool holds(const Vec3& p, double slack, D (&gaps)[2]) const {
+    [[nodiscard, gnu::always_inline]] bool holds(const Vec3& p, double slack, D (&gaps)[2]) const {
         unsigned in = 0xf;
         for (int h = 0; h < 2; ++h) {
             const D d = dot(p, h), o = load(offset, h);
