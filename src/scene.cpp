@@ -477,9 +477,11 @@ int Scene::classify(std::span<const Ray> rays, std::uint64_t* items, Part* parts
             items[i] = std::uint64_t(std::uint32_t(a) << window_bits | m) << 32 | i;
         }
         // Where the order leaves a 16 by 16 cell of an area's window (or its rays for another's).
-        std::size_t leaves = 0;
-        for (std::size_t i = r.begin() + 1; i < r.end(); ++i) leaves += (items[i] ^ items[i - 1]) >> 40 != 0;
-        all_breaks += leaves;
+        if (window_bits) {
+            std::size_t leaves = 0;
+            for (std::size_t i = r.begin() + 1; i < r.end(); ++i) leaves += (items[i] ^ items[i - 1]) >> 40 != 0;
+            all_breaks += leaves;
+        }
         if (!valid) all_valid = false;
     });
     if (!all_valid) validate_rays(rays);  // throws, naming the first bad ray
