@@ -100,8 +100,6 @@ struct BoxRay {
     }
 };
 
-struct TriangleRay;
-
 // BoxRay for N boxes at once, stored per coordinate, lane for lane the same arithmetic: each
 // lane's answer is the one BoxRay::enter gives for that box, to the bit but for the sign of a
 // zero distance (which no comparison sees). A distance is computed as (org - plane) * -inv,
@@ -121,8 +119,6 @@ struct WideBoxRay {
         for (int k = 0; k < 3; ++k)
             set_axis(k, ray.org[k], ray.inv_dir[k], ray.inv_dir_far[k], std::signbit(ray.inv_dir[k]));
     }
-    // The same from the copy of BoxRay's data a TriangleRay keeps (defined below it).
-    explicit WideBoxRay(const TriangleRay& ray);
 
     // The lanes whose box the segment from t0 to t1 (per lane; t1 already a far distance, and
     // finite: see `finite_far`) meets, as bits, with the entry distances. `rows` points at the
@@ -286,6 +282,10 @@ struct TriangleRay {
         const float* p = &tri.v0.x;
         const F4 a = load_lanes<4>(p), b = load_lanes<4>(p + 3), c5 = load_lanes<4>(p + 5);
         const F4 c = __builtin_shufflevector(c5, c5, 1, 2, 3, 0);  // within the triangle's 9 floats
+        return reaches(a, b, c, tmin, t);
+    }
+    // The same for the triangle of vertices a, b, c (lanes x, y, z; lane 3 is not read).
+    [[nodiscard, gnu::always_inline]] bool reaches(F4 a, F4 b, F4 c, float tmin, float t) const {
         const F4 lo = lane_min(lane_min(a, b), c), hi = lane_max(lane_max(a, b), c);
         const F4 near_plane = box_negative ? hi : lo, far_plane = box_negative ? lo : hi;
         F4 tn = (near_plane - box_org) * box_inv;
@@ -357,12 +357,5 @@ struct TriangleRay {
         return double(px) * qy - double(py) * qx;
     }
 };
-
-template <int N>
-WideBoxRay<N>::WideBoxRay(const TriangleRay& ray) : behind(ray.behind) {
-#pragma GCC unroll 3
-    for (int k = 0; k < 3; ++k)
-        set_axis(k, ray.box_org[k], ray.box_inv[k], ray.box_inv_far[k], ray.box_negative[k] != 0);
-}
 
 }  // namespace bvhlab

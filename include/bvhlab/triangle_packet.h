@@ -7,6 +7,7 @@
 // scalar test.
 #pragma once
 
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <type_traits>
@@ -152,27 +153,26 @@ struct PacketRay {
         res.scalar = mask_bits<4>(used & w.unsure);
         if (res.hits != 0) {
             // A hit that fails TriangleRay::reaches is the scalar test's to settle.
-            const unsigned far_off = res.hits & ~reaches(p, r, tmin, res.t);
+            const unsigned far_off = reaches(p, r, res.hits, tmin, res.t);
             res.hits &= ~far_off;
             res.scalar |= far_off;
         }
         return res;
     }
 
-    // TriangleRay::reaches, lane by lane: WideBoxRay on the four triangles' boxes. Its lanes
-    // are made here, from `r`'s, as only hits need them (most rays that reach a leaf hit once).
+    // TriangleRay::reaches for each lane of `lanes` (most packets hit in one lane), on the
+    // lane's vertices.
     [[nodiscard, gnu::always_inline]] static unsigned reaches(const TrianglePacket& p, const TriangleRay& r,
-                                                              float tmin, F t) {
-        F lo[3], hi[3];
-        for (int k = 0; k < 3; ++k) {
-            const F a = load_lanes<4>(p.v[0][k]), b = load_lanes<4>(p.v[1][k]), c = load_lanes<4>(p.v[2][k]);
-            lo[k] = lane_min(lane_min(a, b), c);
-            hi[k] = lane_max(lane_max(a, b), c);
+                                                              unsigned lanes, float tmin, F t) {
+        unsigned far_off = 0;
+        for (unsigned rest = lanes; rest != 0; rest &= rest - 1) {
+            const int j = std::countr_zero(rest);
+            const auto vertex = [&](int i) {
+                return Lanes<4>::F{p.v[i][0][j], p.v[i][1][j], p.v[i][2][j], 0.0f};
+            };
+            if (!r.reaches(vertex(0), vertex(1), vertex(2), tmin, t[j])) far_off |= 1u << j;
         }
-        const WideBoxRay<4> box(r);
-        F t_enter;
-        return box.meet([&](int k, bool far) { return far != box.negative(k) ? hi[k] : lo[k]; }, splat<4>(tmin),
-                        WideBoxRay<4>::finite_far(BoxRay::far_distances(t)), t_enter);
+        return far_off;
     }
 };
 
