@@ -43,10 +43,9 @@ struct PacketEntry {
 template <Mode mode, int N>
 void TriangleBvh::walk_from(const WideBvh<N>& tree, const Ray& ray, TraversalEntry from, Record<mode>& record) const {
     NoStats stats;
-    const BoxRay box_ray(ray);
     Deferred<LeafRay> shear;
     const auto prefetch = [&](std::uint32_t first, std::uint32_t) { __builtin_prefetch(packets_.data() + first); };
-    const detail::WideNodes<N, decltype(prefetch)> nodes(tree, box_ray, prefetch);
+    const detail::WideNodes<N, decltype(prefetch)> nodes(tree, ray, prefetch);
     auto leaf = [&](std::uint32_t first, std::uint32_t count, float& tmax) {
         if (!shear) shear.emplace(ray);
         return wide_leaf<mode>(*shear, ray.tmin, first, count, tmax, stats, record);

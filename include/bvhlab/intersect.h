@@ -114,10 +114,16 @@ struct WideBoxRay {
     std::ptrdiff_t near_offset[3], far_offset[3];
     bool behind;  // as BoxRay::behind
 
-    explicit WideBoxRay(const BoxRay& ray) : behind(ray.behind) {
+    // BoxRay(ray)'s data, as lanes: its divisions and products made once for the three axes,
+    // in one vector (lane 3, from tmax, unused).
+    explicit WideBoxRay(const Ray& ray) : behind(ray.tmin < 0) {
+        using F4 = Lanes<4>::F;
+        F4 org4, dir4;
+        std::memcpy(&org4, &ray.org, sizeof(org4));
+        std::memcpy(&dir4, &ray.dir, sizeof(dir4));
+        const F4 inv = splat<4>(1.0f) / dir4, inv_far = inv * splat<4>(BoxRay::kWiden);
 #pragma GCC unroll 3
-        for (int k = 0; k < 3; ++k)
-            set_axis(k, ray.org[k], ray.inv_dir[k], ray.inv_dir_far[k], std::signbit(ray.inv_dir[k]));
+        for (int k = 0; k < 3; ++k) set_axis(k, org4[k], inv[k], inv_far[k], std::signbit(inv[k]));
     }
 
     // The lanes whose box the segment from t0 to t1 (per lane; t1 already a far distance, and
@@ -190,16 +196,20 @@ struct TriangleRay {
     I4 box_negative;  // all ones on the axes whose near plane is the box's upper one
     bool behind;
 
-    explicit TriangleRay(const Ray& ray) {
-        const BoxRay box(ray);
-        constexpr float nan = std::numeric_limits<float>::quiet_NaN();
-        box_org = F4{box.org.x, box.org.y, box.org.z, 0.0f};
-        box_inv = F4{box.inv_dir.x, box.inv_dir.y, box.inv_dir.z, nan};
-        box_inv_far = F4{box.inv_dir_far.x, box.inv_dir_far.y, box.inv_dir_far.z, nan};
+    explicit TriangleRay(const Ray& ray) : behind(ray.tmin < 0) {
+        // BoxRay's reciprocals, its divisions and products lane by lane, in one vector: the
+        // ray's floats from the origin and from the direction (lane 3: tmin, tmax) with lane 3
+        // replaced.
+        const F4 nan = splat<4>(std::numeric_limits<float>::quiet_NaN());
+        F4 org4, dir4;
+        std::memcpy(&org4, &ray.org, sizeof(org4));
+        std::memcpy(&dir4, &ray.dir, sizeof(dir4));
+        box_org = __builtin_shufflevector(org4, F4{}, 0, 1, 2, 4);
+        box_inv = splat<4>(1.0f) / F4(__builtin_shufflevector(dir4, nan, 0, 1, 2, 4));
+        box_inv_far = box_inv * splat<4>(BoxRay::kWiden);
         I4 bits;  // the reciprocals' sign bits, spread over their lanes (lane 3's NaN is positive)
         std::memcpy(&bits, &box_inv, sizeof(bits));
         box_negative = bits >> 31;
-        behind = box.behind;
         const Vec3 a{std::fabs(ray.dir.x), std::fabs(ray.dir.y), std::fabs(ray.dir.z)};
         kz = a.x >= a.y && a.x >= a.z ? 0 : (a.y >= a.z ? 1 : 2);
         constexpr int next[3] = {1, 2, 0};
@@ -216,7 +226,7 @@ struct TriangleRay {
         dx = d[kx];
         dy = d[ky];
         dz = d[kz];
-        sz = box.inv_dir[kz];  // 1 / dz, as BoxRay made it
+        sz = box_inv[kz];  // 1 / dz, as BoxRay makes it
         sx = dx * sz;
         sy = dy * sz;
     }

@@ -67,7 +67,7 @@ class WideNodes : public WideNodeWalk<N, LeafPrefetch> {
 public:
     using Met = typename WideNodeWalk<N, LeafPrefetch>::Met;
 
-    WideNodes(const WideBvh<N>& bvh, const BoxRay& ray, const LeafPrefetch& leaf_prefetch)
+    WideNodes(const WideBvh<N>& bvh, const Ray& ray, const LeafPrefetch& leaf_prefetch)
         : WideNodeWalk<N, LeafPrefetch>(bvh, leaf_prefetch), ray_(ray) {}
 
     struct Segment {
@@ -95,13 +95,13 @@ template <Mode mode, int N, class Stats, class Leaf, class LeafPrefetch = NoPref
 void traverse(const WideBvh<N>& bvh, const Ray& ray, Stats& stats, Leaf&& leaf,
               const LeafPrefetch& leaf_prefetch = {}) {
     if (bvh.nodes.empty()) return;
-    const BoxRay box_ray(ray);
     stats.box(1);
     // The root's children lie inside its box, and the box test is monotone in the box, so a
     // segment that misses the root meets none of them: without counters the test only saves the
     // first node's, and is left out. With counters it is made, as the cost model counts it.
-    if (!std::is_same_v<Stats, NoStats> && box_ray.enter(bvh.root.box(), ray.tmin, ray.tmax) == kInf) return;
-    const detail::WideNodes<N, LeafPrefetch> nodes(bvh, box_ray, leaf_prefetch);
+    if constexpr (!std::is_same_v<Stats, NoStats>)
+        if (BoxRay(ray).enter(bvh.root.box(), ray.tmin, ray.tmax) == kInf) return;
+    const detail::WideNodes<N, LeafPrefetch> nodes(bvh, ray, leaf_prefetch);
     detail::walk<mode>(nodes, TraversalEntry{0, 0, 0.0f}, ray.tmin, ray.tmax, stats, leaf);
 }
 
