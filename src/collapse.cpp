@@ -38,6 +38,7 @@ public:
         WideBvh<N> out;
         const Node& root = nodes[0];
         out.root = root;
+        out.nodes.reserve(root.is_leaf() ? 1 : count_nodes(0));
         if (root.is_leaf()) {
             WideNode<N>& w = out.nodes.emplace_back(empty_node());
             set_slot(w, 0, 0);
@@ -166,6 +167,22 @@ private:
         const std::uint32_t l = bvh_.nodes[n].first;
         gather(l, c, pieces, k);
         gather(l + 1, j - c, pieces, k);
+    }
+
+    // How many wide nodes emit(n) makes: n's and those below it (emit's walk, counting), so
+    // that the nodes are allocated once: grown a node at a time, the vector's reallocations
+    // were a third of the collapse's time (Sponza, one thread) and all of it on one thread.
+    std::size_t count_nodes(std::uint32_t n) {
+        std::uint32_t pieces[N];
+        int k = 0;
+        const std::uint32_t l = bvh_.nodes[n].first;
+        const int left = choice(n, 1);
+        gather(l, left, pieces, k);
+        gather(l + 1, N - left, pieces, k);
+        std::size_t made = 1;
+        for (int i = 0; i < k; ++i)
+            if (!leaf_[pieces[i]]) made += count_nodes(pieces[i]);
+        return made;
     }
 
     // Writes the wide node for binary node n (interior) and those below it. The interior
