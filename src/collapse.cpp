@@ -169,16 +169,23 @@ private:
         gather(l + 1, j - c, pieces, k);
     }
 
-    // How many wide nodes emit(n) makes: n's and those below it (emit's walk, counting), so
-    // that the nodes are allocated once: grown a node at a time, the vector's reallocations
-    // were a third of the collapse's time (Sponza, one thread) and all of it on one thread.
-    std::size_t count_nodes(std::uint32_t n) {
-        std::uint32_t pieces[N];
+    // The binary nodes that become the children of the wide node for binary node n (interior);
+    // returns how many.
+    int children_of(std::uint32_t n, std::uint32_t* pieces) {
         int k = 0;
         const std::uint32_t l = bvh_.nodes[n].first;
         const int left = choice(n, 1);
         gather(l, left, pieces, k);
         gather(l + 1, N - left, pieces, k);
+        return k;
+    }
+
+    // How many wide nodes emit(n) makes: n's and those below it (emit's walk, counting), so
+    // that the nodes are allocated once: grown a node at a time, the vector's reallocations
+    // were a third of the collapse's time (Sponza, one thread) and all of it on one thread.
+    std::size_t count_nodes(std::uint32_t n) {
+        std::uint32_t pieces[N];
+        const int k = children_of(n, pieces);
         std::size_t made = 1;
         for (int i = 0; i < k; ++i)
             if (!leaf_[pieces[i]]) made += count_nodes(pieces[i]);
@@ -190,11 +197,7 @@ private:
     // children a ray meets lie together in memory.
     void emit(WideBvh<N>& out, std::uint32_t n, std::uint32_t index) {
         std::uint32_t pieces[N];
-        int k = 0;
-        const std::uint32_t l = bvh_.nodes[n].first;
-        const int left = choice(n, 1);
-        gather(l, left, pieces, k);
-        gather(l + 1, N - left, pieces, k);
+        const int k = children_of(n, pieces);
         std::uint32_t children[N];
         for (int i = 0; i < k; ++i) {
             set_slot(out.nodes[index], i, pieces[i]);
