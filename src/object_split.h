@@ -275,17 +275,13 @@ private:
     [[gnu::noinline]] static void bin_range(const PrimRef* refs, Binning& binning, const BinMap& map,
                                             std::uint32_t begin, std::uint32_t end) {
         const int nb = binning.n;
-        Binning* sets[kSets];
-        for (auto& s : sets) s = &binning;
+        Binning* more = nullptr;  // the extra sets, if any
         if (end - begin >= kInterleave) {
-            Binning* more = extra_bins();
-            for (int s = 1; s < kSets; ++s) {
-                more[s - 1].reset(nb);
-                sets[s] = &more[s - 1];
-            }
+            more = extra_bins();
+            for (int s = 0; s < kSets - 1; ++s) more[s].reset(nb);
         }
         char* bins[kSets];
-        for (int s = 0; s < kSets; ++s) bins[s] = reinterpret_cast<char*>(sets[s]->bins.data());
+        for (int s = 0; s < kSets; ++s) bins[s] = reinterpret_cast<char*>((more && s ? more[s - 1] : binning).bins.data());
         const I4 row = I4{0, nb, 2 * nb, 0};
         for (std::uint32_t i = begin; i < end; ++i) {
             const PrimRef& r = refs[i];
@@ -298,8 +294,8 @@ private:
                 ++bin.count;
             }
         }
-        if (end - begin >= kInterleave)
-            for (int s = 1; s < kSets; ++s) binning.merge(*sets[s]);
+        if (more)
+            for (int s = 0; s < kSets - 1; ++s) binning.merge(more[s]);
     }
     static constexpr std::uint32_t kInterleave = 256;
     static constexpr int kSets = 4;

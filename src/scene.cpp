@@ -226,7 +226,6 @@ std::int32_t Scene::affine_area(const Ray& ray, LookupStats& lookup) const {
 }
 
 inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) const {
-    std::int32_t found = -1;
     if (paper_octree_) {  // the areas its cell lists, as the original found them
         for (const std::uint32_t i : paper_octree_->lookup(ray.org))
             if (affine_to(ray, i)) return std::int32_t(i);
@@ -236,7 +235,7 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
     // first: three comparisons each, where a volume test fails for such a ray.
     for (const std::uint32_t i : eyes_)
         if (typed_[i].point->from_eye(ray, tolerance_)) return std::int32_t(i);
-    for (std::uint32_t i = 0; i < areas_.size() && found < 0; ++i) {
+    for (std::uint32_t i = 0; i < areas_.size(); ++i) {
         const Typed& t = typed_[i];
         // InfluenceArea::contains(org, tolerance_), keeping the gaps for the plan.
         PlaneLanes::D g[2];
@@ -247,10 +246,10 @@ inline std::int32_t Scene::affine_area_directly(const Ray& ray, Gaps* gaps) cons
         } else {
             if (!affine_to(ray, i)) continue;
         }
-        found = std::int32_t(i);
-        if (gaps) *gaps = {found, {g[0], g[1]}};
+        if (gaps) *gaps = {std::int32_t(i), {g[0], g[1]}};
+        return std::int32_t(i);
     }
-    return found;
+    return -1;
 }
 
 void Scene::type_areas() {

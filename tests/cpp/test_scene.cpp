@@ -1,12 +1,35 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <span>
+#include <vector>
 
 #include "bvhlab/scene.h"
 #include "bvhlab/toplevel.h"
 #include "random_scene.h"
 
 using namespace bvhlab;
+
+namespace {
+
+// A scene's answers to `rays` three ways (closest with counters, closest, any) and the global
+// BVH's closest hits, for the tests to compare.
+struct SceneTraces {
+    std::vector<Hit> counted, fast, any, reference;
+    std::vector<SceneRayStats> stats;
+};
+SceneTraces trace_three_ways(const Scene& scene, std::span<const Ray> rays) {
+    SceneTraces t;
+    for (auto* h : {&t.counted, &t.fast, &t.any, &t.reference}) h->resize(rays.size());
+    t.stats.resize(rays.size());
+    scene.trace(rays, Mode::closest, t.counted, t.stats);
+    scene.trace(rays, Mode::closest, t.fast);
+    scene.trace(rays, Mode::any, t.any);
+    scene.global().intersect(rays, Mode::closest, t.reference);
+    return t;
+}
+
+}  // namespace
 
 TEST(Scene, AnswersExactlyAsTheGlobalBvhForEveryIndexKind) {
     const auto soup = test::random_soup(31, 3000);
@@ -145,12 +168,7 @@ TEST(Scene, NothingBeyondAVolumeThatHoldsTheMesh) {
         rays.push_back({p, i % 5 == 1 ? -3.0f : 0.0f, dir, kInf});
     }
     const Scene scene(soup.mesh(), areas, {}, 2);
-    std::vector<Hit> fast(rays.size()), counted(rays.size()), reference(rays.size()), any(rays.size());
-    std::vector<SceneRayStats> stats(rays.size());
-    scene.trace(rays, Mode::closest, fast);
-    scene.trace(rays, Mode::closest, counted, stats);
-    scene.trace(rays, Mode::any, any);
-    scene.global().intersect(rays, Mode::closest, reference);
+    const auto [counted, fast, any, reference, stats] = trace_three_ways(scene, rays);
     int misses = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
@@ -244,12 +262,7 @@ TEST(Scene, RaysFromAPointAreasEyeAreItsRays) {
             SceneParams params;
             params.index = kind;
             const Scene scene(soup.mesh(), areas, params, 2);
-            std::vector<Hit> hits(rays.size()), reference(rays.size()), fast(rays.size()), any(rays.size());
-            std::vector<SceneRayStats> stats(rays.size());
-            scene.trace(rays, Mode::closest, hits, stats);
-            scene.trace(rays, Mode::closest, fast);
-            scene.trace(rays, Mode::any, any);
-            scene.global().intersect(rays, Mode::closest, reference);
+            const auto [hits, fast, any, reference, stats] = trace_three_ways(scene, rays);
             int from_eye = 0, local = 0, in_cap = 0;
             for (std::size_t i = 0; i < rays.size(); ++i) {
                 ASSERT_EQ(hits[i].t, reference[i].t) << "ray " << i;
@@ -277,12 +290,7 @@ TEST(Scene, RaysFromAPointAreasEyeAreItsRays) {
     const InfluenceArea* both[] = {&around, &light};
     ASSERT_TRUE(around.contains(eye, 0));
     const Scene scene(soup.mesh(), both, {}, 2);
-    std::vector<Hit> reference(rays.size()), fast(rays.size()), any(rays.size()), counted(rays.size());
-    std::vector<SceneRayStats> stats(rays.size());
-    scene.trace(rays, Mode::closest, counted, stats);
-    scene.trace(rays, Mode::closest, fast);
-    scene.trace(rays, Mode::any, any);
-    scene.global().intersect(rays, Mode::closest, reference);
+    const auto [counted, fast, any, reference, stats] = trace_three_ways(scene, rays);
     int to_around = 0;
     for (std::size_t i = 0; i < rays.size(); ++i) {
         ASSERT_EQ(fast[i].t, reference[i].t) << "ray " << i;
